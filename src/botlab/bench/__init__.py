@@ -1,0 +1,8 @@
+"""Benchmarks: ``botlab bench NAME --json``, one JSON schema for all.
+
+Each benchmark module ``botlab.bench.<name>`` defines ``run(config, quick: bool) -> list[dict]``,
+a list of figures made with :func:`botlab.bench.common.figure`. Register it in :data:`BENCHES`.
+"""
+
+BENCHES: dict[str, str] = {
+}

@@ -1,0 +1,61 @@
+"""The ``botlab`` command: one subcommand per job.
+
+Exit status: 0 done, 1 the job ran but did not reach its goal (a failed test, a failed
+mission), 2 bad input (a bad file, message, option or value: one line on stderr naming it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from botlab import __version__
+from botlab.errors import BotlabError
+
+# Each module defines ``register(subparsers)``, adding its commands with ``func`` set.
+COMMAND_MODULES = (
+    "botlab.cli.map_cmd",
+    "botlab.cli.log_cmd",
+    "botlab.cli.config_cmd",
+    "botlab.cli.node_cmd",
+    "botlab.cli.bench_cmd",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="botlab", description="The ROB 550 BotLab autonomy stack for the MBot, with a simulated MBot.")
+    parser.add_argument("--version", action="version", version=f"botlab {__version__}")
+    parser.add_argument("--config", metavar="FILE", help="a TOML file of config overrides")
+    parser.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
+                        dest="overrides", help="override one config key (repeatable)")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log more")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="botlab: %(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        status = args.func(args)
+    except BotlabError as exc:
+        print(f"botlab: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("botlab: interrupted", file=sys.stderr)
+        return 130
+    return int(status or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,52 @@
+"""``botlab bench [NAME|all] [--quick] [--json]``: speed measurements, one JSON schema."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from botlab.bench import BENCHES
+from botlab.bench.common import result
+from botlab.cli.common import add_json, config_from_args, emit
+from botlab.errors import BotlabError
+from botlab.fileio import atomic_open
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmarks (JSON out)",
+                       description="Run a benchmark: " + ", ".join(sorted(BENCHES)) + ", or all.")
+    p.add_argument("name", nargs="?", default="all", metavar="NAME")
+    p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
+    p.add_argument("--out", metavar="FILE", help="also write the JSON result to FILE")
+    add_json(p)
+    p.set_defaults(func=run)
+
+
+def _text(res: dict) -> str:
+    lines = []
+    for bench in res["results"]:
+        lines.append(f"{bench['bench']} ({bench['machine']['cpu']}, {bench['machine']['cores']} cores)")
+        for f in bench["figures"]:
+            peers = "".join(f"; {k} {v['median']:.4g}" for k, v in f["peers"].items())
+            lines.append(f"  {f['name']:<48} median {f['median']:.4g} {f['unit']}{peers}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    names = sorted(BENCHES) if args.name == "all" else [args.name]
+    for n in names:
+        if n not in BENCHES:
+            raise BotlabError(f"unknown benchmark {n!r}; known: {', '.join(sorted(BENCHES))}, all")
+    config = config_from_args(args)
+    results = []
+    for n in names:
+        module = importlib.import_module(BENCHES[n])
+        results.append(result(n, module.run(config, quick=args.quick)))
+    out = results[0] if len(results) == 1 else {"bench": "all", "results": results}
+    if args.out:
+        with atomic_open(args.out, "w") as fh:
+            json.dump(out, fh, indent=2)
+    emit(args, out, lambda r: _text(r if "results" in r else {"results": [r]}))
+    return 0

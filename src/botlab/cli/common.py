@@ -1,0 +1,46 @@
+"""What every command shares: config from the global flags, ``--json`` output, progress bars."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from tqdm import tqdm
+
+from botlab.config import Config, load_config
+
+
+def config_from_args(args: argparse.Namespace) -> Config:
+    """The configuration after ``--config FILE`` and ``--set`` overrides."""
+    return load_config(getattr(args, "config", None), getattr(args, "overrides", []))
+
+
+def add_json(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+
+
+def emit(args: argparse.Namespace, result: Any, text: Callable[[Any], str] | str | None = None) -> None:
+    """Print ``result`` as JSON with ``--json``, else as ``text`` (a string or a formatter)."""
+    if getattr(args, "json", False):
+        json.dump(result, sys.stdout, indent=2, default=_jsonable)
+        sys.stdout.write("\n")
+    elif text is not None:
+        print(text(result) if callable(text) else text)
+
+
+def _jsonable(obj: Any) -> Any:
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if hasattr(obj, "__fspath__"):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def progress(iterable: Iterable | None = None, total: float | None = None, desc: str = "",
+             unit: str = "it", **kw: Any) -> tqdm:
+    """A progress bar on stderr (hidden when stderr is not a terminal)."""
+    return tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr, leave=False,
+                disable=not sys.stderr.isatty(), dynamic_ncols=True, **kw)

@@ -1,0 +1,407 @@
+"""One typed configuration for botlab, loaded from the packaged ``default.toml``.
+
+Layers, each validated once at start: the defaults, then a user TOML file, then ``--set
+section.key=value`` overrides from the command line. An unknown key or a value of the wrong
+type is a :class:`ConfigError` that names the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from botlab.errors import BotlabError
+
+DEFAULT_FILE = Path(__file__).with_name("default.toml")
+
+
+class ConfigError(BotlabError):
+    """A configuration key is unknown or its value is invalid."""
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """MBot-Mini geometry and limits (metres, radians, seconds)."""
+
+    wheel_diameter: float
+    wheel_base: float
+    gear_ratio: float
+    encoder_resolution: int
+    radius: float
+    max_forward_speed: float
+    max_turn_speed: float
+    lidar_offset_x: float
+    left_encoder_polarity: int
+    right_encoder_polarity: int
+    left_motor_polarity: int
+    right_motor_polarity: int
+
+    @property
+    def ticks_per_wheel_rev(self) -> float:
+        return self.gear_ratio * self.encoder_resolution
+
+    @property
+    def meters_per_tick(self) -> float:
+        return math.pi * self.wheel_diameter / self.ticks_per_wheel_rev
+
+
+@dataclass(frozen=True)
+class WheelControllerConfig:
+    """Firmware wheel-speed controller: feed-forward + PID per wheel (lab's mbot_firmware)."""
+
+    rate_hz: float
+    kp: float
+    ki: float
+    kd: float
+    d_filter_hz: float
+    speed_filter_hz: float
+    pwm_filter_hz: float
+    integrator_limit: float
+    pid_output_limit: float
+    pwm_limit: float
+    use_feedforward: bool
+    use_pid: bool
+    calibration_file: str
+
+
+@dataclass(frozen=True)
+class VelocityControllerConfig:
+    """Robot-frame velocity controller (MBOT_MOTOR_COMMAND -> wheel set-points)."""
+
+    moving_average_length: int
+    command_timeout: float
+    use_body_pid: bool
+    forward_kp: float
+    forward_ki: float
+    forward_kd: float
+    turn_kp: float
+    turn_ki: float
+    turn_kd: float
+    body_integrator_limit: float
+    max_forward_speed: float
+    max_turn_speed: float
+
+
+@dataclass(frozen=True)
+class OdometryConfig:
+    """Odometry and gyrodometry."""
+
+    use_gyrodometry: bool
+    gyro_threshold: float
+    gyro_bias_samples: int
+    standstill_speed: float
+
+
+@dataclass(frozen=True)
+class MotionControllerConfig:
+    """Path follower: turn-then-straight state machine, or the smooth mode."""
+
+    rate_hz: float
+    mode: str
+    pose_source: str
+    turn_tolerance: float
+    goal_tolerance: float
+    final_heading: bool
+    heading_kp: float
+    turn_kp: float
+    straight_kp: float
+    min_forward_speed: float
+    max_forward_speed: float
+    min_turn_speed: float
+    max_turn_speed: float
+    smooth_heading_limit: float
+    pose_timeout: float
+    lookahead: float
+
+
+@dataclass(frozen=True)
+class SlamConfig:
+    """Occupancy-grid mapping, action model, sensor model and particle filter."""
+
+    num_particles: int
+    hit_odds: int
+    miss_odds: int
+    max_laser_distance: float
+    min_laser_distance: float
+    map_width: int
+    map_height: int
+    meters_per_cell: float
+    map_origin_x: float
+    map_origin_y: float
+    start_x: float
+    start_y: float
+    start_theta: float
+    k1: float
+    k2: float
+    alpha1: float
+    alpha2: float
+    alpha3: float
+    alpha4: float
+    action_model: str
+    min_dist: float
+    min_theta: float
+    sensor_model: str
+    sigma_hit: float
+    z_hit: float
+    z_rand: float
+    ray_stride: int
+    max_likelihood_distance: float
+    alpha_slow: float
+    alpha_fast: float
+    map_publish_period: float
+    lost_threshold: float
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Obstacle distance grid and A*."""
+
+    robot_radius: float
+    min_distance_to_obstacle: float
+    max_distance_with_cost: float
+    cost_exponent: float
+    unknown_is_obstacle: bool
+    replan_period: float
+
+
+@dataclass(frozen=True)
+class ExplorationConfig:
+    """Frontier exploration that returns home."""
+
+    min_frontier_length: float
+    home_tolerance: float
+    rate_hz: float
+    replan_period: float
+    goal_reached_distance: float
+    max_attempts_per_frontier: int
+
+
+@dataclass(frozen=True)
+class LidarConfig:
+    """Simulated RPLidar A1."""
+
+    scan_period: float
+    rays_per_scan: int
+    angle_jitter: float
+    period_jitter: float
+    min_range: float
+    max_range: float
+    range_noise_sigma: float
+    range_noise_fraction: float
+    dropout_probability: float
+    grazing_dropout_angle: float
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulated MBot: firmware loop, motors, IMU and faults."""
+
+    firmware_rate_hz: float
+    physics_rate_hz: float
+    motor_time_constant: float
+    motor_noise: float
+    max_wheel_rpm: float
+    wheel_diameter_scale_left: float
+    wheel_diameter_scale_right: float
+    wheel_base_true: float
+    gyro_bias: float
+    gyro_noise: float
+    gyro_drift: float
+    accel_noise: float
+    slip_probability: float
+    slip_fraction: float
+    weak_wheel: str
+    weak_wheel_factor: float
+    encoder_glitch_probability: float
+
+
+@dataclass(frozen=True)
+class GuiConfig:
+    """Browser GUI server."""
+
+    host: str
+    port: int
+    update_hz: float
+    max_message_bytes: int
+
+
+@dataclass(frozen=True)
+class Config:
+    robot: RobotConfig
+    wheel_controller: WheelControllerConfig
+    velocity_controller: VelocityControllerConfig
+    odometry: OdometryConfig
+    motion_controller: MotionControllerConfig
+    slam: SlamConfig
+    planner: PlannerConfig
+    exploration: ExplorationConfig
+    lidar: LidarConfig
+    sim: SimConfig
+    gui: GuiConfig
+
+    def replace(self, **sections: Any) -> "Config":
+        """A copy with whole sections or ``section={key: value}`` changes applied (validated)."""
+        data = self.to_dict()
+        for name, changes in sections.items():
+            if dataclasses.is_dataclass(changes):
+                changes = dataclasses.asdict(changes)
+            _merge(data, {name: changes}, "")
+        return from_dict(data)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        return dataclasses.asdict(self)
+
+
+def _check_value(key: str, kind: type, value: Any) -> Any:
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"config key {key}: expected true or false, got {value!r}")
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"config key {key}: expected an integer, got {value!r}")
+        return value
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"config key {key}: expected a number, got {value!r}")
+        value = float(value)
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ConfigError(f"config key {key}: expected a finite number, got {value!r}")
+        return value
+    if kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"config key {key}: expected a string, got {value!r}")
+        return value
+    raise ConfigError(f"config key {key}: unsupported type {kind}")
+
+
+def _merge(base: dict, extra: dict, prefix: str) -> None:
+    for k, v in extra.items():
+        key = f"{prefix}{k}"
+        if k not in base:
+            raise ConfigError(f"unknown config key {key}")
+        if isinstance(base[k], dict):
+            if not isinstance(v, dict):
+                raise ConfigError(f"config key {key}: expected a table of keys, got {v!r}")
+            _merge(base[k], v, key + ".")
+        else:
+            if isinstance(v, dict):
+                raise ConfigError(f"config key {key}: expected a value, got a table")
+            base[k] = v
+
+
+# (lower bound, upper bound, lower bound excluded) per key; keys absent here are unbounded.
+_RULES: dict[str, tuple[float | None, float | None, bool]] = {
+    k: (0.0, None, True) for k in (
+        "robot.wheel_diameter", "robot.wheel_base", "robot.gear_ratio", "robot.encoder_resolution",
+        "robot.radius", "robot.max_forward_speed", "robot.max_turn_speed",
+        "wheel_controller.rate_hz", "motion_controller.rate_hz", "slam.num_particles",
+        "slam.map_width", "slam.map_height", "slam.meters_per_cell", "slam.max_laser_distance",
+        "slam.sigma_hit", "slam.ray_stride", "lidar.scan_period", "lidar.rays_per_scan",
+        "lidar.max_range", "sim.firmware_rate_hz", "sim.physics_rate_hz", "exploration.rate_hz",
+        "gui.max_message_bytes", "velocity_controller.moving_average_length",
+    )
+}
+_RULES.update({
+    "slam.hit_odds": (0, 127, False), "slam.miss_odds": (0, 127, False),
+    "slam.z_hit": (0.0, 1.0, False), "slam.z_rand": (0.0, 1.0, False),
+    "lidar.dropout_probability": (0.0, 1.0, False), "sim.slip_probability": (0.0, 1.0, False),
+    "sim.encoder_glitch_probability": (0.0, 1.0, False), "gui.port": (0, 65535, False),
+})
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "motion_controller.mode": ("turn-straight", "smooth"),
+    "motion_controller.pose_source": ("auto", "SLAM_POSE", "ODOMETRY", "TRUE_POSE"),
+    "slam.action_model": ("k1k2", "alpha"),
+    "slam.sensor_model": ("likelihood-field", "endpoint"),
+    "sim.weak_wheel": ("none", "left", "right"),
+}
+
+
+def _check_range(key: str, v: Any) -> None:
+    lo, hi, exclusive = _RULES.get(key, (None, None, False))
+    if lo is not None and (v <= lo if exclusive else v < lo):
+        raise ConfigError(f"config key {key}: must be {'>' if exclusive else '>='} {lo}, got {v!r}")
+    if hi is not None and v > hi:
+        raise ConfigError(f"config key {key}: must be <= {hi}, got {v!r}")
+    if key in _CHOICES and v not in _CHOICES[key]:
+        raise ConfigError(f"config key {key}: must be one of {', '.join(_CHOICES[key])}, got {v!r}")
+
+
+def from_dict(data: dict[str, Any]) -> Config:
+    """Validate a full nested dict and build the :class:`Config`."""
+    sections = {}
+    for sec_name, cls in typing.get_type_hints(Config).items():
+        raw = data.get(sec_name)
+        if not isinstance(raw, dict):
+            raise ConfigError(f"config section {sec_name} is missing")
+        hints = typing.get_type_hints(cls)
+        unknown = set(raw) - set(hints)
+        if unknown:
+            raise ConfigError(f"unknown config key {sec_name}.{sorted(unknown)[0]}")
+        values = {}
+        for name, kind in hints.items():
+            key = f"{sec_name}.{name}"
+            if name not in raw:
+                raise ConfigError(f"config key {key} is missing")
+            values[name] = _check_value(key, kind, raw[name])
+            _check_range(key, values[name])
+        sections[sec_name] = cls(**values)
+    unknown = set(data) - set(sections)
+    if unknown:
+        raise ConfigError(f"unknown config key {sorted(unknown)[0]}")
+    return Config(**sections)
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_override(item: str) -> dict[str, Any]:
+    """``section.key=value`` (value in TOML syntax; bare words are strings) as a nested dict."""
+    if "=" not in item:
+        raise ConfigError(f"config override {item!r}: expected section.key=value")
+    path, text = item.split("=", 1)
+    parts = path.strip().split(".")
+    if len(parts) != 2 or not all(parts):
+        raise ConfigError(f"config override {item!r}: expected section.key=value")
+    return {parts[0]: {parts[1]: _parse_value(text.strip())}}
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """Defaults, then the user file ``path``, then ``section.key=value`` overrides."""
+    data = _read_toml(DEFAULT_FILE)
+    if path is not None:
+        user = _read_toml(Path(path))
+        try:
+            _merge(data, user, "")
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
+    for item in overrides:
+        _merge(data, parse_override(item), "")
+    return from_dict(data)
+
+
+def default_config() -> Config:
+    """The packaged defaults."""
+    return _DEFAULT
+
+
+_DEFAULT = load_config()

@@ -1,0 +1,84 @@
+"""The MBot's LCM wire types (generated into ``mbot_lcm_msgs``), channel names and conversions.
+
+Types are looked up by their 8-byte fingerprint. ``pose_xyt_t`` and ``odometry_t`` share one
+(same fields), so :func:`type_for` prefers the type the channel is known to carry.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+import mbot_lcm_msgs as msgs
+from botlab.messages import channels
+
+TYPES: tuple[type, ...] = tuple(
+    getattr(msgs, name) for name in sorted(dir(msgs)) if name.endswith("_t")
+)
+
+CHANNEL_TYPES: dict[str, type] = {
+    channels.LIDAR: msgs.lidar_t,
+    channels.ODOMETRY: msgs.odometry_t,
+    channels.RESET_ODOMETRY: msgs.reset_odometry_t,
+    channels.MBOT_MOTOR_COMMAND: msgs.mbot_motor_command_t,
+    channels.MBOT_MOTOR_PWM: msgs.mbot_motor_pwm_t,
+    channels.MBOT_ENCODERS: msgs.mbot_encoder_t,
+    channels.MBOT_IMU: msgs.mbot_imu_t,
+    channels.MBOT_TIMESYNC: msgs.timestamp_t,
+    channels.MBOT_WHEEL_SPEEDS: msgs.mbot_wheel_speeds_t,
+    channels.TRUE_POSE: msgs.pose_xyt_t,
+    channels.SLAM_MAP: msgs.occupancy_grid_t,
+    channels.SLAM_POSE: msgs.pose_xyt_t,
+    channels.SLAM_PARTICLES: msgs.particles_t,
+    channels.CONTROLLER_PATH: msgs.robot_path_t,
+    channels.EXPLORATION_STATUS: msgs.exploration_status_t,
+    channels.EXPLORATION_COMMAND: msgs.exploration_command_t,
+    channels.PATH_REQUEST: msgs.planner_request_t,
+    channels.BOTGUI_GOAL: msgs.pose_xyt_t,
+}
+
+
+def fingerprint(t: type) -> bytes:
+    """The 8-byte fingerprint that starts every encoded message of type ``t``."""
+    return t._get_packed_fingerprint()
+
+
+_BY_FINGERPRINT: dict[bytes, list[type]] = {}
+for _t in TYPES:
+    _BY_FINGERPRINT.setdefault(fingerprint(_t), []).append(_t)
+
+
+def type_for(data: bytes, channel: str | None = None) -> type | None:
+    """The type whose fingerprint starts ``data`` (None if unknown)."""
+    candidates = _BY_FINGERPRINT.get(bytes(data[:8]))
+    if not candidates:
+        return None
+    known = CHANNEL_TYPES.get(channel or "")
+    return known if known in candidates else candidates[0]
+
+
+def wrap_angle(theta):
+    """Wrap radians to (-pi, pi] (scalars or arrays)."""
+    wrapped = np.pi - np.mod(np.pi - np.asarray(theta, dtype=float), 2.0 * np.pi)
+    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
+
+
+def lidar_ccw_angles(thetas) -> np.ndarray:
+    """Robot-convention (clockwise) lidar angles to counter-clockwise radians in (-pi, pi].
+
+    The lab's SLAM does ``theta -> 2*pi - theta``; this is the one place botlab converts.
+    """
+    return wrap_angle(-np.asarray(thetas, dtype=float))
+
+
+def lidar_cw_angles(ccw) -> np.ndarray:
+    """Counter-clockwise angles to the robot's clockwise convention in [0, 2*pi)."""
+    return np.mod(-np.asarray(ccw, dtype=float), 2.0 * math.pi)
+
+
+def pose_msg(utime: int, x: float, y: float, theta: float, t: type = msgs.pose_xyt_t):
+    """A pose_xyt_t (or odometry_t) from values."""
+    m = t()
+    m.utime, m.x, m.y, m.theta = int(utime), float(x), float(y), float(theta)
+    return m

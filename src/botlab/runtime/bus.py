@@ -1,0 +1,84 @@
+"""A small wrapper over ``lcm.LCM`` used by every node: typed publish and subscribe.
+
+URLs: ``memq://`` in one process, ``udpm://239.255.76.67:7667?ttl=0`` between processes on one
+machine, ``file://PATH?mode=r`` for replay. A message that fails to decode is counted and
+reported once per channel; it never reaches the handler and never crashes the node.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+import lcm
+
+MEMQ = "memq://"
+UDPM = "udpm://239.255.76.67:7667?ttl=0"
+
+log = logging.getLogger("botlab.bus")
+
+
+class Bus:
+    """Typed LCM publish / subscribe on one ``lcm.LCM`` instance."""
+
+    def __init__(self, url: str = MEMQ) -> None:
+        self.url = url
+        try:
+            self.lc = lcm.LCM(url)
+        except Exception as exc:  # lcm raises a bare RuntimeError / IOError
+            raise RuntimeError(f"cannot open LCM at {url}: {exc}") from None
+        self.decode_errors: Counter[str] = Counter()
+        self.published: Counter[str] = Counter()
+        self._subs: list[Any] = []
+
+    def publish(self, channel: str, msg: Any) -> None:
+        """Encode and publish ``msg`` (an lcm-gen message object, or raw bytes)."""
+        data = msg if isinstance(msg, (bytes, bytearray)) else msg.encode()
+        self.lc.publish(channel, bytes(data))
+        self.published[channel] += 1
+
+    def subscribe(self, channel: str, msg_type: type, handler: Callable[[Any], None]) -> Any:
+        """Call ``handler(msg)`` with each message on ``channel`` decoded as ``msg_type``."""
+
+        def on_raw(ch: str, data: bytes) -> None:
+            try:
+                msg = msg_type.decode(data)
+            except Exception as exc:  # lcm-gen raises ValueError or struct.error
+                self._decode_failed(ch, msg_type, exc)
+                return
+            handler(msg)
+
+        sub = self.lc.subscribe(channel, on_raw)
+        self._subs.append(sub)
+        return sub
+
+    def subscribe_raw(self, channel: str, handler: Callable[[str, bytes], None]) -> Any:
+        """Call ``handler(channel, data)`` with the undecoded bytes (``channel`` is a regex)."""
+        sub = self.lc.subscribe(channel, handler)
+        self._subs.append(sub)
+        return sub
+
+    def _decode_failed(self, channel: str, msg_type: type, exc: Exception) -> None:
+        self.decode_errors[channel] += 1
+        if self.decode_errors[channel] == 1:
+            log.warning("channel %s: message could not be decoded as %s (%s); "
+                        "further failures on this channel are counted silently",
+                        channel, msg_type.__name__, exc)
+
+    def handle_pending(self, limit: int = 1_000_000) -> int:
+        """Deliver every queued message without waiting; return how many were delivered."""
+        n = 0
+        while n < limit and self.lc.handle_timeout(0) > 0:
+            n += 1
+        return n
+
+    def handle(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for one message; True if one was delivered."""
+        return self.lc.handle_timeout(max(0, int(timeout_s * 1000))) > 0
+
+    def close(self) -> None:
+        for sub in self._subs:
+            self.lc.unsubscribe(sub)
+        self._subs.clear()

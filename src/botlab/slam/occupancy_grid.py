@@ -1,0 +1,170 @@
+"""The occupancy grid (int8 log-odds) and the lab's `.map` file format.
+
+Cell (x, y) covers [origin + x*mpc, origin + (x+1)*mpc) in both axes; cells are stored
+row-major, index ``y*width + x`` (``cells[y, x]`` here). Occupied means log-odds > 0, unknown 0,
+free < 0. World -> cell truncates toward zero, as the lab's ``global_position_to_grid_cell``
+(a ``static_cast<int>``) does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from botlab.errors import BotlabError
+from botlab.fileio import atomic_open
+
+
+class MapFileError(BotlabError):
+    """A map file is malformed; the message names the file and the line."""
+
+
+@dataclass
+class OccupancyGrid:
+    """Log-odds grid: ``cells`` is an int8 array of shape (height, width)."""
+
+    origin_x: float
+    origin_y: float
+    meters_per_cell: float
+    cells: np.ndarray = field(repr=False)
+    # The text this grid was parsed from, with a key of what it held: written back unchanged
+    # while the grid still holds the same, so that odd spacing in a file survives a round trip.
+    _source: tuple[tuple, str] | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self.cells = np.ascontiguousarray(self.cells, dtype=np.int8)
+        if self.cells.ndim != 2:
+            raise ValueError("cells must be a 2-D array (height, width)")
+        if not self.meters_per_cell > 0:
+            raise ValueError("meters_per_cell must be positive")
+
+    @classmethod
+    def empty(cls, width: int, height: int, meters_per_cell: float = 0.05,
+              origin_x: float | None = None, origin_y: float | None = None) -> "OccupancyGrid":
+        """An all-unknown grid; the origin defaults to centring the grid on (0, 0)."""
+        ox = -width * meters_per_cell / 2 if origin_x is None else origin_x
+        oy = -height * meters_per_cell / 2 if origin_y is None else origin_y
+        return cls(ox, oy, meters_per_cell, np.zeros((height, width), np.int8))
+
+    @property
+    def width(self) -> int:
+        return self.cells.shape[1]
+
+    @property
+    def height(self) -> int:
+        return self.cells.shape[0]
+
+    @property
+    def cells_per_meter(self) -> float:
+        return 1.0 / self.meters_per_cell
+
+    def copy(self) -> "OccupancyGrid":
+        """A copy that shares nothing with this grid."""
+        return OccupancyGrid(self.origin_x, self.origin_y, self.meters_per_cell, self.cells.copy())
+
+    def world_to_cell(self, x, y):
+        """World metres -> integer cell (x, y), truncated toward zero as the lab does."""
+        cx = np.trunc((np.asarray(x, dtype=float) - self.origin_x) * self.cells_per_meter)
+        cy = np.trunc((np.asarray(y, dtype=float) - self.origin_y) * self.cells_per_meter)
+        if cx.ndim == 0:
+            return int(cx), int(cy)
+        return cx.astype(np.int64), cy.astype(np.int64)
+
+    def cell_to_world(self, cx, cy):
+        """Cell (x, y) -> world metres of the cell's centre."""
+        x = (np.asarray(cx, dtype=float) + 0.5) * self.meters_per_cell + self.origin_x
+        y = (np.asarray(cy, dtype=float) + 0.5) * self.meters_per_cell + self.origin_y
+        if x.ndim == 0:
+            return float(x), float(y)
+        return x, y
+
+    def in_grid(self, cx, cy):
+        """Whether cell (x, y) lies inside the grid."""
+        cx, cy = np.asarray(cx), np.asarray(cy)
+        inside = (cx >= 0) & (cx < self.width) & (cy >= 0) & (cy < self.height)
+        return bool(inside) if inside.ndim == 0 else inside
+
+    def occupied(self) -> np.ndarray:
+        return self.cells > 0
+
+    def free(self) -> np.ndarray:
+        return self.cells < 0
+
+    def unknown(self) -> np.ndarray:
+        return self.cells == 0
+
+    # ----- the lab's .map format -----------------------------------------------------------
+
+    def to_map_text(self) -> str:
+        """The lab's `.map` text: header, then one line per row (y = 0 first), each value
+        followed by a space, as ``OccupancyGrid::saveToFile`` writes it."""
+        if self._source is not None and self._source[0] == self._content_key():
+            return self._source[1]
+        header = f"{self.origin_x:g} {self.origin_y:g} {self.width} {self.height} {self.meters_per_cell:g}\n"
+        lut = np.array([f"{v} " for v in range(-128, 128)], dtype=object)
+        rows = ["".join(lut[row.astype(np.int16) + 128]) + "\n" for row in self.cells]
+        return header + "".join(rows)
+
+    def _content_key(self) -> tuple:
+        return (self.origin_x, self.origin_y, self.meters_per_cell, self.cells.shape,
+                hash(self.cells.tobytes()))
+
+    def save_map(self, path: str | Path) -> None:
+        """Write the lab's `.map` file atomically."""
+        with atomic_open(path, "w") as fh:
+            fh.write(self.to_map_text())
+
+    @classmethod
+    def from_map_text(cls, text: str, name: str = "<map>") -> "OccupancyGrid":
+        """Parse the lab's `.map` text; errors name ``name`` and the line."""
+        lines = text.split("\n")
+        header = lines[0].split()
+        if len(header) != 5:
+            raise MapFileError(f"{name}:1: bad header: expected 'origin_x origin_y width height "
+                               f"meters_per_cell', got {lines[0][:60]!r}")
+        try:
+            ox, oy = float(header[0]), float(header[1])
+            width, height = int(header[2]), int(header[3])
+            mpc = float(header[4])
+        except ValueError:
+            raise MapFileError(f"{name}:1: bad header: not numbers: {lines[0][:60]!r}") from None
+        if width <= 0 or height <= 0 or not (mpc > 0) or not np.isfinite([ox, oy, mpc]).all():
+            raise MapFileError(f"{name}:1: bad header: width, height and meters_per_cell must be "
+                               f"positive and the origin finite, got {lines[0][:60]!r}")
+        body = [ln for ln in lines[1:]]
+        while body and not body[-1].strip():
+            body.pop()
+        if len(body) != height:
+            raise MapFileError(f"{name}:{len(body) + 2 if len(body) < height else height + 2}: "
+                               f"wrong size: expected {height} rows of cells, found {len(body)}")
+        cells = np.empty((height, width), dtype=np.int64)
+        for y, line in enumerate(body):
+            tokens = line.split()
+            if len(tokens) != width:
+                raise MapFileError(f"{name}:{y + 2}: {'short' if len(tokens) < width else 'long'} "
+                                   f"row: expected {width} values, found {len(tokens)}")
+            try:
+                cells[y] = np.array(tokens, dtype=np.int64)
+            except ValueError:
+                bad = next(t for t in tokens if not t.lstrip("+-").isdigit())
+                raise MapFileError(f"{name}:{y + 2}: not an integer: {bad[:20]!r}") from None
+            lo, hi = cells[y].min(), cells[y].max()
+            if lo < -128 or hi > 127:
+                raise MapFileError(f"{name}:{y + 2}: value out of int8 range [-128, 127]: "
+                                   f"{lo if lo < -128 else hi}")
+        grid = cls(ox, oy, mpc, cells.astype(np.int8))
+        grid._source = (grid._content_key(), text)
+        return grid
+
+    @classmethod
+    def load_map(cls, path: str | Path) -> "OccupancyGrid":
+        """Read a lab `.map` file."""
+        try:
+            text = Path(path).read_text()
+        except FileNotFoundError:
+            raise MapFileError(f"{path}: no such file") from None
+        except UnicodeDecodeError:
+            raise MapFileError(f"{path}:1: not a text .map file") from None
+        return cls.from_map_text(text, str(path))
