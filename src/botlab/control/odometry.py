@@ -1,0 +1,90 @@
+"""Wheel odometry and gyrodometry (the lab's equations; Borenstein and Feng, ICRA 1996).
+
+Per firmware step, from the wheel travels ``dsL``, ``dsR`` (m) and the wheel base ``b`` (m)::
+
+    dtheta = (dsR - dsL) / b
+    dd     = (dsR + dsL) / 2
+    dx     = dd cos(theta + dtheta/2)
+    dy     = dd sin(theta + dtheta/2)
+
+Gyrodometry: with ``dtheta_gyro = (gyro_z - bias) dt``, if ``|dtheta_gyro - dtheta| >
+threshold`` the gyro's heading change replaces the odometry's for that step (the wheels
+slipped or disagree), else the odometry's is kept (the gyro drifts). The gyro bias is the mean
+of the last ``gyro_bias_samples`` rates read while both wheels stood still.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+from botlab.config import OdometryConfig
+from botlab.messages import wrap_angle
+
+
+def odometry_step(x: float, y: float, theta: float, ds_left: float, ds_right: float,
+                  wheel_base: float, dtheta: float | None = None) -> tuple[float, float, float]:
+    """Advance a pose (m, rad) by one step of wheel travel; ``dtheta`` overrides the wheels' turn."""
+    if dtheta is None:
+        dtheta = (ds_right - ds_left) / wheel_base
+    dd = 0.5 * (ds_right + ds_left)
+    heading = theta + 0.5 * dtheta
+    return x + dd * math.cos(heading), y + dd * math.sin(heading), wrap_angle(theta + dtheta)
+
+
+@dataclass
+class GyroBias:
+    """Mean gyro rate (rad/s) over the last ``samples`` readings taken at standstill."""
+
+    samples: int
+    bias: float = 0.0
+    count: int = 0
+
+    def __post_init__(self) -> None:
+        self._window: deque[float] = deque(maxlen=max(1, self.samples))
+
+    def add(self, rate: float) -> None:
+        self._window.append(rate)
+        self.count += 1
+        self.bias = sum(self._window) / len(self._window)
+
+    @property
+    def ready(self) -> bool:
+        return len(self._window) >= self._window.maxlen
+
+
+class Odometry:
+    """Dead reckoning from wheel travel, optionally fused with the gyro (gyrodometry)."""
+
+    def __init__(self, config: OdometryConfig, wheel_base: float) -> None:
+        self.config = config
+        self.wheel_base = wheel_base
+        self.x = self.y = self.theta = 0.0
+        self.gyro_bias = GyroBias(config.gyro_bias_samples)
+        self.gyro_steps = 0  # steps whose heading change came from the gyro
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        return (self.x, self.y, self.theta)
+
+    def reset(self, x: float, y: float, theta: float) -> None:
+        self.x, self.y, self.theta = float(x), float(y), wrap_angle(theta)
+
+    def update(self, ds_left: float, ds_right: float, gyro_z: float | None = None,
+               dt: float = 0.0) -> tuple[float, float, float]:
+        """One step: wheel travels (m), gyro z rate (rad/s, None without an IMU) over ``dt`` s."""
+        c = self.config
+        dtheta = (ds_right - ds_left) / self.wheel_base
+        if gyro_z is not None and dt > 0:
+            standing = abs(ds_left) < c.standstill_speed and abs(ds_right) < c.standstill_speed
+            if standing:
+                self.gyro_bias.add(gyro_z)
+            elif c.use_gyrodometry and self.gyro_bias.ready:
+                dtheta_gyro = (gyro_z - self.gyro_bias.bias) * dt
+                if abs(dtheta_gyro - dtheta) > c.gyro_threshold:
+                    dtheta = dtheta_gyro
+                    self.gyro_steps += 1
+        self.x, self.y, self.theta = odometry_step(self.x, self.y, self.theta, ds_left, ds_right,
+                                                   self.wheel_base, dtheta)
+        return self.pose
