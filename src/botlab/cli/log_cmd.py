@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 
 from botlab.cli.common import add_json, emit
+from botlab.errors import BotlabError
 from botlab.runtime.bus import UDPM
 from botlab.runtime.lcmlog import log_info
 from botlab.runtime.realtime import RealtimeRunner
-from botlab.runtime.recorder import LogRecorder
+from botlab.runtime.recorder import LogRecorder, LogReplay
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,6 +26,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--duration", type=float, default=None, help="seconds to record (default: until Ctrl-C)")
     add_json(r)
     r.set_defaults(func=record)
+    p = lsub.add_parser("play", help="publish a log onto a live bus at log speed (like lcm-logplayer)")
+    p.add_argument("file", metavar="FILE")
+    p.add_argument("--speed", type=float, default=1.0, help="times log speed (default 1)")
+    p.add_argument("--channels", default="", help="comma-separated channels to play (default: all)")
+    p.add_argument("--remap", action="append", default=[], metavar="OLD=NEW", help="rename a channel")
+    p.add_argument("--url", default=UDPM, help=f"LCM URL (default {UDPM})")
+    add_json(p)
+    p.set_defaults(func=play)
 
 
 def _text(r: dict) -> str:
@@ -41,6 +50,28 @@ def info(args: argparse.Namespace) -> int:
     result = log_info(args.file)
     emit(args, result, _text)
     return 1 if result["error"] else 0
+
+
+def _remap(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        old, sep, new = item.partition("=")
+        if not sep or not old or not new:
+            raise BotlabError(f"--remap {item!r}: expected OLD=NEW")
+        out[old] = new
+    return out
+
+
+def play(args: argparse.Namespace) -> int:
+    if not args.speed > 0:
+        raise BotlabError(f"--speed must be positive, got {args.speed}")
+    replay = LogReplay(args.file, remap=_remap(args.remap),
+                       channels=[c for c in args.channels.split(",") if c], speed=args.speed)
+    RealtimeRunner([replay], url=args.url).run(stop=lambda: replay.done)
+    problem = replay.reader.problem()
+    emit(args, {"file": args.file, "events": replay.count, "error": problem},
+         lambda r: f"played {r['events']} events from {r['file']}" + (f"\nwarning: {problem}" if problem else ""))
+    return 1 if problem else 0
 
 
 def record(args: argparse.Namespace) -> int:

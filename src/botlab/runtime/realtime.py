@@ -45,14 +45,16 @@ class RealtimeRunner:
     def request_stop(self, *_args) -> None:
         self._stop = True
 
-    def run(self, duration_s: float | None = None, install_signals: bool = True) -> None:
+    def run(self, duration_s: float | None = None, install_signals: bool = True,
+            stop: Callable[[], bool] | None = None) -> None:
+        """Run until ``duration_s`` passes, ``stop()`` is true, or SIGINT / SIGTERM."""
         if install_signals:
             signal.signal(signal.SIGTERM, self.request_stop)
             signal.signal(signal.SIGINT, self.request_stop)
         deadline = None if duration_s is None else wall_utime() + int(duration_s * 1e6)
         for node in self.nodes:
             node.start(wall_utime())
-        while not self._stop:
+        while not self._stop and not (stop is not None and stop()):
             now = wall_utime()
             if deadline is not None and now >= deadline:
                 break

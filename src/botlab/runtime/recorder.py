@@ -7,7 +7,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from botlab.runtime.bus import Bus
-from botlab.runtime.lcmlog import Event, LogWriter, read_events
+from botlab.runtime.lcmlog import Event, LogReader, LogWriter, read_events
 from botlab.runtime.node import Node
 
 
@@ -41,7 +41,8 @@ class LogReplay(Node):
     ``speed`` x log speed.
 
     ``remap`` renames channels (``{"RPLIDAR_LASER": "LIDAR"}``); ``channels`` keeps only those
-    named (after remapping). ``reader`` is kept for its ``problem()`` after the replay.
+    named (after remapping). After the replay, ``reader.problem()`` says whether the log was
+    damaged (the events before the damage are all published).
     """
 
     name = "replay"
@@ -53,7 +54,8 @@ class LogReplay(Node):
         self.remap = dict(remap or {})
         self.channels = set(channels)
         self.speed = speed
-        self.events = iter(read_events(self.path))
+        self.reader = LogReader(self.path)
+        self.events = iter(self.reader)
         self.done = False
         self.count = 0
         self._first: int | None = None
