@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "botlab.cli.log_cmd",
     "botlab.cli.config_cmd",
     "botlab.cli.node_cmd",
+    "botlab.cli.launch_cmd",
     "botlab.cli.bench_cmd",
 )
 
