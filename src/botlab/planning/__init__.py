@@ -1,0 +1,1 @@
+"""Planning: obstacle distance grid, A*, the motion planner node and frontiers."""

@@ -1,0 +1,87 @@
+"""Obstacle distance grid: per cell, the distance in metres to the nearest obstacle cell.
+
+An obstacle is a cell with log-odds > 0; with ``unknown_is_obstacle`` (the lab's choice, and
+the default ``[planner].unknown_is_obstacle``) unknown cells (log-odds exactly 0) count as
+obstacles too, so a plan never crosses space the robot has not seen. Obstacle cells have
+distance 0. Distances are between cell centres, as in the lab's ``ObstacleDistanceGrid``: a
+free cell beside a wall is one cell (``meters_per_cell``) away from it.
+
+Definition followed: the exact Euclidean distance transform (``scipy.ndimage
+.distance_transform_edt``), not the lab's 8-neighbour brushfire (steps of 1 and 1.414 cells).
+The two agree wherever the nearest obstacle lies along a row, a column or a diagonal, which
+includes every cell of the lab's three distance-grid tests (square walls). They differ off
+those lines: at an offset of (2, 1) cells the brushfire gives 1 + 1.414 = 2.414 cells where the
+true distance is sqrt(5) = 2.236. The brushfire only ever over-estimates (by up to about 8 %),
+and an over-estimate of clearance would let A* put the robot's disc closer to a wall than its
+radius; the exact transform is the one that keeps the lab's own safety check (no occupied cell
+within the robot radius of a pose) true.
+
+Cells outside the map are not obstacles (the lab's ``logOdds`` returns 0 outside). A map with no
+obstacle at all has infinite distances.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from botlab.slam.occupancy_grid import OccupancyGrid
+
+
+def obstacle_mask(cells: np.ndarray, unknown_is_obstacle: bool = True) -> np.ndarray:
+    """Boolean (height, width) mask of obstacle cells of an int8 log-odds array."""
+    return cells >= 0 if unknown_is_obstacle else cells > 0
+
+
+def obstacle_distances(cells: np.ndarray, meters_per_cell: float,
+                       unknown_is_obstacle: bool = True) -> np.ndarray:
+    """Float32 (height, width) distance in metres from each cell centre to the nearest
+    obstacle cell centre (0 on obstacles, ``inf`` everywhere when there is none)."""
+    blocked = obstacle_mask(np.asarray(cells), unknown_is_obstacle)
+    if not blocked.any():
+        return np.full(blocked.shape, np.inf, dtype=np.float32)
+    dist = ndimage.distance_transform_edt(~blocked, sampling=meters_per_cell)
+    return dist.astype(np.float32)
+
+
+@dataclass(frozen=True)
+class ObstacleDistanceGrid:
+    """Distances (float32 metres, index ``[y, x]``) over the same cells as an occupancy grid."""
+
+    origin_x: float
+    origin_y: float
+    meters_per_cell: float
+    distances: np.ndarray = field(repr=False)
+
+    @classmethod
+    def from_grid(cls, grid: OccupancyGrid, unknown_is_obstacle: bool = True) -> "ObstacleDistanceGrid":
+        """The lab's ``ObstacleDistanceGrid::setDistances(map)``."""
+        return cls(grid.origin_x, grid.origin_y, grid.meters_per_cell,
+                   obstacle_distances(grid.cells, grid.meters_per_cell, unknown_is_obstacle))
+
+    @property
+    def width(self) -> int:
+        return self.distances.shape[1]
+
+    @property
+    def height(self) -> int:
+        return self.distances.shape[0]
+
+    def __call__(self, cx: int, cy: int) -> float:
+        """Distance in metres at cell (x, y), as the lab's ``distances(x, y)``."""
+        return float(self.distances[cy, cx])
+
+    def in_grid(self, cx: int, cy: int) -> bool:
+        return 0 <= cx < self.width and 0 <= cy < self.height
+
+    def world_to_cell(self, x: float, y: float) -> tuple[int, int]:
+        """World metres -> cell, truncating toward zero as the occupancy grid does."""
+        cpm = 1.0 / self.meters_per_cell
+        return int((x - self.origin_x) * cpm), int((y - self.origin_y) * cpm)
+
+    def cell_to_world(self, cx: float, cy: float) -> tuple[float, float]:
+        """Cell -> world metres of its centre."""
+        return ((cx + 0.5) * self.meters_per_cell + self.origin_x,
+                (cy + 0.5) * self.meters_per_cell + self.origin_y)
