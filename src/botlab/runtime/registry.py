@@ -13,6 +13,7 @@ from botlab.errors import BotlabError
 from botlab.runtime.node import Node
 
 NODES: dict[str, str] = {
+    "motion_controller": "botlab.control.motion_controller_node:MotionControllerNode",
 }
 
 

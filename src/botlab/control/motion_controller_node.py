@@ -1,0 +1,88 @@
+"""The ``motion_controller`` node: follows ``CONTROLLER_PATH`` and drives ``MBOT_MOTOR_COMMAND``.
+
+Subscribes ``CONTROLLER_PATH`` (``robot_path_t``: a new path replaces the old one, an empty path
+stops), ``SLAM_POSE``, ``ODOMETRY`` and ``TRUE_POSE``. Its pose is chosen by
+``motion_controller.pose_source``: ``auto`` uses ``SLAM_POSE`` while one has arrived within
+``pose_timeout``, else ``ODOMETRY``. Every ``1 / rate_hz`` s while it follows a path it publishes
+the command of :class:`~botlab.control.motion_controller.MotionController`; it publishes one stop
+command when the path ends, is replaced by an empty one, or its pose goes stale, and is silent
+when idle (so that teleoperation can drive the robot).
+"""
+
+from __future__ import annotations
+
+import mbot_lcm_msgs as msgs
+from botlab.config import Config
+from botlab.control.motion_controller import MotionController, Phase, Pose
+from botlab.messages import channels
+from botlab.runtime.node import Node
+
+
+class MotionControllerNode(Node):
+    name = "motion_controller"
+
+    def __init__(self, config: Config) -> None:
+        super().__init__()
+        self.config = config
+        self.controller = MotionController(config.motion_controller)
+        # channel -> (receipt time us, pose)
+        self._poses: dict[str, tuple[int, Pose]] = {}
+        self._pending_path: list[Pose] | None = None
+        self._moving = False
+        self.last_command = (0.0, 0.0)
+        for ch in (channels.SLAM_POSE, channels.ODOMETRY, channels.TRUE_POSE):
+            self.subscribe(ch, msgs.pose_xyt_t if ch != channels.ODOMETRY else msgs.odometry_t,
+                           lambda m, ch=ch: self._on_pose(ch, m))
+        self.subscribe(channels.CONTROLLER_PATH, msgs.robot_path_t, self._on_path)
+        self.every(1.0 / config.motion_controller.rate_hz, self._tick, "motion_controller")
+
+    def _on_pose(self, channel: str, msg) -> None:
+        self._poses[channel] = (self.now(), (msg.x, msg.y, msg.theta))
+
+    def _on_path(self, msg) -> None:
+        self._pending_path = [(p.x, p.y, p.theta) for p in msg.path[:msg.path_length]]
+
+    def current_pose(self) -> Pose | None:
+        """The pose from the configured source, None when none is fresh."""
+        timeout_us = self.config.motion_controller.pose_timeout * 1e6
+        source = self.config.motion_controller.pose_source
+        order = (channels.SLAM_POSE, channels.ODOMETRY) if source == "auto" else (source,)
+        now = self.now()
+        for ch in order:
+            got = self._poses.get(ch)
+            if got is not None and now - got[0] <= timeout_us:
+                return got[1]
+        return None
+
+    @property
+    def phase(self) -> Phase:
+        return self.controller.phase
+
+    def _send(self, utime: int, v: float, w: float) -> None:
+        m = msgs.mbot_motor_command_t()
+        m.utime, m.trans_v, m.angular_v = int(utime), float(v), float(w)
+        self.last_command = (m.trans_v, m.angular_v)
+        self.publish(channels.MBOT_MOTOR_COMMAND, m)
+
+    def _tick(self, utime: int) -> None:
+        pose = self.current_pose()
+        if self._pending_path is not None:
+            path, self._pending_path = self._pending_path, None
+            if path and pose is not None:
+                self.controller.set_path(path, pose)
+            else:
+                self.controller.stop()
+        if pose is None or not self.controller.active:
+            if pose is None and self.controller.active:
+                self.controller.stop()  # stale pose: never drive blind
+            if self._moving:
+                self._send(utime, 0.0, 0.0)
+                self._moving = False
+            return
+        v, w = self.controller.update(pose)  # (0, 0) once the path is done
+        self._send(utime, v, w)
+        self._moving = self.controller.active
+
+
+def create(config: Config) -> MotionControllerNode:
+    return MotionControllerNode(config)
