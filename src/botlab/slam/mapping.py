@@ -1,0 +1,112 @@
+"""Occupancy-grid mapping (the lab's ``Mapping``): integrate a moving laser scan into int8 log-odds.
+
+Per ray (Thrun, Probabilistic Robotics, table 9.1, with the lab's integer odds): the cells the
+ray crosses, found by Bresenham's line algorithm from the origin cell to the end cell, lose
+``miss_odds``; the end cell gains ``hit_odds``. Log-odds saturate in [-127, 127]. Rays shorter
+than ``min_range`` are dropped (they hit the robot or are invalid zeros); rays longer than
+``max_range`` mark free space only up to ``max_range`` and mark no hit.
+
+World -> cell uses ``floor`` here: it is the lab's truncation for every point inside the grid,
+and it keeps a ray end just outside the grid from being folded onto the border cell.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from botlab.slam.moving_laser_scan import MovingLaserScan
+from botlab.slam.occupancy_grid import OccupancyGrid
+
+LOG_ODDS_MAX = 127
+LOG_ODDS_MIN = -127
+
+
+@njit(cache=True)
+def _integrate(cells, origin_x, origin_y, cells_per_meter, rx, ry, rtheta, ranges,
+               hit_odds, miss_odds, min_range, max_range):
+    height, width = cells.shape
+    flat = cells.reshape(-1)
+    for k in range(ranges.size):
+        r = ranges[k]
+        if not (r >= min_range):  # also drops NaN
+            continue
+        is_hit = r <= max_range
+        if not is_hit:
+            r = max_range
+        fx0 = (rx[k] - origin_x) * cells_per_meter
+        fy0 = (ry[k] - origin_y) * cells_per_meter
+        x0 = int(math.floor(fx0))
+        y0 = int(math.floor(fy0))
+        x1 = int(math.floor(fx0 + r * math.cos(rtheta[k]) * cells_per_meter))
+        y1 = int(math.floor(fy0 + r * math.sin(rtheta[k]) * cells_per_meter))
+        # Bresenham along the major axis: ``major`` cells from the origin, the end cell excluded.
+        adx = abs(x1 - x0)
+        ady = abs(y1 - y0)
+        sx = 1 if x1 >= x0 else -1
+        sy = 1 if y1 >= y0 else -1
+        if adx >= ady:
+            major, minor, step_major, step_minor = adx, ady, sx, sy * width
+            mx, my, nx, ny = sx, 0, 0, sy
+        else:
+            major, minor, step_major, step_minor = ady, adx, sy * width, sx
+            mx, my, nx, ny = 0, sy, sx, 0
+        err = 2 * minor - major
+        inside = (0 <= x0 < width and 0 <= y0 < height and 0 <= x1 < width and 0 <= y1 < height)
+        if inside:  # the line stays in the endpoints' bounding box: no per-cell checks
+            idx = y0 * width + x0
+            for _ in range(major):
+                v = np.int16(flat[idx]) - miss_odds
+                flat[idx] = max(v, LOG_ODDS_MIN)
+                up = np.int64(err > 0)
+                idx += step_major + up * step_minor
+                err += 2 * minor - up * (2 * major)
+        else:
+            x, y = x0, y0
+            for _ in range(major):
+                if 0 <= x < width and 0 <= y < height:
+                    v = np.int16(cells[y, x]) - miss_odds
+                    cells[y, x] = max(v, LOG_ODDS_MIN)
+                if err > 0:
+                    x += nx
+                    y += ny
+                    err -= 2 * major
+                err += 2 * minor
+                x += mx
+                y += my
+        if is_hit and 0 <= x1 < width and 0 <= y1 < height:
+            v = np.int16(cells[y1, x1]) + hit_odds
+            cells[y1, x1] = min(v, LOG_ODDS_MAX)
+
+
+def integrate_rays(grid: OccupancyGrid, x, y, theta, ranges, hit_odds: int, miss_odds: int,
+                   min_range: float, max_range: float) -> None:
+    """Integrate rays given by origin (m), heading (rad) and range (m), map frame, in place."""
+    f64 = np.float64
+    _integrate(grid.cells, f64(grid.origin_x), f64(grid.origin_y), f64(grid.cells_per_meter),
+               np.ascontiguousarray(x, f64), np.ascontiguousarray(y, f64),
+               np.ascontiguousarray(theta, f64), np.ascontiguousarray(ranges, f64),
+               int(hit_odds), int(miss_odds), f64(min_range), f64(max_range))
+
+
+class Mapping:
+    """Log-odds mapping with the lab's parameters (``[slam]`` hit_odds, miss_odds,
+    min_laser_distance, max_laser_distance)."""
+
+    def __init__(self, hit_odds: int = 3, miss_odds: int = 1, min_range: float = 0.15,
+                 max_range: float = 5.0) -> None:
+        self.hit_odds = int(hit_odds)
+        self.miss_odds = int(miss_odds)
+        self.min_range = float(min_range)
+        self.max_range = float(max_range)
+
+    @classmethod
+    def from_config(cls, slam) -> "Mapping":
+        return cls(slam.hit_odds, slam.miss_odds, slam.min_laser_distance, slam.max_laser_distance)
+
+    def update(self, grid: OccupancyGrid, scan: MovingLaserScan) -> None:
+        """Integrate a map-frame moving laser scan into ``grid`` (in place)."""
+        integrate_rays(grid, scan.x, scan.y, scan.theta, scan.ranges, self.hit_odds,
+                       self.miss_odds, self.min_range, self.max_range)

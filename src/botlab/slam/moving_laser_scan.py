@@ -1,0 +1,132 @@
+"""The moving laser scan (the lab's ``MovingLaserScan``): every ray with its own origin and heading.
+
+The RPLidar turns once in about 0.15 s while the robot drives, so the rays of one scan were
+measured from different poses. Each ray ``i`` carries its own time ``times[i]``; its origin and
+heading are the robot's pose interpolated at that time (linear in x, y; shortest arc in theta),
+moved forward by the lidar's offset from the wheel axle.
+
+A scan can be expressed in any frame: the map frame (poses from SLAM or ground truth), or the
+robot's frame at the end of the scan (poses from odometry, made relative to the odometry pose at
+the last ray), which is what the particle filter scores for every particle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from botlab.messages import lidar_ccw_angles, wrap_angle
+
+
+@dataclass(frozen=True)
+class LidarScan:
+    """One lidar turn in botlab's conventions: ranges (m), angles counter-clockwise in the
+    robot frame (rad), and the time of each ray (us, the robot's clock)."""
+
+    utime: int
+    ranges: np.ndarray
+    angles: np.ndarray
+    times: np.ndarray
+
+    @classmethod
+    def from_msg(cls, msg) -> "LidarScan":
+        """Decode a ``lidar_t`` (clockwise thetas, the robot's convention).
+
+        A driver that fills no per-ray times (all equal, or missing) gets ``utime`` for every
+        ray, so such a scan is treated as taken from one pose.
+        """
+        n = int(msg.num_ranges)
+        ranges = np.asarray(msg.ranges[:n], dtype=np.float64)
+        angles = lidar_ccw_angles(np.asarray(msg.thetas[:n], dtype=np.float64))
+        times = np.asarray(msg.times[:n], dtype=np.int64)
+        if times.size != n or n == 0 or times[0] == times[-1] or np.any(np.diff(times) < 0):
+            times = np.full(n, int(msg.utime), dtype=np.int64)
+        return cls(int(msg.utime), ranges, np.atleast_1d(angles), times)
+
+    @property
+    def end_time(self) -> int:
+        """Time of the last ray (us): the time a pose estimated from this scan refers to."""
+        return int(self.times[-1]) if self.times.size else self.utime
+
+    @property
+    def start_time(self) -> int:
+        return int(self.times[0]) if self.times.size else self.utime
+
+
+@dataclass(frozen=True)
+class MovingLaserScan:
+    """Rays with their own origins: ``x``, ``y`` (m) and ``theta`` (rad, the ray's heading, not
+    the robot's) in one frame, ``ranges`` (m) and ``times`` (us)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    ranges: np.ndarray
+    times: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.ranges.size)
+
+    def endpoints(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where each ray ends (m, same frame)."""
+        return self.x + self.ranges * np.cos(self.theta), self.y + self.ranges * np.sin(self.theta)
+
+    def transformed(self, pose) -> "MovingLaserScan":
+        """The same rays seen from a frame in which this scan's frame sits at ``pose`` (x, y, theta):
+        body-frame rays made map-frame by the pose of the robot at the scan's end."""
+        px, py, pt = (float(v) for v in pose)
+        c, s = np.cos(pt), np.sin(pt)
+        return MovingLaserScan(px + c * self.x - s * self.y, py + s * self.x + c * self.y,
+                               wrap_angle(self.theta + pt), self.ranges, self.times)
+
+
+def interpolate_poses(query_times, pose_times, poses) -> np.ndarray:
+    """Poses (n, 3) at ``query_times`` from a time-sorted pose history, linear in x and y and
+    along the shortest arc in theta; times outside the history get its first or last pose."""
+    q = np.asarray(query_times, dtype=np.float64)
+    t = np.asarray(pose_times, dtype=np.float64)
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    if t.size == 0:
+        raise ValueError("interpolate_poses needs at least one pose")
+    if t.size == 1:
+        return np.repeat(p, q.size, axis=0)
+    i = np.clip(np.searchsorted(t, q, side="right"), 1, t.size - 1)
+    t0, t1 = t[i - 1], t[i]
+    span = t1 - t0
+    f = np.clip(np.divide(q - t0, span, out=np.zeros_like(q), where=span > 0), 0.0, 1.0)
+    a, b = p[i - 1], p[i]
+    out = np.empty((q.size, 3))
+    out[:, 0] = a[:, 0] + f * (b[:, 0] - a[:, 0])
+    out[:, 1] = a[:, 1] + f * (b[:, 1] - a[:, 1])
+    out[:, 2] = wrap_angle(a[:, 2] + f * wrap_angle(b[:, 2] - a[:, 2]))
+    return out
+
+
+def relative_pose(base, poses) -> np.ndarray:
+    """``poses`` (n, 3) expressed in the frame of ``base`` (x, y, theta): base^-1 * pose."""
+    bx, by, bt = (float(v) for v in base)
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    c, s = np.cos(bt), np.sin(bt)
+    dx, dy = p[:, 0] - bx, p[:, 1] - by
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(p[:, 2] - bt)], axis=1)
+
+
+def moving_laser_scan(scan: LidarScan, pose_times, poses, lidar_offset_x: float = 0.0,
+                      stride: int = 1, frame_pose=None) -> MovingLaserScan:
+    """Each ray's origin and heading from the robot's poses interpolated at the ray's own time.
+
+    ``pose_times`` (us) and ``poses`` (n, 3) are a time-sorted history covering the scan. With
+    ``frame_pose`` the rays are expressed relative to it (pass the odometry pose at the scan's
+    end to get the rays in the robot's frame at the end of the scan). ``stride`` keeps every
+    stride-th ray.
+    """
+    sel = slice(None, None, max(1, int(stride)))
+    times = scan.times[sel]
+    at = interpolate_poses(times, pose_times, poses)
+    if frame_pose is not None:
+        at = relative_pose(frame_pose, at)
+    c, s = np.cos(at[:, 2]), np.sin(at[:, 2])
+    return MovingLaserScan(at[:, 0] + lidar_offset_x * c, at[:, 1] + lidar_offset_x * s,
+                           np.atleast_1d(wrap_angle(at[:, 2] + scan.angles[sel])),
+                           scan.ranges[sel], times)

@@ -1,0 +1,70 @@
+"""Moving laser scan: per-ray poses interpolated at each ray's time."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import mbot_lcm_msgs as msgs
+from botlab.messages import lidar_cw_angles, wrap_angle
+from botlab.slam.moving_laser_scan import (LidarScan, interpolate_poses, moving_laser_scan,
+                                           relative_pose)
+
+
+def lidar_msg(angles_ccw, ranges, times):
+    m = msgs.lidar_t()
+    m.num_ranges = len(ranges)
+    m.ranges = [float(r) for r in ranges]
+    m.thetas = [float(t) for t in lidar_cw_angles(angles_ccw)]
+    m.times = [int(t) for t in times]
+    m.intensities = [0.0] * len(ranges)
+    m.utime = int(times[0])
+    return m
+
+
+def test_interpolation_is_linear_and_takes_the_short_way_round():
+    t = [0, 100]
+    p = [[0.0, 0.0, 3.0], [1.0, 2.0, -3.0]]
+    out = interpolate_poses([0, 50, 100, 200, -5], t, p)
+    assert np.allclose(out[1, :2], [0.5, 1.0])
+    # 3.0 -> -3.0 rad crosses pi, not zero
+    assert abs(abs(out[1, 2]) - np.pi) < 1e-9
+    assert np.allclose(out[3], p[1]) and np.allclose(out[4], p[0])
+
+
+def test_rays_of_a_scan_taken_while_driving_end_on_the_wall():
+    # The robot drives along +x at 1 m/s for 0.15 s while the lidar turns; a wall at x = 2 m.
+    n = 100
+    times = np.linspace(0, 150_000, n).astype(np.int64)
+    angles = np.linspace(-0.5, 0.5, n)
+    xs = times * 1e-6
+    ranges = (2.0 - xs) / np.cos(angles)
+    scan = LidarScan.from_msg(lidar_msg(angles, ranges, times))
+    assert np.allclose(scan.angles, angles, atol=1e-6)
+    pose_t = [0, 150_000]
+    poses = [[0.0, 0.0, 0.0], [0.15, 0.0, 0.0]]
+    ex, _ = moving_laser_scan(scan, pose_t, poses).endpoints()
+    assert np.allclose(ex, 2.0, atol=1e-5)
+    # a scan taken as if from one pose is wrong by up to 15 cm
+    ex_static, _ = moving_laser_scan(scan, [0], [[0.15, 0.0, 0.0]]).endpoints()
+    assert np.abs(ex_static - 2.0).max() > 0.1
+
+
+def test_body_frame_scan_placed_at_the_end_pose_equals_the_map_frame_scan():
+    rng = np.random.default_rng(3)
+    n = 50
+    times = np.linspace(0, 150_000, n).astype(np.int64)
+    scan = LidarScan.from_msg(lidar_msg(rng.uniform(-3, 3, n), rng.uniform(0.2, 4, n), times))
+    pose_t = [0, 60_000, 150_000]
+    poses = [[1.0, 2.0, 0.3], [1.05, 2.02, 0.5], [1.1, 2.1, 0.9]]
+    world = moving_laser_scan(scan, pose_t, poses, lidar_offset_x=0.05)
+    body = moving_laser_scan(scan, pose_t, poses, lidar_offset_x=0.05, frame_pose=poses[-1])
+    placed = body.transformed(poses[-1])
+    assert np.allclose(placed.x, world.x) and np.allclose(placed.y, world.y)
+    assert np.allclose(wrap_angle(placed.theta - world.theta), 0.0, atol=1e-9)
+    assert np.allclose(relative_pose(poses[-1], [poses[-1]]), 0.0)
+
+
+def test_a_scan_without_ray_times_uses_its_utime():
+    m = lidar_msg([0.0, 1.0], [1.0, 1.0], [0, 0])
+    m.utime = 42
+    assert list(LidarScan.from_msg(m).times) == [42, 42]
