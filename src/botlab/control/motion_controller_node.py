@@ -82,7 +82,3 @@ class MotionControllerNode(Node):
         v, w = self.controller.update(pose)  # (0, 0) once the path is done
         self._send(utime, v, w)
         self._moving = self.controller.active
-
-
-def create(config: Config) -> MotionControllerNode:
-    return MotionControllerNode(config)
