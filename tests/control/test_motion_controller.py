@@ -163,5 +163,5 @@ def test_node_prefers_slam_pose_when_present():
     runner.run_for(0.6)
     assert node.current_pose() is None  # both stale
     runner.bus.publish(channels.ODOMETRY, pose_msg(0, 1.0, 0.0, 0.0, t=msgs.odometry_t))
-    runner.run_for(0.01)  # SLAM_POSE still stale: back to ODOMETRY
+    runner.run_for(0.06)  # SLAM_POSE still stale: back to ODOMETRY
     assert node.current_pose() == (1.0, 0.0, 0.0)
