@@ -1,0 +1,76 @@
+"""Built-in worlds by name, so that the lab's jobs need no data files.
+
+- ``maze``: a lab-like 5 x 5 maze of 0.6 m cells (``maze:0:5x5``); ``maze:SEED`` and
+  ``maze:SEED:WxH`` make others.
+- ``obstacle_arena``: an arena with two box obstacles, laid out like the lab's
+  ``obstacle_slam_10mx10m_5cm`` (the robot starts near its bottom corner, facing +x).
+- ``hexagon``: a hexagonal arena about 3.4 m across, like ``convex_10mx10m_5cm``.
+- ``square``: a 2.5 m room around a central block for the 1 m square course of
+  ``drive_square`` ((0, 0) -> (1, 0) -> (1, 1) -> (0, 1)), with two corner boxes that break the
+  room's symmetry for localization.
+
+:func:`load_world` also reads a world from a map file (``.map``, ``.png``, ``.pgm``, ``.yaml``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+from botlab.sim.maze import generate_maze
+from botlab.sim.world import World, WorldError, polygon_world
+
+MAP_SUFFIXES = (".map", ".png", ".pgm", ".yaml", ".yml")
+DEFAULT_MAZE_SIZE = (5, 5)
+
+
+def obstacle_arena() -> World:
+    outline = [(-1.75, 0.35), (0.2, -0.4), (1.55, 0.45), (1.55, 2.2), (0.25, 3.05), (-1.75, 2.3)]
+    boxes = ((-1.0, 1.15, -0.4, 1.8), (0.25, 0.65, 1.0, 1.95))
+    return polygon_world(outline, "obstacle_arena", boxes=boxes)
+
+
+def hexagon() -> World:
+    r = 1.8  # circumradius, pointy top
+    outline = [(r * math.cos(a), r * math.sin(a)) for a in (math.pi / 2 + k * math.pi / 3 for k in range(6))]
+    return polygon_world(outline, "hexagon")
+
+
+def square() -> World:
+    outline = [(-0.75, -0.75), (1.75, -0.75), (1.75, 1.75), (-0.75, 1.75)]
+    boxes = ((0.3, 0.3, 0.7, 0.7), (-0.7, 1.35, -0.35, 1.7), (1.3, -0.7, 1.7, -0.5))
+    return polygon_world(outline, "square", boxes=boxes)
+
+
+def maze() -> World:
+    return generate_maze(*DEFAULT_MAZE_SIZE, seed=0, name="maze")
+
+
+BUILTIN: dict[str, Callable[[], World]] = {
+    "maze": maze,
+    "obstacle_arena": obstacle_arena,
+    "hexagon": hexagon,
+    "square": square,
+}
+
+_MAZE_SPEC = re.compile(r"^maze:(-?\d+)(?::(\d+)x(\d+))?$")
+
+
+def load_world(spec: str | Path) -> World:
+    """A world from a built-in name, ``maze:SEED[:WxH]``, or a map file path."""
+    text = str(spec)
+    if text in BUILTIN:
+        return BUILTIN[text]()
+    if text.startswith("maze:"):
+        m = _MAZE_SPEC.match(text)
+        if not m:
+            raise WorldError(f"world {text!r}: expected maze:SEED or maze:SEED:WxH (e.g. maze:3:6x4)")
+        cols, rows = (int(m.group(2)), int(m.group(3))) if m.group(2) else DEFAULT_MAZE_SIZE
+        return generate_maze(cols, rows, seed=int(m.group(1)))
+    path = Path(text)
+    if path.suffix.lower() in MAP_SUFFIXES or path.exists():
+        return World.from_file(path)
+    raise WorldError(f"unknown world {text!r}: use one of {', '.join(BUILTIN)}, maze:SEED[:WxH], "
+                     f"or a map file ({', '.join(MAP_SUFFIXES)})")
