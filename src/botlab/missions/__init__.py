@@ -1,0 +1,1 @@
+"""Missions: the whole stack assembled in simulated time (exploration, global localization)."""
