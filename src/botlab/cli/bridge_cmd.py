@@ -25,10 +25,24 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "raw odometry), none")
     add_json(c)
     c.set_defaults(func=import_carmen)
+    r = isub.add_parser(
+        "rosbag", help="a ROS 1 .bag or ROS 2 bag (folder, .mcap, .db3) -> LCM log",
+        description="Read sensor_msgs/LaserScan (LIDAR), nav_msgs/Odometry (ODOMETRY; tf odom->base "
+                    "without one) and tf (the laser's mount; map->base on TRUE_POSE) into an LCM log.")
+    r.add_argument("path", metavar="PATH")
+    r.add_argument("--out", metavar="LOG", help="the LCM log to write (default: PATH's name with .lcm.log)")
+    r.add_argument("--scan-topic", metavar="T", help="the LaserScan topic (default: the only one)")
+    r.add_argument("--odom-topic", metavar="T", help="the Odometry topic (default: the only one)")
+    r.add_argument("--base-frame", metavar="F", help="the robot's frame (default: the odometry's "
+                   "child frame, else base_link or base_footprint)")
+    r.add_argument("--map-frame", metavar="F", default="map", help="the frame of TRUE_POSE (default map)")
+    r.add_argument("--odom-frame", metavar="F", default="odom", help="the frame of tf odometry (default odom)")
+    add_json(r)
+    r.set_defaults(func=import_rosbag)
 
 
 def _default_out(path: str) -> Path:
-    p = Path(path)
+    p = Path(path.rstrip("/"))
     name = p.name[:-3] if p.name.endswith(".gz") else p.name
     stem = name.rsplit(".", 1)[0] if "." in name else name
     return p.with_name(f"{stem}.lcm.log")
@@ -41,7 +55,7 @@ def _import_text(r: dict) -> str:
     mount = r.get("laser_mount")
     if mount and any(abs(v) > 1e-9 for v in mount):
         lines.append(f"  laser mount offset x {mount[0]:.3f} m, y {mount[1]:.3f} m, theta {mount[2]:.3f} rad "
-                     f"({r['laser_mount_source']}): set robot.lidar_offset_x for SLAM")
+                     f"({r.get('laser_mount_source', 'tf')}): set robot.lidar_offset_x for SLAM")
     if r.get("skipped"):
         lines.append("  skipped: " + ", ".join(f"{k} x{v}" for k, v in r["skipped"].items()))
     return "\n".join(lines)
@@ -51,5 +65,14 @@ def import_carmen(args: argparse.Namespace) -> int:
     from botlab.bridges.carmen import import_carmen as run
 
     result = run(args.file, args.out or _default_out(args.file), args.true_pose)
+    emit(args, result, _import_text)
+    return 0
+
+
+def import_rosbag(args: argparse.Namespace) -> int:
+    from botlab.bridges.rosbag import import_rosbag as run
+
+    result = run(args.path, args.out or _default_out(args.path), args.scan_topic, args.odom_topic,
+                 args.base_frame, args.map_frame, args.odom_frame)
     emit(args, result, _import_text)
     return 0
