@@ -20,7 +20,7 @@ from pathlib import Path
 
 from botlab.config import Config
 from botlab.control.calibration import MotorCalibration, load_calibration
-from botlab.control.odometry import Odometry
+from botlab.control.odometry import Odometry, wheel_travel
 from botlab.control.velocity_controller import VelocityController, body_speeds
 from botlab.control.wheel_controller import WheelController, clamp
 
@@ -36,7 +36,6 @@ class Firmware:
             calibration = load_calibration(calibration or config.wheel_controller.calibration_file or None)
         self.calibration = calibration
         robot = config.robot
-        self.meters_per_tick = robot.meters_per_tick
         self.odometry = Odometry(config.odometry, robot.wheel_base)
         self.velocity = VelocityController(config.velocity_controller, robot.wheel_base)
         self.left = WheelController(config.wheel_controller, lambda s: calibration.feedforward("left", s))
@@ -74,8 +73,7 @@ class Firmware:
             dt, ds_l, ds_r = 0.0, 0.0, 0.0
         else:
             dt = (utime - self._last[0]) * 1e-6
-            ds_l = (left_ticks - self._last[1]) * robot.left_encoder_polarity * self.meters_per_tick
-            ds_r = (right_ticks - self._last[2]) * robot.right_encoder_polarity * self.meters_per_tick
+            ds_l, ds_r = wheel_travel(left_ticks - self._last[1], right_ticks - self._last[2], robot)
         self._last = (int(utime), int(left_ticks), int(right_ticks))
         if dt <= 0:
             return self._output(self.wheel_state["left_pwm"], self.wheel_state["right_pwm"])

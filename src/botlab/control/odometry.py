@@ -19,8 +19,14 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from botlab.config import OdometryConfig
+from botlab.config import OdometryConfig, RobotConfig
 from botlab.messages import wrap_angle
+
+
+def wheel_travel(d_left_ticks: int, d_right_ticks: int, robot: RobotConfig) -> tuple[float, float]:
+    """Forward-positive wheel travels (m) from encoder tick changes as ``MBOT_ENCODERS`` counts them."""
+    k = robot.meters_per_tick
+    return d_left_ticks * robot.left_encoder_polarity * k, d_right_ticks * robot.right_encoder_polarity * k
 
 
 def odometry_step(x: float, y: float, theta: float, ds_left: float, ds_right: float,
