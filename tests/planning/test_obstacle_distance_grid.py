@@ -74,8 +74,11 @@ def test_unknown_as_free_when_configured():
     assert d(12, 12) == pytest.approx(1.1)
 
 
-def test_no_obstacle_means_infinite_distance():
-    assert np.isinf(obstacle_distances(np.full((4, 5), -5, np.int8), 0.05)).all()
+def test_beyond_the_map_is_unknown():
+    free = np.full((4, 5), -5, np.int8)
+    d = obstacle_distances(free, 0.05) / 0.05
+    assert d[0, 0] == pytest.approx(1.0) and d[1, 2] == pytest.approx(2.0)
+    assert np.isinf(obstacle_distances(free, 0.05, unknown_is_obstacle=False)).all()
 
 
 @settings(max_examples=40, deadline=None)
@@ -84,8 +87,12 @@ def test_matches_brute_force_nearest_obstacle(seed, mpc):
     rng = np.random.default_rng(seed)
     cells = rng.choice(np.array([-20, 0, 20], np.int8), size=(11, 13), p=[0.8, 0.1, 0.1])
     cells[0, 0] = 20
-    d = obstacle_distances(cells, mpc, unknown_is_obstacle=True)
-    oy, ox = np.nonzero(cells >= 0)
-    y, x = np.mgrid[0:11, 0:13]
-    brute = np.sqrt((x[..., None] - ox) ** 2 + (y[..., None] - oy) ** 2).min(-1) * mpc
-    assert np.allclose(d, brute, atol=1e-5)
+    for unknown_is_obstacle in (True, False):
+        d = obstacle_distances(cells, mpc, unknown_is_obstacle)
+        # brute force over the map and, when unknown is an obstacle, the unknown ring around it
+        ring = np.pad(np.zeros(cells.shape, bool), 1, constant_values=unknown_is_obstacle)
+        ring[1:-1, 1:-1] = cells >= 0 if unknown_is_obstacle else cells > 0
+        oy, ox = np.nonzero(ring)
+        y, x = np.mgrid[1:12, 1:14]
+        brute = np.sqrt((x[..., None] - ox) ** 2 + (y[..., None] - oy) ** 2).min(-1) * mpc
+        assert np.allclose(d, brute, atol=1e-5)

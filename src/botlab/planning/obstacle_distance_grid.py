@@ -16,8 +16,11 @@ and an over-estimate of clearance would let A* put the robot's disc closer to a 
 radius; the exact transform is the one that keeps the lab's own safety check (no occupied cell
 within the robot radius of a pose) true.
 
-Cells outside the map are not obstacles (the lab's ``logOdds`` returns 0 outside). A map with no
-obstacle at all has infinite distances.
+Cells outside the map are unknown, so with ``unknown_is_obstacle`` they are obstacles too and a
+cell on the map's edge is one cell from an obstacle: a gap between a wall and the map's edge is
+as narrow as it looks (the 2018 lab's narrow-constriction case, a 0.1 m gap at the edge, must
+have no path for a 0.15 m robot). Without ``unknown_is_obstacle`` a map with no occupied cell
+has infinite distances.
 """
 
 from __future__ import annotations
@@ -40,9 +43,14 @@ def obstacle_distances(cells: np.ndarray, meters_per_cell: float,
     """Float32 (height, width) distance in metres from each cell centre to the nearest
     obstacle cell centre (0 on obstacles, ``inf`` everywhere when there is none)."""
     blocked = obstacle_mask(np.asarray(cells), unknown_is_obstacle)
-    if not blocked.any():
+    if unknown_is_obstacle:
+        # beyond the map is unknown too: a one-cell ring of obstacles around it
+        blocked = np.pad(blocked, 1, constant_values=True)
+    elif not blocked.any():
         return np.full(blocked.shape, np.inf, dtype=np.float32)
     dist = ndimage.distance_transform_edt(~blocked, sampling=meters_per_cell)
+    if unknown_is_obstacle:
+        dist = dist[1:-1, 1:-1]
     return dist.astype(np.float32)
 
 
