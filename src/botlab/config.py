@@ -193,19 +193,33 @@ class LidarConfig:
     max_range: float
     range_noise_sigma: float
     range_noise_fraction: float
+    range_noise_clip: float
     dropout_probability: float
     grazing_dropout_angle: float
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Simulated MBot: firmware loop, motors, IMU and faults."""
+    """Simulated MBot: world, firmware loop, motors, traction, IMU and faults."""
 
+    world: str
+    seed: int
     firmware_rate_hz: float
     physics_rate_hz: float
+    left_dead_band_forward: float
+    left_dead_band_backward: float
+    right_dead_band_forward: float
+    right_dead_band_backward: float
+    left_slope_forward: float
+    left_slope_backward: float
+    right_slope_forward: float
+    right_slope_backward: float
+    motor_load: float
     motor_time_constant: float
     motor_noise: float
-    max_wheel_rpm: float
+    motor_noise_time: float
+    traction_noise: float
+    traction_noise_time: float
     wheel_diameter_scale_left: float
     wheel_diameter_scale_right: float
     wheel_base_true: float
@@ -215,9 +229,12 @@ class SimConfig:
     accel_noise: float
     slip_probability: float
     slip_fraction: float
+    slip_duration: float
     weak_wheel: str
     weak_wheel_factor: float
+    weak_wheel_traction: float
     encoder_glitch_probability: float
+    encoder_glitch_ticks: int
 
 
 @dataclass(frozen=True)
@@ -312,6 +329,23 @@ _RULES.update({
     "slam.z_hit": (0.0, 1.0, False), "slam.z_rand": (0.0, 1.0, False),
     "lidar.dropout_probability": (0.0, 1.0, False), "sim.slip_probability": (0.0, 1.0, False),
     "sim.encoder_glitch_probability": (0.0, 1.0, False), "gui.port": (0, 65535, False),
+})
+_RULES.update({
+    **{f"sim.{k}": (0.0, None, True) for k in (
+        "left_slope_forward", "left_slope_backward", "right_slope_forward", "right_slope_backward",
+        "motor_noise_time", "traction_noise_time", "slip_duration", "wheel_base_true",
+        "wheel_diameter_scale_left", "wheel_diameter_scale_right", "weak_wheel_factor",
+        "weak_wheel_traction", "encoder_glitch_ticks")},
+    **{f"sim.{k}": (0.0, None, False) for k in (
+        "motor_time_constant", "motor_noise", "traction_noise", "gyro_noise", "gyro_drift",
+        "accel_noise")},
+    **{f"sim.{k}": (0.0, 0.99, False) for k in (
+        "left_dead_band_forward", "left_dead_band_backward", "right_dead_band_forward",
+        "right_dead_band_backward", "motor_load")},
+    "sim.slip_fraction": (0.0, 1.0, False),
+    "lidar.range_noise_clip": (0.0, None, True), "lidar.min_range": (0.0, None, False),
+    "lidar.range_noise_sigma": (0.0, None, False), "lidar.range_noise_fraction": (0.0, None, False),
+    "lidar.angle_jitter": (0.0, None, False), "lidar.period_jitter": (0.0, None, False),
 })
 _CHOICES: dict[str, tuple[str, ...]] = {
     "motion_controller.mode": ("turn-straight", "smooth"),

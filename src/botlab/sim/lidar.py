@@ -1,0 +1,259 @@
+"""A rotating 2-D lidar like the MBot's RPLidar A1, ray cast on the world's grid.
+
+The head turns clockwise (seen from above) once per ``lidar.scan_period`` s, each turn's period
+jittered by ``lidar.period_jitter``; it samples at a constant rate of ``lidar.rays_per_scan`` per
+nominal turn, so a turn holds about that many rays, more or fewer as its period varies. Each ray
+is taken at its own time from the pose the robot has then (interpolated between physics
+sub-steps), so a scan taken while turning is distorted as on the robot. A scan is published when
+its turn is complete, ``utime`` the end of the turn, ``times[i]`` each ray's time.
+
+Angles are the robot's convention: clockwise from the robot's forward axis in [0, 2*pi)
+(:func:`botlab.messages.lidar_cw_angles`), jittered by ``lidar.angle_jitter``. Ranges are the
+distance from the lidar (``robot.lidar_offset_x`` ahead of the axle) to the first wall cell,
+plus a Gaussian error of standard deviation ``range_noise_sigma + range_noise_fraction * range``
+truncated at ``lidar.range_noise_clip`` deviations (so a range never exceeds the truth by more
+than that bound). Dropouts read 0, as on the A1: no wall within ``max_range``, a wall nearer
+than ``min_range``, a wall hit at more than ``grazing_dropout_angle`` from its normal, and at
+random with ``dropout_probability``.
+
+The ray caster is a grid traversal (Amanatides and Woo, "A Fast Voxel Traversal Algorithm for
+Ray Tracing", 1987) in a Numba kernel; one call casts all the rays of a firmware period.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+import mbot_lcm_msgs as msgs
+from botlab.config import Config
+from botlab.sim.world import World
+
+VALID_INTENSITY = 47.0  # the A1's typical quality value for a good return
+
+# lidar state vector
+TURN_START, TURN_PERIOD, NEXT_RAY, COUNT, ACTIVE, DONE_COUNT, DONE_BUF, DONE_END = range(8)
+STATE_SIZE = 8
+
+# lidar parameter vector
+(P_RAY_DT, P_SCAN_PERIOD, P_PERIOD_JITTER, P_ANGLE_JITTER, P_MIN_RANGE, P_MAX_RANGE, P_SIGMA,
+ P_FRACTION, P_CLIP, P_DROPOUT, P_COS_GRAZING, P_OFFSET_X) = range(12)
+
+
+@dataclass(frozen=True)
+class LidarScan:
+    """One full turn: ranges (m, 0 = no return), thetas (rad, clockwise), times (us)."""
+
+    utime: int
+    ranges: np.ndarray
+    thetas: np.ndarray
+    times: np.ndarray
+    intensities: np.ndarray
+
+    def to_msg(self) -> msgs.lidar_t:
+        m = msgs.lidar_t()
+        m.utime = int(self.utime)
+        m.num_ranges = len(self.ranges)
+        m.ranges = self.ranges.tolist()
+        m.thetas = self.thetas.tolist()
+        m.times = self.times.tolist()
+        m.intensities = self.intensities.tolist()
+        return m
+
+
+def lidar_params(config: Config) -> np.ndarray:
+    """The kernel's parameter vector from ``[lidar]`` and ``robot.lidar_offset_x``."""
+    c = config.lidar
+    p = np.zeros(12)
+    p[P_RAY_DT] = c.scan_period / c.rays_per_scan
+    p[P_SCAN_PERIOD] = c.scan_period
+    p[P_PERIOD_JITTER] = c.period_jitter
+    p[P_ANGLE_JITTER] = c.angle_jitter
+    p[P_MIN_RANGE] = c.min_range
+    p[P_MAX_RANGE] = c.max_range
+    p[P_SIGMA] = c.range_noise_sigma
+    p[P_FRACTION] = c.range_noise_fraction
+    p[P_CLIP] = c.range_noise_clip
+    p[P_DROPOUT] = c.dropout_probability
+    p[P_COS_GRAZING] = math.cos(c.grazing_dropout_angle)
+    p[P_OFFSET_X] = config.robot.lidar_offset_x
+    return p
+
+
+def noise_bound(config: Config, true_range):
+    """The most (m) a range may exceed (or fall short of) the true distance."""
+    c = config.lidar
+    return c.range_noise_clip * (c.range_noise_sigma + c.range_noise_fraction * np.asarray(true_range))
+
+
+@njit(cache=True)
+def cast_ray(walls, normals, ox, oy, res, x, y, angle, max_dist):
+    """Distance (m) from (x, y) along ``angle`` (rad, CCW) to the first wall cell, or -1 when
+    none is within ``max_dist``; and |cos| of the angle between the ray and the wall's normal.
+    Outside the grid is wall; a ray starting inside a wall hits at 0."""
+    h, w = walls.shape
+    dx = math.cos(angle)
+    dy = math.sin(angle)
+    fx = (x - ox) / res
+    fy = (y - oy) / res
+    cx = int(math.floor(fx))
+    cy = int(math.floor(fy))
+    if cx < 0 or cy < 0 or cx >= w or cy >= h or walls[cy, cx]:
+        return 0.0, 1.0
+    inf = 1e300
+    sx = 0
+    tmx = inf
+    tdx = inf
+    if dx > 1e-12:
+        sx, tmx, tdx = 1, (cx + 1 - fx) / dx, 1.0 / dx
+    elif dx < -1e-12:
+        sx, tmx, tdx = -1, (fx - cx) / -dx, -1.0 / dx
+    sy = 0
+    tmy = inf
+    tdy = inf
+    if dy > 1e-12:
+        sy, tmy, tdy = 1, (cy + 1 - fy) / dy, 1.0 / dy
+    elif dy < -1e-12:
+        sy, tmy, tdy = -1, (fy - cy) / -dy, -1.0 / dy
+    max_t = max_dist / res
+    while True:
+        px, py = cx, cy
+        if tmx < tmy:
+            t = tmx
+            cx += sx
+            tmx += tdx
+            face_x = True
+        else:
+            t = tmy
+            cy += sy
+            tmy += tdy
+            face_x = False
+        if t > max_t:
+            return -1.0, 0.0
+        if cx < 0 or cy < 0 or cx >= w or cy >= h or walls[cy, cx]:
+            # the wall's normal seen from the free cell the ray came from (a thin wall has two)
+            nx = normals[py, px, 0]
+            ny = normals[py, px, 1]
+            if nx == 0.0 and ny == 0.0:
+                if face_x:
+                    nx = -float(sx)
+                else:
+                    ny = -float(sy)
+            return t * res, abs(dx * nx + dy * ny)
+
+
+@njit(cache=True)
+def _cast_many(walls, normals, ox, oy, res, xs, ys, angles, max_dist, out_d, out_c):
+    for i in range(len(angles)):
+        out_d[i], out_c[i] = cast_ray(walls, normals, ox, oy, res, xs[i], ys[i], angles[i], max_dist)
+
+
+def cast_rays(world: World, x, y, angles, max_dist: float = 12.0) -> tuple[np.ndarray, np.ndarray]:
+    """True distances (m, -1 beyond ``max_dist``) and incidence cosines of rays from (x, y)
+    (scalars or arrays) at CCW world ``angles``: the noise-free lidar, for tests and scoring."""
+    angles = np.atleast_1d(np.asarray(angles, dtype=np.float64))
+    xs = np.broadcast_to(np.asarray(x, dtype=np.float64), angles.shape).copy()
+    ys = np.broadcast_to(np.asarray(y, dtype=np.float64), angles.shape).copy()
+    d = np.empty(angles.shape)
+    c = np.empty(angles.shape)
+    _cast_many(world._walls_u8, world.wall_normals, world.origin_x, world.origin_y,
+               world.resolution, xs, ys, angles, float(max_dist), d, c)
+    return d, c
+
+
+def new_state(config: Config) -> np.ndarray:
+    """The lidar's state at power-on: a turn starting at t = 0, no scan done."""
+    s = np.zeros(STATE_SIZE)
+    s[TURN_PERIOD] = config.lidar.scan_period
+    s[NEXT_RAY] = 0.5 * config.lidar.scan_period / config.lidar.rays_per_scan
+    s[DONE_COUNT] = -1
+    return s
+
+
+def buffers(config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Two scan buffers (the turn being filled, the turn done): ranges, thetas, times, intensities."""
+    cap = 2 * config.lidar.rays_per_scan + 16
+    return (np.zeros((2, cap), np.float32), np.zeros((2, cap), np.float32),
+            np.zeros((2, cap), np.int64), np.zeros((2, cap), np.float32))
+
+
+@njit(cache=True)
+def _truncated_normal(rng, clip):
+    z = rng.standard_normal()
+    while abs(z) > clip:
+        z = rng.standard_normal()
+    return z
+
+
+@njit(cache=True)
+def _finish_turn(ls, lp, rng):
+    ls[DONE_COUNT] = ls[COUNT]
+    ls[DONE_BUF] = ls[ACTIVE]
+    ls[DONE_END] = ls[TURN_START] + ls[TURN_PERIOD]
+    ls[ACTIVE] = 1.0 - ls[ACTIVE]
+    ls[COUNT] = 0.0
+    ls[TURN_START] += ls[TURN_PERIOD]
+    period = lp[P_SCAN_PERIOD]
+    if lp[P_PERIOD_JITTER] > 0.0:
+        period += lp[P_PERIOD_JITTER] * _truncated_normal(rng, 3.0)
+    ls[TURN_PERIOD] = min(1.5 * lp[P_SCAN_PERIOD], max(0.5 * lp[P_SCAN_PERIOD], period))
+
+
+@njit(cache=True)
+def sample_rays(ls, lp, walls, normals, ox, oy, res, hist, t0, h, t1, utime0, rng,
+                buf_r, buf_th, buf_t, buf_i):
+    """Take every ray due in [t0, t1) s; ``hist[j]`` is the pose (x, y, unwrapped theta) at
+    ``t0 + j*h``. Rays go into the active buffer; a finished turn sets ``ls[DONE_*]``."""
+    n_sub = hist.shape[0] - 1
+    two_pi = 2.0 * math.pi
+    cap = buf_r.shape[1]
+    while ls[NEXT_RAY] < t1:
+        t = ls[NEXT_RAY]
+        while t >= ls[TURN_START] + ls[TURN_PERIOD]:
+            _finish_turn(ls, lp, rng)
+        u = (t - t0) / h
+        j = min(max(int(math.floor(u)), 0), n_sub - 1)
+        f = min(max(u - j, 0.0), 1.0)
+        x = hist[j, 0] + f * (hist[j + 1, 0] - hist[j, 0])
+        y = hist[j, 1] + f * (hist[j + 1, 1] - hist[j, 1])
+        th = hist[j, 2] + f * (hist[j + 1, 2] - hist[j, 2])
+        a = two_pi * (t - ls[TURN_START]) / ls[TURN_PERIOD]
+        if lp[P_ANGLE_JITTER] > 0.0:
+            a += lp[P_ANGLE_JITTER] * rng.standard_normal()
+        a = a % two_pi
+        if a > 6.283185:  # would round to 2*pi in the message's float32
+            a = 0.0
+        lx = x + lp[P_OFFSET_X] * math.cos(th)
+        ly = y + lp[P_OFFSET_X] * math.sin(th)
+        d, cos_inc = cast_ray(walls, normals, ox, oy, res, lx, ly, th - a, lp[P_MAX_RANGE])
+        z = _truncated_normal(rng, lp[P_CLIP]) if lp[P_CLIP] > 0.0 else 0.0
+        drop = lp[P_DROPOUT] > 0.0 and rng.random() < lp[P_DROPOUT]
+        r = 0.0
+        if d >= lp[P_MIN_RANGE] and cos_inc >= lp[P_COS_GRAZING] and not drop:
+            r = d + z * (lp[P_SIGMA] + lp[P_FRACTION] * d)
+        k = int(ls[COUNT])
+        if k < cap:
+            b = int(ls[ACTIVE])
+            buf_r[b, k] = r
+            buf_th[b, k] = a
+            buf_t[b, k] = utime0 + int(round(t * 1e6))
+            buf_i[b, k] = VALID_INTENSITY if r > 0.0 else 0.0
+            ls[COUNT] = k + 1
+        ls[NEXT_RAY] += lp[P_RAY_DT]
+    if t1 >= ls[TURN_START] + ls[TURN_PERIOD]:
+        _finish_turn(ls, lp, rng)
+
+
+def take_scan(ls: np.ndarray, utime0: int, bufs) -> LidarScan | None:
+    """The scan a finished turn left in its buffer (once), or None."""
+    n = int(ls[DONE_COUNT])
+    if n < 0:
+        return None
+    b = int(ls[DONE_BUF])
+    ls[DONE_COUNT] = -1
+    r, th, t, i = bufs
+    return LidarScan(utime0 + int(round(ls[DONE_END] * 1e6)), r[b, :n].copy(), th[b, :n].copy(),
+                     t[b, :n].copy(), i[b, :n].copy())
