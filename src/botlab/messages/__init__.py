@@ -31,6 +31,7 @@ CHANNEL_TYPES: dict[str, type] = {
     channels.SLAM_MAP: msgs.occupancy_grid_t,
     channels.SLAM_POSE: msgs.pose_xyt_t,
     channels.SLAM_PARTICLES: msgs.particles_t,
+    channels.SLAM_STATUS: msgs.slam_status_t,
     channels.CONTROLLER_PATH: msgs.robot_path_t,
     channels.EXPLORATION_STATUS: msgs.exploration_status_t,
     channels.EXPLORATION_COMMAND: msgs.exploration_command_t,
