@@ -41,6 +41,34 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=import_rosbag)
 
 
+    cmp_ = sub.add_parser("compare", help="map and trajectory quality against a reference")
+    csub = cmp_.add_subparsers(dest="compare_command", metavar="WHAT", required=True)
+    m = csub.add_parser(
+        "map", help="agreement of map A with reference map B",
+        description="Lay the two grids on one frame by their origins; report the agreement of the "
+                    "cells both know (a wall within --tolerance cells counts), occupied precision, "
+                    "recall and F1, coverage of B, and the wall thickness of each.")
+    m.add_argument("estimate", metavar="A", help="the map to judge (.map, .yaml, .png, .pgm)")
+    m.add_argument("reference", metavar="B", help="the reference map")
+    m.add_argument("--tolerance", type=int, default=1, metavar="CELLS", help="wall tolerance in cells (default 1)")
+    add_json(m)
+    m.set_defaults(func=compare_map)
+    t = csub.add_parser(
+        "trajectory", help="ATE and RPE of an estimated trajectory against a reference",
+        description="Absolute trajectory error after rigid 2-D alignment (Umeyama) and relative "
+                    "pose error over fixed travelled distances, of the poses on --estimate "
+                    "against those on --reference (interpolated at the estimate's times).")
+    t.add_argument("log", metavar="LOG")
+    t.add_argument("--reference", default="TRUE_POSE", metavar="CHANNEL", help="reference poses (default TRUE_POSE)")
+    t.add_argument("--estimate", default="SLAM_POSE", metavar="CHANNEL", help="estimated poses (default SLAM_POSE)")
+    t.add_argument("--reference-log", metavar="LOG2", help="take the reference from this log instead")
+    t.add_argument("--deltas", default="0.5,1,2", metavar="M,M,...", help="RPE distances in metres (default 0.5,1,2)")
+    t.add_argument("--max-gap", type=float, default=0.5, metavar="S",
+                   help="leave out estimates in a reference gap longer than this (default 0.5 s)")
+    add_json(t)
+    t.set_defaults(func=compare_trajectory)
+
+
 def _default_out(path: str) -> Path:
     p = Path(path.rstrip("/"))
     name = p.name[:-3] if p.name.endswith(".gz") else p.name
@@ -75,4 +103,81 @@ def import_rosbag(args: argparse.Namespace) -> int:
     result = run(args.path, args.out or _default_out(args.path), args.scan_topic, args.odom_topic,
                  args.base_frame, args.map_frame, args.odom_frame)
     emit(args, result, _import_text)
+    return 0
+
+
+def compare_map(args: argparse.Namespace) -> int:
+    from botlab.bridges.metrics import compare_maps
+    from botlab.errors import BotlabError
+    from botlab.slam.map_files import load_grid
+
+    if args.tolerance < 0:
+        raise BotlabError(f"--tolerance {args.tolerance}: must be 0 or more cells")
+    result = {"estimate": args.estimate, "reference": args.reference,
+              **compare_maps(load_grid(args.estimate), load_grid(args.reference), args.tolerance)}
+    emit(args, result, lambda r: (
+        f"{r['estimate']} against {r['reference']} (walls within {r['tolerance_cells']} cell): "
+        f"agreement {r['agreement']:.3f} over {r['known_in_both']} cells known in both, "
+        f"coverage {r['coverage_of_reference']:.3f}; occupied precision {r['occupied_precision']:.3f}, "
+        f"recall {r['occupied_recall']:.3f}, F1 {r['occupied_f1']:.3f}; wall thickness median "
+        f"{r['estimate_walls']['median_cells']:g} cells ({100 * r['estimate_walls']['one_cell_fraction']:.0f} % "
+        f"one cell), reference {r['reference_walls']['median_cells']:g}"))
+    return 0
+
+
+def read_trajectory(path: str | Path, channel: str):
+    """The poses on ``channel`` of an LCM log (pose_xyt_t or odometry_t), by their ``utime``."""
+    import numpy as np
+
+    import mbot_lcm_msgs as msgs
+    from botlab.bridges.metrics import Trajectory
+    from botlab.errors import BotlabError
+    from botlab.messages import fingerprint
+    from botlab.runtime.lcmlog import read_events
+
+    known = {fingerprint(msgs.pose_xyt_t), fingerprint(msgs.odometry_t)}
+    rows, seen = [], set()
+    for ev in read_events(path):
+        seen.add(ev.channel)
+        if ev.channel != channel:
+            continue
+        if bytes(ev.data[:8]) not in known:
+            raise BotlabError(f"{path}: channel {channel} does not carry poses (pose_xyt_t / odometry_t)")
+        m = msgs.pose_xyt_t.decode(ev.data)
+        rows.append((m.utime, m.x, m.y, m.theta))
+    if not rows:
+        raise BotlabError(f"{path}: no messages on {channel}; channels: {', '.join(sorted(seen)) or 'none'}")
+    a = np.array(rows, float)
+    return Trajectory(a[:, 0].astype(np.int64), a[:, 1:])
+
+
+def _trajectory_text(r: dict) -> str:
+    a = r["ate"]
+    lines = [f"{r['estimate_channel']} against {r['reference_channel']}: {r['matched']} poses over "
+             f"{r['duration_s']:.1f} s, {r['travelled_m']:.2f} m travelled",
+             f"  ATE  rmse {a['rmse']:.4f} m, mean {a['mean']:.4f} m, max {a['max']:.4f} m; "
+             f"heading rmse {a['heading_rmse_rad']:.4f} rad"]
+    for e in r["rpe"]:
+        lines.append(f"  RPE over {e['delta_m']:g} m ({e['pairs']} pairs): translation rmse "
+                     f"{e['trans_rmse']:.4f} m ({e['trans_percent']:.2f} %), rotation rmse "
+                     f"{e['rot_rmse_rad']:.4f} rad")
+    return "\n".join(lines)
+
+
+def compare_trajectory(args: argparse.Namespace) -> int:
+    from botlab.bridges.metrics import compare_trajectories
+    from botlab.errors import BotlabError
+
+    try:
+        deltas = [float(d) for d in args.deltas.split(",") if d.strip()]
+    except ValueError:
+        raise BotlabError(f"--deltas {args.deltas!r}: expected metres separated by commas") from None
+    if not deltas or min(deltas) <= 0:
+        raise BotlabError(f"--deltas {args.deltas!r}: need one or more positive distances")
+    ref = read_trajectory(args.reference_log or args.log, args.reference)
+    est = read_trajectory(args.log, args.estimate)
+    result = {"log": args.log, "reference_log": args.reference_log or args.log,
+              "reference_channel": args.reference, "estimate_channel": args.estimate,
+              **compare_trajectories(ref, est, deltas, args.max_gap)}
+    emit(args, result, _trajectory_text)
     return 0
