@@ -21,5 +21,5 @@ from .planner_request_t import planner_request_t as planner_request_t
 from .pose_xyt_t import pose_xyt_t as pose_xyt_t
 from .reset_odometry_t import reset_odometry_t as reset_odometry_t
 from .robot_path_t import robot_path_t as robot_path_t
-from .timestamp_t import timestamp_t as timestamp_t
 from .slam_status_t import slam_status_t as slam_status_t
+from .timestamp_t import timestamp_t as timestamp_t

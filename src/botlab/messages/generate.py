@@ -9,6 +9,7 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 LCM_SOURCES = Path(__file__).with_name("lcmtypes")
@@ -25,11 +26,18 @@ def lcm_gen_path() -> str:
 
 
 def generate(dest: Path = DEFAULT_DEST) -> Path:
-    """Write ``dest/mbot_lcm_msgs`` from the `.lcm` sources; return the package folder."""
+    """Write ``dest/mbot_lcm_msgs`` afresh from the `.lcm` sources; return the package folder.
+
+    lcm-gen merges into an existing ``__init__.py``, so it writes into an empty folder and the
+    result replaces the old package."""
     sources = sorted(str(p) for p in LCM_SOURCES.glob("*.lcm"))
-    subprocess.run([lcm_gen_path(), "--python", "--ppath", str(dest), *sources], check=True,
-                   stdout=subprocess.DEVNULL)
-    return Path(dest) / "mbot_lcm_msgs"
+    target = Path(dest) / "mbot_lcm_msgs"
+    with tempfile.TemporaryDirectory(dir=dest) as tmp:
+        subprocess.run([lcm_gen_path(), "--python", "--ppath", tmp, *sources], check=True,
+                       stdout=subprocess.DEVNULL)
+        shutil.rmtree(target, ignore_errors=True)
+        shutil.move(str(Path(tmp) / "mbot_lcm_msgs"), target)
+    return target
 
 
 if __name__ == "__main__":
