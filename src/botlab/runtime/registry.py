@@ -14,6 +14,7 @@ from botlab.runtime.node import Node
 
 NODES: dict[str, str] = {
     "motion_controller": "botlab.control.motion_controller_node:MotionControllerNode",
+    "sim": "botlab.sim.node:SimNode",
 }
 
 
