@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from botlab.cli.common import add_json, emit
+from botlab.cli.common import add_json, emit, progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -41,6 +41,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=import_rosbag)
 
 
+    exp = sub.add_parser("export", help="write LCM logs in other tools' formats")
+    esub = exp.add_subparsers(dest="export_command", metavar="FORMAT", required=True)
+    x = esub.add_parser(
+        "mcap", help="an LCM log -> MCAP with Foxglove schemas (opens in Foxglove / Lichtblick)",
+        description="Scans (LaserScan), poses (PoseInFrame), maps (Grid), particles (PosesInFrame "
+                    "and a PointCloud of weights) and paths (PosesInFrame), with map -> base_link "
+                    "on /tf. Needs foxglove-sdk (pip install 'botlab[viewers]').")
+    x.add_argument("log", metavar="LOG")
+    x.add_argument("--out", metavar="FILE.mcap", required=True)
+    x.add_argument("--map", metavar="MAP", help="also a static map on /map (.map, .yaml, .png, .pgm)")
+    x.add_argument("--frame-source", metavar="CHANNEL",
+                   help="the pose channel that places base_link (default SLAM_POSE, else TRUE_POSE, else ODOMETRY)")
+    add_json(x)
+    x.set_defaults(func=export_mcap)
     cmp_ = sub.add_parser("compare", help="map and trajectory quality against a reference")
     csub = cmp_.add_subparsers(dest="compare_command", metavar="WHAT", required=True)
     m = csub.add_parser(
@@ -180,4 +194,22 @@ def compare_trajectory(args: argparse.Namespace) -> int:
               "reference_channel": args.reference, "estimate_channel": args.estimate,
               **compare_trajectories(ref, est, deltas, args.max_gap)}
     emit(args, result, _trajectory_text)
+    return 0
+
+
+def export_mcap(args: argparse.Namespace) -> int:
+    import os
+
+    from botlab.bridges.foxglove import export_mcap as run
+    from botlab.runtime.lcmlog import LogError
+
+    if not os.path.isfile(args.log):
+        raise LogError(f"{args.log}: no such log file")
+    with progress(total=os.path.getsize(args.log), desc="export", unit="B", unit_scale=True) as bar:
+        result = run(args.log, args.out, args.map, args.frame_source, bar.update)
+    emit(args, result, lambda r: (
+        f"wrote {r['out']}: " + ", ".join(f"{k} x{v}" for k, v in r["topics"].items())
+        + (f"; base_link from {r['frame_source']}" if r["frame_source"] else "")
+        + (f"; skipped {', '.join(r['skipped'])}" if r["skipped"] else "")
+        + (f"\nwarning: {r['warning']}" if r["warning"] else "")))
     return 0
