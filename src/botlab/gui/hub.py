@@ -1,0 +1,448 @@
+"""The GUI's view of the bus: the latest of each message, pose traces, and the layers drawn.
+
+Two sides, two threads. :meth:`Hub.ingest` is called from the LCM thread (the bridge node) with
+each raw message; it only stores bytes under a lock and never waits on anything else, so the
+bus is never slowed by browsers. Everything else runs in the server's event-loop thread:
+:meth:`Hub.update`, called at the GUI's update rate, decodes what is new and turns it into *slots* (a versioned, ready-encoded piece of a
+frame: the map, the distance layer, the laser rays, the particles, the path, the frontiers) and
+trace points. :meth:`Hub.frame` then builds one client's frame from the slots that client has
+not seen yet, so a slow client simply gets the newest state when it is ready (stale frames are
+never queued).
+
+Frames: poses are map-frame metres and radians (theta CCW); the laser is drawn from the pose it
+was taken at, each ray from the pose at that ray's time (interpolated in the pose history),
+with the robot's clockwise lidar angles turned counter-clockwise by
+:func:`botlab.messages.lidar_ccw_angles`.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import mbot_lcm_msgs as msgs
+from botlab.config import Config
+from botlab.gui.protocol import encode_frame
+from botlab.messages import channels, lidar_ccw_angles, wrap_angle
+from botlab.planning.obstacle_distance_grid import obstacle_distances
+from botlab.slam.occupancy_grid import OccupancyGrid
+
+# Pose channels drawn as traces, in the lab's colours (trace, robot body).
+TRACE_CHANNELS = (channels.TRUE_POSE, channels.ODOMETRY, channels.SLAM_POSE)
+# The pose the laser is drawn from: SLAM's estimate when there is one (the map is in its frame).
+LASER_POSE_ORDER = (channels.SLAM_POSE, channels.TRUE_POSE, channels.ODOMETRY)
+SUBSCRIBED = TRACE_CHANNELS + (
+    channels.SLAM_MAP, channels.LIDAR, channels.SLAM_PARTICLES, channels.CONTROLLER_PATH,
+    channels.EXPLORATION_STATUS, channels.MBOT_MOTOR_COMMAND, channels.MBOT_WHEEL_SPEEDS,
+)
+EXPLORATION_STATES = ("Initializing", "Exploring map", "Returning home",
+                      "Completed exploration", "Failed exploration")
+
+_POSE_DTYPE = np.dtype([("fp", "S8"), ("utime", ">i8"), ("x", ">f4"), ("y", ">f4"), ("theta", ">f4")])
+_POSE_FP = msgs.pose_xyt_t._get_packed_fingerprint()
+_ODOM_FP = msgs.odometry_t._get_packed_fingerprint()
+HISTORY = 4096          # poses kept per channel for interpolating laser rays
+TRACE_MAX = 200_000     # trace points kept per channel (oldest dropped beyond)
+TRACE_MIN_STEP = 0.005  # m: a trace point is kept when the robot moved this far...
+TRACE_MIN_TURN = 0.05   # rad: ... or turned this much
+PENDING_MAX = 20_000    # raw pose messages buffered between updates
+
+
+def decode_poses(datas: list[bytes]) -> np.ndarray:
+    """``pose_xyt_t`` / ``odometry_t`` messages -> float64 array (n, 4) of utime, x, y, theta."""
+    return decode_poses_mask(datas)[0]
+
+
+def decode_poses_mask(datas: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`decode_poses`, with the mask of the messages decoded: one vectorised decode
+    for a burst; a message of another size or fingerprint, or not finite, is left out."""
+    ok = np.array([len(d) == _POSE_DTYPE.itemsize and d[:8] in (_POSE_FP, _ODOM_FP) for d in datas],
+                  dtype=bool)
+    out = np.zeros((0, 4))
+    if ok.any():
+        rec = np.frombuffer(b"".join(d for d, good in zip(datas, ok) if good), _POSE_DTYPE)
+        out = np.column_stack([rec["utime"].astype(np.float64), rec["x"], rec["y"], rec["theta"]])
+        finite = np.all(np.isfinite(out), axis=1)
+        ok[np.flatnonzero(ok)[~finite]] = False
+        out = out[finite]
+    return out, ok
+
+
+@dataclass
+class Slot:
+    """One versioned piece of a frame: JSON metadata plus named arrays."""
+
+    version: int = 0
+    meta: dict[str, Any] | None = None
+    blobs: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def set(self, meta: dict[str, Any] | None, blobs: dict[str, np.ndarray] | None = None) -> None:
+        self.version += 1
+        self.meta, self.blobs = meta, blobs or {}
+
+
+class Trace:
+    """A growing, thinned polyline of one pose channel; points are numbered from 0 since the
+    last clear so that a client asks for "everything after point n"."""
+
+    def __init__(self) -> None:
+        self.points = np.zeros((1024, 2), np.float32)
+        self.n = 0          # points held
+        self.base = 0       # number of the first held point
+        self._last: tuple[float, float, float, float, float] | None = None  # x, y, theta, s, a
+
+    @property
+    def end(self) -> int:
+        return self.base + self.n
+
+    def add(self, poses: np.ndarray) -> None:
+        """Append the poses (rows utime, x, y, theta) at which the path length travelled grew
+        by another ``TRACE_MIN_STEP`` or the turning by another ``TRACE_MIN_TURN``."""
+        if not len(poses):
+            return
+        x, y, th = poses[:, 1], poses[:, 2], poses[:, 3]
+        first = self._last is None
+        px, py, pth, s0, a0 = (x[0], y[0], th[0], 0.0, 0.0) if first else self._last
+        s = s0 + np.cumsum(np.hypot(np.diff(x, prepend=px), np.diff(y, prepend=py)))
+        a = a0 + np.cumsum(np.abs(wrap_angle(np.diff(th, prepend=pth))))
+        sb, ab = np.floor(s / TRACE_MIN_STEP), np.floor(a / TRACE_MIN_TURN)
+        keep = (sb != np.concatenate([[np.floor(s0 / TRACE_MIN_STEP)], sb[:-1]])) | \
+               (ab != np.concatenate([[np.floor(a0 / TRACE_MIN_TURN)], ab[:-1]]))
+        keep[0] |= first
+        self._last = (x[-1], y[-1], th[-1], s[-1], a[-1])
+        if not keep.any():
+            return
+        new = poses[keep][:, 1:3].astype(np.float32)
+        if self.n + len(new) > TRACE_MAX:
+            # Full: drop the oldest half at once (not one point per update).
+            drop = min(self.n + len(new) - TRACE_MAX // 2, self.n)
+            self.points[: self.n - drop] = self.points[drop: self.n]
+            self.n -= drop
+            self.base += drop
+            if len(new) > TRACE_MAX - self.n:
+                skip = len(new) - (TRACE_MAX - self.n)
+                new = new[skip:]
+                self.base += skip
+        while self.n + len(new) > len(self.points):
+            grown = np.zeros((len(self.points) * 2, 2), np.float32)
+            grown[: self.n] = self.points[: self.n]
+            self.points = grown
+        self.points[self.n: self.n + len(new)] = new
+        self.n += len(new)
+
+    def since(self, cursor: int) -> tuple[int, np.ndarray]:
+        """(number of the first point returned, points after ``cursor``)."""
+        start = max(cursor, self.base)
+        return start, self.points[start - self.base: self.n]
+
+
+@dataclass
+class ClientView:
+    """What one client has been sent: slot versions and trace cursors."""
+
+    epoch: int = -1
+    versions: dict[str, int] = field(default_factory=dict)
+    cursors: dict[str, int] = field(default_factory=dict)
+    seq_seen: int = -1
+
+
+class Hub:
+    """The GUI's state; :meth:`ingest` from the LCM thread, the rest from the server."""
+
+    def __init__(self, config: Config) -> None:
+        self.config = config
+        self._lock = threading.Lock()
+        self._latest: dict[str, bytes] = {}
+        self._seq: dict[str, int] = {}
+        self._pending: dict[str, deque[bytes]] = {ch: deque(maxlen=PENDING_MAX) for ch in TRACE_CHANNELS}
+        self._pending_status: deque[bytes] = deque(maxlen=1000)
+        self._done: dict[str, int] = {}       # sequence number last processed, per channel
+        self.slots = {name: Slot() for name in ("map", "distance", "frontiers", "lidar",
+                                                "particles", "path")}
+        self.traces = {ch: Trace() for ch in TRACE_CHANNELS}
+        self.history = {ch: np.zeros((0, 4)) for ch in TRACE_CHANNELS}
+        self.poses: dict[str, list[float]] = {}
+        self.grid: OccupancyGrid | None = None
+        self.exploration: dict[int, int] = {}   # state -> status, as the lab's list shows them
+        self.exploration_last: dict[str, int] | None = None
+        self.command: list[float] | None = None
+        self.wheels: list[float] | None = None
+        self.pose_error: dict[str, float] | None = None
+        self.decode_errors: dict[str, int] = {}
+        self.epoch = 0           # bumped by reset(): clients drop what they hold
+        self.seq = 0             # bumped by each update that changed something
+        self.extra: dict[str, Any] = {}   # mode-specific header (replay position...)
+        self._frontier_finder = _find_frontier_module()
+
+    # ----- LCM thread ----------------------------------------------------------------------
+
+    def ingest(self, channel: str, data: bytes) -> None:
+        """Store one raw message (called from the LCM thread; O(1), never blocks for long)."""
+        with self._lock:
+            self._latest[channel] = data
+            self._seq[channel] = self._seq.get(channel, 0) + 1
+            pend = self._pending.get(channel)
+            if pend is not None:
+                pend.append(data)
+            elif channel == channels.EXPLORATION_STATUS:
+                self._pending_status.append(data)
+
+    # ----- server side ---------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget everything (a replay jumped): clients clear their views."""
+        with self._lock:
+            self._latest.clear()
+            self._seq.clear()
+            for pend in self._pending.values():
+                pend.clear()
+            self._pending_status.clear()
+            self._done.clear()
+            self.epoch += 1
+        for slot in self.slots.values():
+            slot.set(None)
+        self.traces = {ch: Trace() for ch in TRACE_CHANNELS}
+        self.history = {ch: np.zeros((0, 4)) for ch in TRACE_CHANNELS}
+        self.poses.clear()
+        self.grid = None
+        self.exploration.clear()
+        self.exploration_last = None
+        self.command = self.wheels = self.pose_error = None
+        self.seq += 1
+
+    def clear_exploration(self) -> None:
+        """The reset button: the state list goes back to grey."""
+        self.exploration.clear()
+        self.exploration_last = None
+        self.seq += 1
+
+    def set_extra(self, key: str, value: Any) -> None:
+        """Put a mode's own state (the replay position) into every frame."""
+        self.extra[key] = value
+        self.seq += 1
+
+    def set_poses(self, channel: str, poses: np.ndarray) -> None:
+        """Put a whole pose history at once (a replay jumped): rows utime, x, y, theta."""
+        self._add_poses(channel, poses)
+        self.seq += 1
+
+    def update(self) -> bool:
+        """Decode what arrived since the last update; True if anything changed."""
+        with self._lock:
+            new = {ch: data for ch, data in self._latest.items()
+                   if self._seq[ch] != self._done.get(ch)}
+            for ch in new:
+                self._done[ch] = self._seq[ch]
+            pending = {ch: list(p) for ch, p in self._pending.items() if p}
+            for p in self._pending.values():
+                p.clear()
+            statuses = list(self._pending_status)
+            self._pending_status.clear()
+        if not new and not pending and not statuses:
+            return False
+        for ch, datas in pending.items():
+            poses = decode_poses(datas)
+            if len(poses) < len(datas):
+                self.decode_errors[ch] = self.decode_errors.get(ch, 0) + len(datas) - len(poses)
+            self._add_poses(ch, poses)
+        for data in statuses:
+            st = self._decode(channels.EXPLORATION_STATUS, msgs.exploration_status_t, data)
+            if st is not None and 0 <= st.state < len(EXPLORATION_STATES):
+                self.exploration[int(st.state)] = int(st.status)
+                self.exploration_last = {"utime": int(st.utime), "state": int(st.state),
+                                         "status": int(st.status)}
+        handlers = {
+            channels.SLAM_MAP: self._on_map, channels.LIDAR: self._on_lidar,
+            channels.SLAM_PARTICLES: self._on_particles, channels.CONTROLLER_PATH: self._on_path,
+            channels.MBOT_MOTOR_COMMAND: self._on_command, channels.MBOT_WHEEL_SPEEDS: self._on_wheels,
+        }
+        for ch, handler in handlers.items():
+            if ch in new:
+                handler(new[ch])
+        self._update_pose_error()
+        self.seq += 1
+        return True
+
+    def _decode(self, channel: str, msg_type: type, data: bytes):
+        try:
+            return msg_type.decode(data)
+        except Exception:  # lcm-gen raises ValueError or struct.error on a bad message
+            self.decode_errors[channel] = self.decode_errors.get(channel, 0) + 1
+            return None
+
+    def _add_poses(self, ch: str, poses: np.ndarray) -> None:
+        if not len(poses):
+            return
+        self.traces[ch].add(poses)
+        hist = np.concatenate([self.history[ch], poses])[-HISTORY:]
+        # Keep the history sorted by time for interpolation (messages arrive in order on one
+        # bus; a log jump restarts it via reset()).
+        if len(hist) > 1 and np.any(np.diff(hist[:, 0]) < 0):
+            hist = hist[np.argsort(hist[:, 0], kind="stable")]
+        self.history[ch] = hist
+        u, x, y, th = poses[-1]
+        self.poses[ch] = [int(u), float(x), float(y), float(th)]
+
+    def pose(self, channel: str) -> tuple[float, float, float] | None:
+        """The latest pose on ``channel`` (x, y, theta), or None."""
+        p = self.poses.get(channel)
+        return None if p is None else (p[1], p[2], p[3])
+
+    # ----- layers --------------------------------------------------------------------------
+
+    def _on_map(self, data: bytes) -> None:
+        m = self._decode(channels.SLAM_MAP, msgs.occupancy_grid_t, data)
+        if m is None:
+            return
+        if m.width <= 0 or m.height <= 0 or m.num_cells != m.width * m.height \
+                or not (m.meters_per_cell > 0 and math.isfinite(m.origin_x) and math.isfinite(m.origin_y)):
+            self.decode_errors[channels.SLAM_MAP] = self.decode_errors.get(channels.SLAM_MAP, 0) + 1
+            return
+        cells = np.asarray(m.cells, np.int8).reshape(m.height, m.width)
+        self.grid = OccupancyGrid(float(m.origin_x), float(m.origin_y), float(m.meters_per_cell), cells)
+        meta = {"utime": int(m.utime), "origin_x": float(m.origin_x), "origin_y": float(m.origin_y),
+                "meters_per_cell": float(m.meters_per_cell), "width": int(m.width), "height": int(m.height)}
+        self.slots["map"].set(meta, {"cells": cells})
+        self._update_distance(meta)
+        self._update_frontiers()
+
+    def _update_distance(self, meta: dict[str, Any]) -> None:
+        """Distance to the nearest obstacle per cell, as the planner sees the map; sent as
+        whole cells (uint8, 255 and beyond clipped) with the scale in ``meters_per_cell``."""
+        grid, planner = self.grid, self.config.planner
+        dist = obstacle_distances(grid.cells, 1.0, planner.unknown_is_obstacle)
+        self.slots["distance"].set(
+            dict(meta, robot_radius=planner.robot_radius,
+                 max_distance=planner.max_distance_with_cost,
+                 min_distance=planner.min_distance_to_obstacle),
+            {"distance": np.minimum(dist, 255).astype(np.uint8)})
+
+    def _update_frontiers(self) -> None:
+        if self._frontier_finder is None:
+            self.slots["frontiers"].set({"available": False})
+            return
+        pose = self.pose(channels.SLAM_POSE) or (0.0, 0.0, 0.0)
+        cells = self._frontier_finder(self.grid, pose, self.config)
+        self.slots["frontiers"].set({"available": True, "count": int(len(cells))},
+                                    {"points": np.asarray(cells, np.float32).reshape(-1)})
+
+    def _on_lidar(self, data: bytes) -> None:
+        scan = self._decode(channels.LIDAR, msgs.lidar_t, data)
+        if scan is None or scan.num_ranges <= 0:
+            return
+        ranges = np.asarray(scan.ranges, float)
+        angles = lidar_ccw_angles(np.asarray(scan.thetas, float))
+        times = np.asarray(scan.times, float)
+        ok = np.isfinite(ranges) & (ranges > 0) & np.isfinite(angles)
+        source = next((ch for ch in LASER_POSE_ORDER if len(self.history[ch])), None)
+        if source is None:
+            x = y = th = np.zeros(len(ranges))
+        else:
+            hist = self.history[source]
+            # Rays without their own time are stamped with the scan's.
+            t = np.where(times > 0, times, float(scan.utime))
+            x = np.interp(t, hist[:, 0], hist[:, 1])
+            y = np.interp(t, hist[:, 0], hist[:, 2])
+            th = np.interp(t, hist[:, 0], np.unwrap(hist[:, 3]))
+        off = self.config.robot.lidar_offset_x
+        x0, y0 = x + off * np.cos(th), y + off * np.sin(th)
+        a = th + angles
+        rays = np.column_stack([x0, y0, x0 + ranges * np.cos(a), y0 + ranges * np.sin(a)])[ok]
+        self.slots["lidar"].set({"utime": int(scan.utime), "count": int(len(rays)), "pose": source},
+                                {"rays": rays.astype(np.float32)})
+
+    def _on_particles(self, data: bytes) -> None:
+        m = self._decode(channels.SLAM_PARTICLES, msgs.particles_t, data)
+        if m is None:
+            return
+        arr = np.array([(p.pose.x, p.pose.y, p.pose.theta, p.weight) for p in m.particles],
+                       np.float32).reshape(-1, 4)
+        self.slots["particles"].set({"utime": int(m.utime), "count": int(len(arr))},
+                                    {"particles": arr})
+
+    def _on_path(self, data: bytes) -> None:
+        m = self._decode(channels.CONTROLLER_PATH, msgs.robot_path_t, data)
+        if m is None:
+            return
+        arr = np.array([(p.x, p.y, p.theta) for p in m.path], np.float32).reshape(-1, 3)
+        self.slots["path"].set({"utime": int(m.utime), "count": int(len(arr))}, {"path": arr})
+
+    def _on_command(self, data: bytes) -> None:
+        m = self._decode(channels.MBOT_MOTOR_COMMAND, msgs.mbot_motor_command_t, data)
+        if m is not None:
+            self.command = [int(m.utime), float(m.trans_v), float(m.angular_v)]
+
+    def _on_wheels(self, data: bytes) -> None:
+        m = self._decode(channels.MBOT_WHEEL_SPEEDS, msgs.mbot_wheel_speeds_t, data)
+        if m is not None:
+            b = self.config.robot.wheel_base
+            v = (m.left_speed + m.right_speed) / 2
+            w = (m.right_speed - m.left_speed) / b
+            self.wheels = [int(m.utime), float(v), float(w), float(m.left_speed), float(m.right_speed)]
+
+    def _update_pose_error(self) -> None:
+        """Distance and heading error of each estimate against TRUE_POSE at the estimate's
+        time (ground truth interpolated), when the simulation publishes TRUE_POSE."""
+        truth = self.history[channels.TRUE_POSE]
+        if len(truth) < 1:
+            return
+        err: dict[str, float] = {"utime": float(truth[-1, 0])}
+        for ch in (channels.SLAM_POSE, channels.ODOMETRY):
+            p = self.poses.get(ch)
+            if p is None:
+                continue
+            tx = np.interp(p[0], truth[:, 0], truth[:, 1])
+            ty = np.interp(p[0], truth[:, 0], truth[:, 2])
+            tth = np.interp(p[0], truth[:, 0], np.unwrap(truth[:, 3]))
+            err[ch] = float(math.hypot(p[1] - tx, p[2] - ty))
+            err[ch + "_theta"] = float(abs(wrap_angle(p[3] - tth)))
+        self.pose_error = err
+
+    # ----- frames --------------------------------------------------------------------------
+
+    def frame(self, view: ClientView) -> bytes | None:
+        """The next frame for a client (None when it has seen everything); updates ``view``."""
+        if view.seq_seen == self.seq and view.epoch == self.epoch:
+            return None
+        header: dict[str, Any] = {"type": "frame", "seq": self.seq}
+        if view.epoch != self.epoch:
+            header["reset"] = True
+            view.epoch, view.versions, view.cursors = self.epoch, {}, {}
+        blobs: dict[str, np.ndarray] = {}
+        layers = {}
+        for name, slot in self.slots.items():
+            if view.versions.get(name, 0) != slot.version:
+                layers[name] = slot.meta
+                for bname, arr in slot.blobs.items():
+                    blobs[f"{name}.{bname}"] = arr
+                view.versions[name] = slot.version
+        traces = {}
+        for ch, trace in self.traces.items():
+            cursor = view.cursors.get(ch, 0)
+            if trace.end != cursor:
+                start, pts = trace.since(cursor)
+                traces[ch] = {"from": start, "count": int(len(pts)), "reset": start != cursor}
+                blobs[f"trace.{ch}"] = pts
+                view.cursors[ch] = trace.end
+        header.update(layers=layers, traces=traces, poses=self.poses,
+                      exploration={"states": {str(k): v for k, v in self.exploration.items()},
+                                   "last": self.exploration_last},
+                      command=self.command, wheels=self.wheels, pose_error=self.pose_error,
+                      **self.extra)
+        view.seq_seen = self.seq
+        return encode_frame(header, blobs)
+
+
+def _find_frontier_module():
+    """The planner's frontier finder, when ``botlab.planning.frontiers`` is installed: returns
+    ``f(grid, pose, config) -> (n, 2) frontier cell centres (m)``; None otherwise."""
+    try:
+        from botlab.planning import frontiers  # noqa: PLC0415 (lands with the planner)
+    except ImportError:
+        return None
+    return getattr(frontiers, "frontier_points", None)
