@@ -62,6 +62,7 @@ class WheelControllerConfig:
     speed_filter_hz: float
     pwm_filter_hz: float
     integrator_limit: float
+    integrator_band: float
     pid_output_limit: float
     pwm_limit: float
     use_feedforward: bool

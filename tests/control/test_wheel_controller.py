@@ -26,7 +26,8 @@ def _controller(**changes) -> WheelController:
        ki=st.floats(0.0, 200.0), kp=st.floats(0.0, 20.0), kd=st.floats(0.0, 1.0),
        limit=st.floats(0.01, 0.5), steps=st.integers(1, 400))
 def test_integrator_never_exceeds_its_limit_under_a_stalled_wheel(setpoint, ki, kp, kd, limit, steps):
-    wc = _controller(ki=ki, kp=kp, kd=kd, integrator_limit=limit)
+    # A wide integrator band, so that the integrator runs under the stall and meets its clamp.
+    wc = _controller(ki=ki, kp=kp, kd=kd, integrator_limit=limit, integrator_band=1e6)
     c = wc.config
     for _ in range(steps):
         duty = wc.step(setpoint, 0.0, DT)   # the wheel is stalled: measured speed stays 0
@@ -52,10 +53,23 @@ def _overshoot_steps_after_stall(wc: WheelController) -> int:
 
 
 def test_no_wind_up_after_a_stall():
-    limited = _overshoot_steps_after_stall(_controller())
-    unlimited = _overshoot_steps_after_stall(_controller(integrator_limit=100.0, pid_output_limit=100.0))
+    limited = _overshoot_steps_after_stall(_controller(integrator_band=1e6))
+    unlimited = _overshoot_steps_after_stall(_controller(integrator_limit=100.0, pid_output_limit=100.0,
+                                                         integrator_band=1e6))
     assert limited < 50          # under a second too fast
     assert unlimited > 4 * limited
+    # With the default band the integrator does not run at all while the error is large.
+    assert _overshoot_steps_after_stall(_controller()) < limited
+
+
+def test_integrator_band_holds_the_integrator_far_from_the_set_point():
+    wc = _controller(integrator_band=0.3)
+    for _ in range(100):
+        wc.step(0.5, 0.0, DT)
+    assert wc.state.integrator == 0.0
+    for _ in range(100):
+        wc.step(0.5, 0.45, DT)     # within 30 % of the set-point: it integrates
+    assert wc.state.integrator > 0.0
 
 
 def test_zero_setpoint_releases_the_motor():

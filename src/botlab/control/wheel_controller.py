@@ -4,7 +4,8 @@ Each step (period ``dt`` s)::
 
     v_f   = lowpass(v_measured, speed_filter_hz)            # measured wheel speed, m/s
     e     = v_set - v_f
-    I     = clamp(I + ki * e * dt, +-integrator_limit)      # saturated: cannot wind up
+    I     = clamp(I + ki * e * dt, +-integrator_limit)      # saturated: cannot wind up;
+                                                            # only while |e| < integrator_band |v_set|
     D     = lowpass(kd * de/dt, d_filter_hz)                # filtered derivative
     u_pid = clamp(kp * e + I + D, +-pid_output_limit)
     u     = feedforward(v_set) + u_pid                      # feed-forward from the calibration
@@ -67,7 +68,11 @@ class WheelController:
             return 0.0
         error = setpoint - s.speed
         if c.use_pid:
-            s.integrator = clamp(s.integrator + c.ki * error * dt, c.integrator_limit)
+            if abs(error) < c.integrator_band * abs(setpoint):
+                # Integral separation: the feed-forward carries the step, the integrator only
+                # trims the calibration's error near the set-point, so it does not charge
+                # during the rise and overshoot.
+                s.integrator = clamp(s.integrator + c.ki * error * dt, c.integrator_limit)
             raw_d = c.kd * (error - s.error) / dt if s.primed and dt > 0 else 0.0
             s.derivative += lowpass_alpha(dt, c.d_filter_hz) * (raw_d - s.derivative)
             s.pid = clamp(c.kp * error + s.integrator + s.derivative, c.pid_output_limit)
