@@ -15,6 +15,7 @@ from botlab.runtime.node import Node
 NODES: dict[str, str] = {
     "motion_controller": "botlab.control.motion_controller_node:MotionControllerNode",
     "sim": "botlab.sim.node:SimNode",
+    "slam": "botlab.slam.slam_node:SlamNode",
 }
 
 

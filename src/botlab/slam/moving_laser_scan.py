@@ -12,6 +12,7 @@ the last ray), which is what the particle filter scores for every particle.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -130,3 +131,45 @@ def moving_laser_scan(scan: LidarScan, pose_times, poses, lidar_offset_x: float 
     return MovingLaserScan(at[:, 0] + lidar_offset_x * c, at[:, 1] + lidar_offset_x * s,
                            np.atleast_1d(wrap_angle(at[:, 2] + scan.angles[sel])),
                            scan.ranges[sel], times)
+
+
+class PoseHistory:
+    """Time-stamped poses (us; x, y, theta) kept for ``horizon_us``, to interpolate rays at."""
+
+    def __init__(self, horizon_us: int = 10_000_000) -> None:
+        self.horizon_us = int(horizon_us)
+        self._times: deque[int] = deque()
+        self._poses: deque[tuple[float, float, float]] = deque()
+
+    def __len__(self) -> int:
+        return len(self._times)
+
+    def add(self, utime: int, pose) -> None:
+        """Append a pose; one older than the newest is ignored (out of order)."""
+        utime = int(utime)
+        p = (float(pose[0]), float(pose[1]), float(pose[2]))
+        if self._times and utime <= self._times[-1]:
+            if utime == self._times[-1]:
+                self._poses[-1] = p
+            return
+        self._times.append(utime)
+        self._poses.append(p)
+        while self._times and self._times[0] < utime - self.horizon_us:
+            self._times.popleft()
+            self._poses.popleft()
+
+    def covers(self, utime: int) -> bool:
+        """Whether a pose at or after ``utime`` is known (so interpolation there is not a guess)."""
+        return bool(self._times) and self._times[-1] >= utime
+
+    @property
+    def latest_time(self) -> int | None:
+        return self._times[-1] if self._times else None
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.fromiter(self._times, np.int64, len(self._times)), np.array(self._poses).reshape(-1, 3)
+
+    def at(self, utime) -> np.ndarray:
+        """The pose (3,) interpolated at ``utime``."""
+        t, p = self.arrays()
+        return interpolate_poses([utime], t, p)[0]

@@ -1,0 +1,201 @@
+"""The sensor model (the lab's ``SensorModel::likelihood``): how well a scan fits the map from a pose.
+
+Two models, chosen by ``[slam] sensor_model``:
+
+``likelihood-field`` (Thrun, Probabilistic Robotics, table 6.3): the distance ``d`` from each
+ray's end to the nearest occupied cell (a Euclidean distance transform of the map, SciPy,
+capped at ``max_likelihood_distance``) gives the ray the probability::
+
+    p = z_hit * N(d; 0, sigma_hit) + z_rand / max_range
+
+and a pose the sum of ``log p`` over its rays. ``log p`` is tabulated once per map (float32),
+so scoring a ray is a rigid transform of its body-frame end point and one table read.
+
+``endpoint`` (the lab's simple scoring): a ray whose end cell is occupied scores that cell's
+log-odds; otherwise it scores half the larger positive log-odds of the cells just before and
+just after its end along the ray. A pose's weight is proportional to its summed score (the
+log-likelihood returned is ``log(1 + score)``, so that a pose without any hit keeps a small
+weight).
+
+Rays shorter than ``min_laser_distance`` or longer than ``max_laser_distance`` are not scored;
+``ray_stride`` keeps every n-th ray.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+from scipy.ndimage import distance_transform_edt
+
+from botlab.slam.moving_laser_scan import MovingLaserScan
+from botlab.slam.occupancy_grid import OccupancyGrid
+
+LIKELIHOOD_FIELD = 0
+ENDPOINT = 1
+KINDS = {"likelihood-field": LIKELIHOOD_FIELD, "endpoint": ENDPOINT}
+
+_NEIGHBOUR_FRACTION = np.float32(0.5)
+
+
+@dataclass(frozen=True)
+class Field:
+    """What a scored ray reads: ``table`` (float32, ``height * width + 1`` entries, row-major,
+    the last one for ray ends outside the map) and the grid's geometry."""
+
+    table: np.ndarray
+    width: int
+    height: int
+    origin_x: float
+    origin_y: float
+    cells_per_meter: float
+
+
+@dataclass(frozen=True)
+class Rays:
+    """The scored rays of one scan in the robot's frame at the scan's end, in cell units
+    (float32): end points ``ex``, ``ey`` and unit directions ``dx``, ``dy`` times one cell."""
+
+    ex: np.ndarray
+    ey: np.ndarray
+    dx: np.ndarray
+    dy: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.ex.size)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def pose_log_likelihood(kind, gx, gy, c, s, ex, ey, dx, dy, table, width, height):
+    """Log-likelihood of the rays from a pose at cell coordinates (gx, gy) with heading
+    cos ``c``, sin ``s`` (float32)."""
+    n = ex.size
+    outside = width * height
+    fw = np.float32(width)
+    fh = np.float32(height)
+    if kind == LIKELIHOOD_FIELD:
+        total = np.float32(0.0)
+        for k in range(n):
+            px = gx + c * ex[k] - s * ey[k]
+            py = gy + s * ex[k] + c * ey[k]
+            inside = (px >= 0) & (px < fw) & (py >= 0) & (py < fh)
+            idx = np.int64(py) * width + np.int64(px) if inside else outside
+            total += table[idx]
+        return total
+    score = np.float32(0.0)
+    for k in range(n):
+        px = gx + c * ex[k] - s * ey[k]
+        py = gy + s * ex[k] + c * ey[k]
+        ux = c * dx[k] - s * dy[k]
+        uy = s * dx[k] + c * dy[k]
+        v = table[_cell(px, py, fw, fh, width, outside)]
+        if v > 0:
+            score += v
+        else:
+            before = table[_cell(px - ux, py - uy, fw, fh, width, outside)]
+            after = table[_cell(px + ux, py + uy, fw, fh, width, outside)]
+            score += _NEIGHBOUR_FRACTION * max(max(before, after), np.float32(0.0))
+    return math.log1p(score)
+
+
+@njit(cache=True, inline="always")
+def _cell(px, py, fw, fh, width, outside):
+    if px >= 0 and px < fw and py >= 0 and py < fh:
+        return np.int64(py) * width + np.int64(px)
+    return outside
+
+
+def _score_impl(kind, x, y, theta, ex, ey, dx, dy, table, width, height, ox, oy, cpm, out):
+    for i in prange(x.size):
+        gx = np.float32((x[i] - ox) * cpm)
+        gy = np.float32((y[i] - oy) * cpm)
+        c = np.float32(math.cos(theta[i]))
+        s = np.float32(math.sin(theta[i]))
+        out[i] = pose_log_likelihood(kind, gx, gy, c, s, ex, ey, dx, dy, table, width, height)
+
+
+_score = njit(cache=True, fastmath=True)(_score_impl)
+
+
+class SensorModel:
+    """Scores poses against a map with the ``[slam]`` sensor-model parameters."""
+
+    def __init__(self, kind: str = "likelihood-field", sigma_hit: float = 0.05, z_hit: float = 0.9,
+                 z_rand: float = 0.1, ray_stride: int = 1, max_likelihood_distance: float = 1.0,
+                 min_range: float = 0.15, max_range: float = 5.0) -> None:
+        if kind not in KINDS:
+            raise ValueError(f"unknown sensor model {kind!r}")
+        self.kind = kind
+        self.kind_id = KINDS[kind]
+        self.sigma_hit, self.z_hit, self.z_rand = float(sigma_hit), float(z_hit), float(z_rand)
+        self.ray_stride = max(1, int(ray_stride))
+        self.max_likelihood_distance = float(max_likelihood_distance)
+        self.min_range, self.max_range = float(min_range), float(max_range)
+        self.field: Field | None = None
+
+    @classmethod
+    def from_config(cls, slam) -> "SensorModel":
+        return cls(slam.sensor_model, slam.sigma_hit, slam.z_hit, slam.z_rand, slam.ray_stride,
+                   slam.max_likelihood_distance, slam.min_laser_distance, slam.max_laser_distance)
+
+    def ray_log_likelihood(self, distance) -> np.ndarray:
+        """``log p`` of rays ending ``distance`` (m) from the nearest obstacle (likelihood field)."""
+        d = np.minimum(np.asarray(distance, dtype=np.float64), self.max_likelihood_distance)
+        gauss = np.exp(-0.5 * (d / self.sigma_hit) ** 2) / (math.sqrt(2 * math.pi) * self.sigma_hit)
+        return np.log(self.z_hit * gauss + self.z_rand / self.max_range)
+
+    def set_map(self, grid: OccupancyGrid) -> Field:
+        """Build the table the rays read from ``grid`` (once per map change)."""
+        if self.kind_id == LIKELIHOOD_FIELD:
+            occupied = grid.cells > 0
+            if occupied.any():
+                dist = distance_transform_edt(~occupied) * grid.meters_per_cell
+            else:
+                dist = np.full(grid.cells.shape, self.max_likelihood_distance)
+            values = self.ray_log_likelihood(dist).ravel()
+            far = self.ray_log_likelihood(self.max_likelihood_distance)
+        else:
+            values = grid.cells.ravel()
+            far = 0.0
+        table = np.empty(values.size + 1, dtype=np.float32)
+        table[:-1] = values
+        table[-1] = far
+        self.field = Field(table, grid.width, grid.height, float(grid.origin_x),
+                           float(grid.origin_y), float(grid.cells_per_meter))
+        return self.field
+
+    def rays(self, body_scan: MovingLaserScan) -> Rays:
+        """The rays to score, from a scan in the robot's frame at the scan's end."""
+        if self.field is None:
+            raise RuntimeError("SensorModel.set_map must be called before scoring")
+        r = body_scan.ranges[::self.ray_stride]
+        keep = (r >= self.min_range) & (r <= self.max_range)
+        r = r[keep]
+        th = body_scan.theta[::self.ray_stride][keep]
+        cpm = self.field.cells_per_meter
+        ct, st = np.cos(th), np.sin(th)
+        f32 = np.float32
+        return Rays(((body_scan.x[::self.ray_stride][keep] + r * ct) * cpm).astype(f32),
+                    ((body_scan.y[::self.ray_stride][keep] + r * st) * cpm).astype(f32),
+                    ct.astype(f32), st.astype(f32))
+
+    def log_likelihood(self, x, y, theta, rays: Rays) -> np.ndarray:
+        """Log-likelihood (or the endpoint model's ``log(1 + score)``) of each pose (arrays, m, rad)."""
+        f = self.field
+        x = np.ascontiguousarray(x, np.float64)
+        out = np.empty(x.size, dtype=np.float64)
+        _score(self.kind_id, x, np.ascontiguousarray(y, np.float64),
+               np.ascontiguousarray(theta, np.float64), rays.ex, rays.ey, rays.dx, rays.dy,
+               f.table, f.width, f.height, f.origin_x, f.origin_y, f.cells_per_meter, out)
+        return out
+
+    def fit(self, log_mean_likelihood: float, num_rays: int) -> float:
+        """A per-ray measure of how well the cloud fits (for augmented MCL's w_slow / w_fast):
+        the geometric-mean ray likelihood, or the mean score per ray for the endpoint model."""
+        if num_rays == 0:
+            return 1.0
+        if self.kind_id == LIKELIHOOD_FIELD:
+            return math.exp(log_mean_likelihood / num_rays)
+        return math.expm1(log_mean_likelihood) / num_rays

@@ -1,0 +1,107 @@
+"""The SLAM node: LIDAR + ODOMETRY (+ a pose channel in mapping-only mode) in; SLAM_POSE for
+every scan, SLAM_PARTICLES for every filter update and SLAM_MAP every ``map_publish_period`` out.
+
+In mapping-only mode with ``slam.mapping_pose_channel = "SLAM_POSE"`` (mapping from a log's own
+SLAM poses) the node does not publish SLAM_POSE, which it reads.
+"""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import numpy as np
+
+import mbot_lcm_msgs as msgs
+from botlab.config import Config
+from botlab.messages import channels, fingerprint, pose_msg
+from botlab.runtime.node import Node
+from botlab.slam.map_files import load_grid
+from botlab.slam.moving_laser_scan import LidarScan
+from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.slam.slam import MAPPING_ONLY, Slam, SlamResult
+
+_PARTICLE = np.dtype([("utime", ">i8"), ("x", ">f4"), ("y", ">f4"), ("theta", ">f4"),
+                      ("putime", ">i8"), ("px", ">f4"), ("py", ">f4"), ("ptheta", ">f4"),
+                      ("weight", ">f8")])
+
+
+def encode_particles(utime: int, x, y, theta, parent_x, parent_y, parent_theta, weights) -> bytes:
+    """A ``particles_t`` encoded straight from arrays (the generated encoder builds one object
+    per particle, far too slow for thousands of particles per scan)."""
+    n = len(x)
+    rec = np.empty(n, dtype=_PARTICLE)
+    rec["utime"] = rec["putime"] = utime
+    rec["x"], rec["y"], rec["theta"] = x, y, theta
+    rec["px"], rec["py"], rec["ptheta"] = parent_x, parent_y, parent_theta
+    rec["weight"] = weights
+    return fingerprint(msgs.particles_t) + struct.pack(">qi", utime, n) + rec.tobytes()
+
+
+def encode_grid(utime: int, grid: OccupancyGrid) -> bytes:
+    """An ``occupancy_grid_t`` encoded straight from the cell array."""
+    head = struct.pack(">qfffiii", utime, grid.origin_x, grid.origin_y, grid.meters_per_cell,
+                       grid.width, grid.height, grid.cells.size)
+    return fingerprint(msgs.occupancy_grid_t) + head + grid.cells.tobytes()
+
+
+class SlamNode(Node):
+    """Runs :class:`~botlab.slam.slam.Slam` on the bus. ``mode`` and ``map`` (a grid or a map
+    file) default to ``slam.mode`` and ``slam.map_file``."""
+
+    name = "slam"
+
+    def __init__(self, config: Config, mode: str | None = None,
+                 map: OccupancyGrid | str | Path | None = None, num_particles: int | None = None,
+                 global_localization: bool | None = None) -> None:
+        super().__init__()
+        s = config.slam
+        mode = mode or s.mode
+        if map is None and s.map_file:
+            map = s.map_file
+        if isinstance(map, (str, Path)):
+            map = load_grid(map)
+        self.slam = Slam(config, mode, map, num_particles,
+                         s.global_localization if global_localization is None else global_localization)
+        self.publish_pose = not (mode == MAPPING_ONLY and s.mapping_pose_channel == channels.SLAM_POSE)
+        self.results: int = 0
+        self._published_map_version = -1
+        self.subscribe(channels.LIDAR, msgs.lidar_t, self._on_lidar)
+        if mode == MAPPING_ONLY:
+            self.subscribe(s.mapping_pose_channel, msgs.pose_xyt_t, self._on_pose)
+        else:
+            self.subscribe(channels.ODOMETRY, msgs.odometry_t, self._on_odometry)
+        self.every(s.map_publish_period, self._publish_map, "slam_map")
+
+    def _on_lidar(self, msg) -> None:
+        self._publish(self.slam.add_scan(LidarScan.from_msg(msg)))
+
+    def _on_odometry(self, msg) -> None:
+        self._publish(self.slam.add_odometry(msg.utime, (msg.x, msg.y, msg.theta)))
+
+    def _on_pose(self, msg) -> None:
+        self._publish(self.slam.add_pose(msg.utime, (msg.x, msg.y, msg.theta)))
+
+    def _publish(self, results: list[SlamResult]) -> None:
+        for r in results:
+            self.results += 1
+            if self.publish_pose:
+                self.publish(channels.SLAM_POSE, pose_msg(r.utime, *r.pose))
+            pf = self.slam.filter
+            if pf is not None and r.updated:
+                self.publish(channels.SLAM_PARTICLES, encode_particles(
+                    r.utime, pf.x, pf.y, pf.theta, pf.parent_x, pf.parent_y, pf.parent_theta, pf.weights))
+        if results and self._published_map_version < 0:
+            self._publish_map(self.now())
+
+    def _publish_map(self, utime: int) -> None:
+        """SLAM_MAP about once a period, only once there is a map (stamped with the runtime clock)."""
+        if self.slam.scans == 0 and self.slam.mode != "localization-only":
+            return
+        self.publish(channels.SLAM_MAP, encode_grid(utime, self.slam.grid))
+        self._published_map_version = self.slam.map_version
+
+    def stop(self, utime: int) -> None:
+        if self.slam.scans:
+            self._publish_map(utime)
+

@@ -1,0 +1,109 @@
+"""Synthetic arenas and ideal lidar scans of them, for the SLAM tests and benchmarks.
+
+``arena_grid`` draws walls and box obstacles into an occupancy grid (occupied +100, free -100);
+``cast_rays`` follows rays from a pose by grid traversal (Amanatides and Woo, "A fast voxel
+traversal algorithm", 1987) to the first occupied cell, and ends them on the line through that
+cell's centre: a map built from scans puts each surface inside the cells its rays hit, so
+synthetic surfaces run through cell centres, not along cell edges.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+import mbot_lcm_msgs as msgs
+from botlab.messages import lidar_cw_angles
+from botlab.slam.occupancy_grid import OccupancyGrid
+
+OCCUPIED = 100
+FREE = -100
+
+
+def arena_grid(width: int = 200, height: int = 200, meters_per_cell: float = 0.05,
+               origin=(-5.0, -5.0), walls=(-2.0, -1.5, 2.5, 2.0),
+               boxes=((0.5, 0.4, 0.9, 0.8), (-1.2, -0.9, -0.8, -0.3), (1.5, -1.2, 1.7, -0.2),
+                      (-1.6, 1.0, -0.6, 1.2))) -> OccupancyGrid:
+    """A rectangular arena ``walls`` (x0, y0, x1, y1, m) one cell thick, free inside, with box
+    obstacles (x0, y0, x1, y1); outside the arena unknown. Asymmetric by default, so that a
+    pose can be told from its scan."""
+    grid = OccupancyGrid.empty(width, height, meters_per_cell, origin[0], origin[1])
+    cx, cy = grid.cell_to_world(np.arange(width), np.arange(height))
+    X, Y = np.meshgrid(cx, cy)
+    x0, y0, x1, y1 = walls
+    inside = (X > x0) & (X < x1) & (Y > y0) & (Y < y1)
+    grid.cells[inside] = FREE
+    h = meters_per_cell
+    ring = (X > x0 - h) & (X < x1 + h) & (Y > y0 - h) & (Y < y1 + h) & ~inside
+    grid.cells[ring] = OCCUPIED
+    for bx0, by0, bx1, by1 in boxes:
+        grid.cells[(X >= bx0) & (X <= bx1) & (Y >= by0) & (Y <= by1)] = OCCUPIED
+    return grid
+
+
+@njit(cache=True)
+def _cast(cells, ox, oy, mpc, x, y, angles, max_range, out):
+    height, width = cells.shape
+    for k in range(angles.size):
+        dxw = math.cos(angles[k])
+        dyw = math.sin(angles[k])
+        fx = (x - ox) / mpc
+        fy = (y - oy) / mpc
+        cx = int(math.floor(fx))
+        cy = int(math.floor(fy))
+        step_x = 1 if dxw > 0 else -1
+        step_y = 1 if dyw > 0 else -1
+        t_dx = abs(1.0 / dxw) if dxw != 0 else 1e30
+        t_dy = abs(1.0 / dyw) if dyw != 0 else 1e30
+        t_x = ((cx + 1 - fx) if dxw > 0 else (fx - cx)) * t_dx
+        t_y = ((cy + 1 - fy) if dyw > 0 else (fy - cy)) * t_dy
+        t = 0.0
+        half = 0.0  # half the crossing of the cell entered last, along the axis it was entered by
+        limit = max_range / mpc
+        out[k] = max_range
+        while t < limit:
+            if 0 <= cx < width and 0 <= cy < height:
+                if cells[cy, cx] > 0:
+                    out[k] = min(max_range, (t + half) * mpc)
+                    break
+            else:
+                break
+            if t_x < t_y:
+                t = t_x
+                t_x += t_dx
+                cx += step_x
+                half = 0.5 * t_dx
+            else:
+                t = t_y
+                t_y += t_dy
+                cy += step_y
+                half = 0.5 * t_dy
+
+
+def cast_rays(grid: OccupancyGrid, pose, angles, max_range: float = 12.0) -> np.ndarray:
+    """Ranges (m) of rays from ``pose`` (x, y, theta) at robot-frame ``angles`` (rad, CCW) to
+    the centre line of the first occupied cell; ``max_range`` where none is met."""
+    a = np.asarray(angles, dtype=np.float64) + float(pose[2])
+    out = np.empty(a.size)
+    _cast(grid.cells, float(grid.origin_x), float(grid.origin_y), float(grid.meters_per_cell),
+          float(pose[0]), float(pose[1]), a, float(max_range), out)
+    return out
+
+
+def scan_msg(grid: OccupancyGrid, pose, num_rays: int = 290, utime: int = 0,
+             period_us: int = 150_000, noise: float = 0.0, rng: np.random.Generator | None = None):
+    """A ``lidar_t`` (clockwise thetas, as the robot sends) of ``grid`` from a fixed ``pose``."""
+    angles = np.arange(num_rays) * (2 * math.pi / num_rays)
+    ranges = cast_rays(grid, pose, angles)
+    if noise > 0:
+        ranges = ranges + noise * (rng or np.random.default_rng(0)).standard_normal(num_rays)
+    m = msgs.lidar_t()
+    m.utime = int(utime)
+    m.num_ranges = num_rays
+    m.ranges = ranges.astype(np.float32).tolist()
+    m.thetas = lidar_cw_angles(angles).astype(np.float32).tolist()
+    m.times = (int(utime) + np.arange(num_rays) * (period_us // num_rays)).tolist()
+    m.intensities = [1.0] * num_rays
+    return m
