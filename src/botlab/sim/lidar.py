@@ -223,9 +223,8 @@ def sample_rays(ls, lp, walls, normals, ox, oy, res, hist, t0, h, t1, utime0, rn
         a = two_pi * (t - ls[TURN_START]) / ls[TURN_PERIOD]
         if lp[P_ANGLE_JITTER] > 0.0:
             a += lp[P_ANGLE_JITTER] * rng.standard_normal()
-        a = a % two_pi
-        if a > 6.283185:  # would round to 2*pi in the message's float32
-            a = 0.0
+        # jitter never moves a ray out of its turn; 6.283185 is the largest float32 below 2*pi
+        a = min(max(a, 0.0), 6.283185)
         lx = x + lp[P_OFFSET_X] * math.cos(th)
         ly = y + lp[P_OFFSET_X] * math.sin(th)
         d, cos_inc = cast_ray(walls, normals, ox, oy, res, lx, ly, th - a, lp[P_MAX_RANGE])

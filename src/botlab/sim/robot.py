@@ -11,7 +11,7 @@ Body speeds (Siegwart, Introduction to Autonomous Mobile Robots, 3.2): ``v = (vR
 ``w = (vR - vL) / b`` with the true wheel base ``b`` (``sim.wheel_base_true``), integrated along
 the arc. The robot is a disc of ``robot.radius``: a step that would overlap a wall is not taken
 (touching stops the robot; it can still turn in place, a disc's footprint does not change), and
-each new contact counts as one collision.
+each new contact counts as one collision (a contact lasts until the robot is clear of the wall).
 """
 
 from __future__ import annotations

@@ -26,7 +26,7 @@ from botlab.sim.lidar import LidarScan
 from botlab.sim.motors import MotorModel, first_order, ou_step, steady_speed
 from botlab.sim.robot import arc_step, move_disc, wrap
 from botlab.sim.sensors import GRAVITY, counts_per_radian, encoder_reading, glitch_step, gyro_z
-from botlab.sim.world import World
+from botlab.sim.world import World, disc_is_free
 
 # state vector
 (S_X, S_Y, S_TH, S_WL, S_WR, S_NL, S_NR, S_GL, S_GR, S_SLIP_L, S_SLIP_R, S_CL, S_CR,
@@ -43,6 +43,8 @@ STATE_SIZE = 28
  P_GYRO_DRIFT, P_ACCEL_NOISE) = range(33)
 PARAM_SIZE = 33
 
+CONTACT_MARGIN = 0.005  # m from a wall within which a contact lasts
+
 
 @dataclass(frozen=True, slots=True)
 class SimReading:
@@ -52,7 +54,8 @@ class SimReading:
     encoder polarity); ``gyro`` rad/s and ``accel`` m/s^2 body frame as on ``MBOT_IMU``; ``yaw``
     the IMU's integrated heading (rad); ``scan`` the lidar turn that ended in this step, if any.
     Truth: ``pose`` (x, y, theta) of the axle centre, ``wheel_speeds`` rim speeds (m/s, positive
-    forward), ``collisions`` contacts so far, ``touching`` whether a wall stopped the last sub-step.
+    forward), ``collisions`` contacts so far, ``touching`` whether the robot is in contact: a wall
+    stopped it and it has not yet backed off by :data:`CONTACT_MARGIN`.
     """
 
     utime: int
@@ -141,9 +144,13 @@ def _advance(s, p, duty_l, duty_r, t0, t1, n_sub, walls, clearance, normals, ox,
         v = 0.5 * (v_l + v_r)
         nx, ny, nth = arc_step(x, y, th, v, (v_r - v_l) / p[P_BASE], h)
         x2, y2, blocked = move_disc(walls, clearance, ox, oy, res, p[P_BODY_RADIUS], x, y, nx, ny)
-        if blocked and s[S_TOUCH] == 0.0:
-            s[S_COLLISIONS] += 1.0
-        s[S_TOUCH] = 1.0 if blocked else 0.0
+        if blocked:
+            if s[S_TOUCH] == 0.0:
+                s[S_COLLISIONS] += 1.0
+            s[S_TOUCH] = 1.0
+        elif s[S_TOUCH] != 0.0 and disc_is_free(walls, clearance, ox, oy, res, x2, y2,
+                                                 p[P_BODY_RADIUS] + CONTACT_MARGIN):
+            s[S_TOUCH] = 0.0   # a contact ends once the robot is clear of the wall, not at a bounce
         moved = math.hypot(x2 - x, y2 - y) / h
         s[S_V] = moved if v >= 0.0 else -moved
         x, y, th = x2, y2, nth
@@ -233,6 +240,21 @@ class Sim:
             touching=bool(s[S_TOUCH]),
             scan=scan,
         )
+
+    def teleport(self, x: float, y: float, theta: float) -> tuple[float, float, float]:
+        """Carry the robot to (x, y, theta) (moved to the nearest spot where it fits), as a
+        hand lifting it would: the wheels and the sensors know nothing of it (the kidnapped
+        robot). Returns the pose it was put down at."""
+        x, y = self.world.place(x, y, self.config.robot.radius)
+        s = self._state
+        s[S_X], s[S_Y], s[S_TH] = x, y, wrap(theta)
+        s[S_TOUCH] = 0.0
+        return self.pose
+
+    def step_gyro_bias(self, delta: float) -> None:
+        """Add ``delta`` rad/s to the gyro's bias from now on (a bias step, as after a knock or a
+        temperature jump), on top of ``sim.gyro_bias`` and the drift."""
+        self._state[S_DRIFT] += float(delta)
 
     @property
     def pose(self) -> tuple[float, float, float]:
