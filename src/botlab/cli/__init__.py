@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "botlab.cli.node_cmd",
     "botlab.cli.launch_cmd",
     "botlab.cli.bench_cmd",
+    "botlab.cli.slam_cmd",
     "botlab.cli.bridge_cmd",
 )
 

@@ -37,6 +37,7 @@ CHANNEL_TYPES: dict[str, type] = {
     channels.EXPLORATION_COMMAND: msgs.exploration_command_t,
     channels.PATH_REQUEST: msgs.planner_request_t,
     channels.BOTGUI_GOAL: msgs.pose_xyt_t,
+    channels.MAEBOT_ENCODERS: msgs.maebot_encoder_t,
 }
 
 

@@ -96,9 +96,9 @@ class Slam:
             if global_localization and num_particles is None:
                 num_particles = s.global_particles
             self.filter = ParticleFilter.from_config(s, num_particles, seed)
+            self.monitor = ConvergenceMonitor.from_config(s)
             if global_localization:
                 spread_uniformly(self.filter, self.grid)
-                self.monitor = ConvergenceMonitor.from_config(s)
             else:
                 self.filter.initialize(self.start)
             if mode in (FULL, LOCALIZATION_ONLY):
@@ -164,14 +164,12 @@ class Slam:
             step = math.hypot(odom_end[0] - self._last_odometry[0], odom_end[1] - self._last_odometry[1])
             self._last_odometry = odom_end
             updated = True
-            if self.monitor is not None:
-                self.monitor.update(pf.estimate, step)
+            self.monitor.update(pf.estimate, step)
         since = relative_pose(self._last_odometry, odom_end[None, :])[0]
         pose = compose(pf.estimate.pose, since)
         if self.mode in (FULL, ACTION_ONLY):
             self._map(body.transformed(pose))
-        return SlamResult(scan.end_time, pose, updated, pf.estimate, pf.lost,
-                          self.monitor.converged if self.monitor else False)
+        return SlamResult(scan.end_time, pose, updated, pf.estimate, pf.lost, self.monitor.converged)
 
     def _map(self, world_scan) -> None:
         self.mapping.update(self.grid, world_scan)

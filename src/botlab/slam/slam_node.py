@@ -1,5 +1,6 @@
-"""The SLAM node: LIDAR + ODOMETRY (+ a pose channel in mapping-only mode) in; SLAM_POSE for
-every scan, SLAM_PARTICLES for every filter update and SLAM_MAP every ``map_publish_period`` out.
+"""The SLAM node: LIDAR + ODOMETRY (+ a pose channel in mapping-only mode) in; SLAM_POSE and
+SLAM_STATUS (lost, converged, w_fast / w_slow as ``fit``, the best cluster's spread) for every
+scan, SLAM_PARTICLES for every filter update and SLAM_MAP every ``map_publish_period`` out.
 
 In mapping-only mode with ``slam.mapping_pose_channel = "SLAM_POSE"`` (mapping from a log's own
 SLAM poses) the node does not publish SLAM_POSE, which it reads.
@@ -71,7 +72,7 @@ class SlamNode(Node):
             self.subscribe(s.mapping_pose_channel, msgs.pose_xyt_t, self._on_pose)
         else:
             self.subscribe(channels.ODOMETRY, msgs.odometry_t, self._on_odometry)
-        self.every(s.map_publish_period, self._publish_map, "slam_map")
+        self.every(s.map_publish_period, self.publish_map, "slam_map")
 
     def _on_lidar(self, msg) -> None:
         self._publish(self.slam.add_scan(LidarScan.from_msg(msg)))
@@ -88,20 +89,22 @@ class SlamNode(Node):
             if self.publish_pose:
                 self.publish(channels.SLAM_POSE, pose_msg(r.utime, *r.pose))
             pf = self.slam.filter
-            if pf is not None and r.updated:
+            if pf is None:
+                continue
+            if r.updated:
                 self.publish(channels.SLAM_PARTICLES, encode_particles(
                     r.utime, pf.x, pf.y, pf.theta, pf.parent_x, pf.parent_y, pf.parent_theta, pf.weights))
+            status = msgs.slam_status_t()
+            status.utime, status.lost, status.converged = r.utime, r.lost, r.converged
+            status.fit = pf.w_fast / pf.w_slow if pf.w_slow > 0 else 1.0
+            status.spread_xy, status.spread_theta = r.estimate.std_xy, r.estimate.std_theta
+            self.publish(channels.SLAM_STATUS, status)
         if results and self._published_map_version < 0:
-            self._publish_map(self.now())
+            self.publish_map(self.now())
 
-    def _publish_map(self, utime: int) -> None:
+    def publish_map(self, utime: int) -> None:
         """SLAM_MAP about once a period, only once there is a map (stamped with the runtime clock)."""
         if self.slam.scans == 0 and self.slam.mode != "localization-only":
             return
         self.publish(channels.SLAM_MAP, encode_grid(utime, self.slam.grid))
         self._published_map_version = self.slam.map_version
-
-    def stop(self, utime: int) -> None:
-        if self.slam.scans:
-            self._publish_map(utime)
-

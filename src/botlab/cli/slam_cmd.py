@@ -1,0 +1,234 @@
+"""``botlab slam LOG --mode MODE``: run SLAM on a log as fast as possible.
+
+The log is replayed in lockstep (its own clock, no waiting) into the SLAM node; the node's
+outputs are recorded to a log and the final map written as a lab ``.map``. When the log holds
+``TRUE_POSE`` (after ``--remap``), the RMS position and heading errors of ``SLAM_POSE`` and of
+``ODOMETRY`` against it are reported, each pose compared with the true pose interpolated at its
+own time; the odometry is first put in the true frame at its first pose (odometry starts
+wherever its own zero is).
+
+A log without ``ODOMETRY`` but with the 2017 Maebot's ``MAEBOT_ENCODERS`` gets odometry computed
+from those encoder totals (the lab's odometry equations, the Maebot's geometry).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+import mbot_lcm_msgs as msgs
+from botlab.cli.common import add_json, config_from_args, emit, progress
+from botlab.cli.log_cmd import _remap
+from botlab.control.odometry import odometry_step
+from botlab.errors import BotlabError
+from botlab.messages import channels, pose_msg, wrap_angle
+from botlab.runtime.lcmlog import LogReader
+from botlab.runtime.lockstep import LockstepRunner
+from botlab.runtime.node import Node
+from botlab.runtime.recorder import LogRecorder, LogReplay
+from botlab.slam.map_files import load_grid, save_grid
+from botlab.slam.moving_laser_scan import interpolate_poses
+from botlab.slam.slam import MAPPING_ONLY, MODES
+from botlab.slam.slam_node import SlamNode
+
+# The 2017 Maebot (its team's code): wheel base, wheel circumference / ticks per wheel turn.
+MAEBOT_WHEEL_BASE = 0.08
+MAEBOT_METERS_PER_TICK = 0.100528 / 1200
+
+OUTPUTS = (channels.SLAM_POSE, channels.SLAM_PARTICLES, channels.SLAM_MAP, channels.SLAM_STATUS)
+
+
+class MaebotOdometry(Node):
+    """MAEBOT_ENCODERS (encoder totals) -> ODOMETRY, starting at (0, 0, 0)."""
+
+    name = "maebot_odometry"
+
+    def __init__(self, wheel_base: float = MAEBOT_WHEEL_BASE,
+                 meters_per_tick: float = MAEBOT_METERS_PER_TICK) -> None:
+        super().__init__()
+        self.wheel_base, self.meters_per_tick = wheel_base, meters_per_tick
+        self.pose = (0.0, 0.0, 0.0)
+        self._last: tuple[int, int] | None = None
+        self.subscribe(channels.MAEBOT_ENCODERS, msgs.maebot_encoder_t, self._on_encoders)
+
+    def _on_encoders(self, msg) -> None:
+        ticks = (msg.left_ticks_total, msg.right_ticks_total)
+        if self._last is not None:
+            dl = (ticks[0] - self._last[0]) * self.meters_per_tick
+            dr = (ticks[1] - self._last[1]) * self.meters_per_tick
+            self.pose = odometry_step(*self.pose, dl, dr, self.wheel_base)
+        self._last = ticks
+        self.publish(channels.ODOMETRY, pose_msg(msg.utime, *self.pose, t=msgs.odometry_t))
+
+
+class _PoseCollector(Node):
+    """Keeps every pose seen on a few channels, for the error report."""
+
+    name = "pose_collector"
+
+    def __init__(self, chans: tuple[str, ...]) -> None:
+        super().__init__()
+        self.poses: dict[str, list[tuple[int, float, float, float]]] = {c: [] for c in chans}
+        for c in chans:
+            self.subscribe(c, msgs.pose_xyt_t, lambda m, c=c: self.poses[c].append((m.utime, m.x, m.y, m.theta)))
+
+    def arrays(self, channel: str) -> tuple[np.ndarray, np.ndarray]:
+        a = np.array(self.poses[channel], dtype=np.float64).reshape(-1, 4)
+        return a[:, 0].astype(np.int64), a[:, 1:]
+
+
+def pose_errors(times, poses, true_times, true_poses) -> tuple[np.ndarray, np.ndarray]:
+    """Position (m) and absolute heading (rad) errors of ``poses`` against the truth
+    interpolated at their times; poses outside the truth's time span are left out."""
+    times = np.asarray(times)
+    inside = (times >= true_times[0]) & (times <= true_times[-1])
+    truth = interpolate_poses(times[inside], true_times, true_poses)
+    p = np.asarray(poses)[inside]
+    return (np.hypot(p[:, 0] - truth[:, 0], p[:, 1] - truth[:, 1]),
+            np.abs(wrap_angle(p[:, 2] - truth[:, 2])))
+
+
+def align_to(times, poses, true_times, true_poses) -> np.ndarray:
+    """``poses`` moved rigidly so that the first one inside the truth's span sits on the truth."""
+    times = np.asarray(times)
+    k = int(np.argmax(times >= true_times[0]))
+    t0 = interpolate_poses([times[k]], true_times, true_poses)[0]
+    o0 = poses[k]
+    rot = t0[2] - o0[2]
+    c, s = math.cos(rot), math.sin(rot)
+    dx, dy = poses[:, 0] - o0[0], poses[:, 1] - o0[1]
+    return np.column_stack([t0[0] + c * dx - s * dy, t0[1] + s * dx + c * dy,
+                            wrap_angle(poses[:, 2] + rot)])
+
+
+def _rms(a: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(a ** 2))) if a.size else None
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("slam", help="run SLAM on a log as fast as possible",
+                       description="Replay LOG into the SLAM node as fast as possible; write the map "
+                                   "and a log of the outputs; with TRUE_POSE in the log, report RMS "
+                                   "errors of SLAM_POSE and ODOMETRY.")
+    p.add_argument("log", metavar="LOG")
+    p.add_argument("--mode", choices=MODES, default=None, help="SLAM mode (default: slam.mode)")
+    p.add_argument("--map", metavar="FILE", help="the map for localization-only mode")
+    p.add_argument("--global", dest="global_localization", action="store_true",
+                   help="localization-only: start with particles over the whole free space")
+    p.add_argument("--particles", type=int, metavar="N", help="number of particles")
+    p.add_argument("--out-map", metavar="FILE", help="map to write (default: LOG's name + _slam.map)")
+    p.add_argument("--out-log", metavar="FILE", help="log of the outputs (default: LOG's name + _slam.log)")
+    p.add_argument("--log-particles", action="store_true", help="also record SLAM_PARTICLES (large)")
+    p.add_argument("--remap", action="append", default=[], metavar="OLD=NEW",
+                   help="rename a log channel, e.g. RPLIDAR_LASER=LIDAR (repeatable)")
+    add_json(p)
+    p.set_defaults(func=run)
+
+
+def _scan_log(path: Path, remap: dict[str, str]) -> tuple[dict[str, int], str | None]:
+    reader = LogReader(path)
+    counts: dict[str, int] = {}
+    for ev in reader:
+        ch = remap.get(ev.channel, ev.channel)
+        counts[ch] = counts.get(ch, 0) + 1
+    return counts, reader.problem()
+
+
+def run(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    mode = args.mode or config.slam.mode
+    if args.particles is not None and args.particles < 1:
+        raise BotlabError(f"--particles must be positive, got {args.particles}")
+    if args.map and mode != "localization-only":
+        raise BotlabError("--map is for --mode localization-only")
+    remap = _remap(args.remap)
+    path = Path(args.log)
+    counts, problem = _scan_log(path, remap)
+    if channels.LIDAR not in counts:
+        raise BotlabError(f"{path}: no {channels.LIDAR} channel (have {', '.join(sorted(counts)) or 'none'}); "
+                          f"rename the lidar's with --remap NAME=LIDAR")
+    pose_channel = config.slam.mapping_pose_channel
+    nodes: list[Node] = []
+    if mode == MAPPING_ONLY:
+        if pose_channel not in counts:
+            raise BotlabError(f"{path}: mapping-only mode needs poses on {pose_channel} "
+                              f"(set slam.mapping_pose_channel, or --remap NAME={pose_channel})")
+    elif channels.ODOMETRY not in counts:
+        if channels.MAEBOT_ENCODERS not in counts:
+            raise BotlabError(f"{path}: mode {mode} needs {channels.ODOMETRY} (or {channels.MAEBOT_ENCODERS})")
+        nodes.append(MaebotOdometry())
+    grid = load_grid(args.map) if args.map else None
+    keep = [c for c in counts if c not in OUTPUTS
+            or (mode == MAPPING_ONLY and c == pose_channel)]
+    replay = LogReplay(path, remap=remap, channels=keep)
+    slam = SlamNode(config, mode=mode, map=grid, num_particles=args.particles,
+                    global_localization=args.global_localization or None)
+    out_map = Path(args.out_map or f"{path.stem}_slam.map")
+    out_log = Path(args.out_log or f"{path.stem}_slam.log")
+    recorded = [c for c in OUTPUTS if c != channels.SLAM_PARTICLES or args.log_particles]
+    recorder = LogRecorder(out_log, recorded + [channels.ODOMETRY, channels.TRUE_POSE])
+    collector = _PoseCollector((channels.SLAM_POSE, channels.ODOMETRY, channels.TRUE_POSE))
+    nodes += [slam, collector, recorder]
+    first = replay.first_timestamp()
+    runner = LockstepRunner([replay, *nodes], start_utime=first or 0)
+    total = sum(counts[c] for c in keep)
+    wall0 = time.perf_counter()
+    with progress(total=total, desc="slam", unit="msg") as bar:
+        seen = 0
+        while not replay.done and runner.step():
+            if replay.count - seen >= 200:
+                bar.update(replay.count - seen)
+                seen = replay.count
+        bar.update(replay.count - seen)
+    log_span = (runner.utime - (first or 0)) / 1e6
+    slam.publish_map(runner.utime)  # the final map, into the output log
+    runner.bus.handle_pending()
+    runner.stop()
+    wall = time.perf_counter() - wall0
+    save_grid(slam.slam.grid, out_map)
+    pf = slam.slam.filter
+    result = {
+        "log": str(path), "mode": mode, "particles": pf.n if pf else 0,
+        "scans": slam.slam.scans, "dropped_scans": slam.slam.dropped_scans,
+        "log_duration_s": log_span, "wall_s": wall,
+        "speed_x_realtime": log_span / wall if wall > 0 else None,
+        "map": str(out_map), "out_log": str(out_log),
+        "occupied_cells": int(slam.slam.grid.occupied().sum()),
+        "log_problem": problem,
+    }
+    if collector.poses[channels.TRUE_POSE] and collector.poses[channels.SLAM_POSE]:
+        tt, tp = collector.arrays(channels.TRUE_POSE)
+        st, sp = collector.arrays(channels.SLAM_POSE)
+        e_xy, e_th = pose_errors(st, sp, tt, tp)
+        result["slam_rms_position_m"] = _rms(e_xy)
+        result["slam_rms_heading_deg"] = math.degrees(_rms(e_th)) if e_th.size else None
+        result["slam_max_position_m"] = float(e_xy.max()) if e_xy.size else None
+        result["compared_poses"] = int(e_xy.size)
+        if collector.poses[channels.ODOMETRY]:
+            ot, op = collector.arrays(channels.ODOMETRY)
+            o_xy, o_th = pose_errors(ot, align_to(ot, op, tt, tp), tt, tp)
+            result["odometry_rms_position_m"] = _rms(o_xy)
+            result["odometry_rms_heading_deg"] = math.degrees(_rms(o_th)) if o_th.size else None
+    emit(args, result, _text)
+    return 0
+
+
+def _text(r: dict) -> str:
+    lines = [f"{r['log']}: {r['mode']}, {r['scans']} scans in {r['wall_s']:.2f} s "
+             f"({r['speed_x_realtime']:.1f}x real time), {r['particles']} particles",
+             f"  map {r['map']} ({r['occupied_cells']} occupied cells), outputs {r['out_log']}"]
+    if "slam_rms_position_m" in r and r["slam_rms_position_m"] is not None:
+        lines.append(f"  SLAM_POSE vs TRUE_POSE: RMS {r['slam_rms_position_m']:.4f} m, "
+                     f"{r['slam_rms_heading_deg']:.2f} deg ({r['compared_poses']} poses)")
+    if r.get("odometry_rms_position_m") is not None:
+        lines.append(f"  ODOMETRY  vs TRUE_POSE: RMS {r['odometry_rms_position_m']:.4f} m, "
+                     f"{r['odometry_rms_heading_deg']:.2f} deg")
+    if r["dropped_scans"]:
+        lines.append(f"  warning: {r['dropped_scans']} scans dropped (no poses for them)")
+    if r["log_problem"]:
+        lines.append(f"  warning: {r['log_problem']}")
+    return "\n".join(lines)
