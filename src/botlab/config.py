@@ -169,19 +169,6 @@ class SlamConfig:
     mode: str
     map_file: str
     global_localization: bool
-    resample_threshold: float
-    cluster_radius: float
-    random_injection: bool
-    seed: int
-    mapping_pose_channel: str
-    global_particles: int
-    converged_xy: float
-    converged_theta: float
-    converged_weight: float
-    converged_updates: int
-    mode: str
-    map_file: str
-    global_localization: bool
 
 
 @dataclass(frozen=True)
@@ -356,8 +343,6 @@ _RULES.update({
     "slam.z_hit": (0.0, 1.0, False), "slam.z_rand": (0.0, 1.0, False),
     "slam.resample_threshold": (0.0, 1.0, False), "slam.cluster_radius": (0.0, None, True),
     "slam.global_particles": (0, None, True), "slam.converged_weight": (0.0, 1.0, False),
-    "slam.resample_threshold": (0.0, 1.0, False), "slam.cluster_radius": (0.0, None, True),
-    "slam.global_particles": (0, None, True), "slam.converged_weight": (0.0, 1.0, False),
     "lidar.dropout_probability": (0.0, 1.0, False), "sim.slip_probability": (0.0, 1.0, False),
     "sim.encoder_glitch_probability": (0.0, 1.0, False), "gui.port": (0, 65535, False),
 })
@@ -383,8 +368,6 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "motion_controller.pose_source": ("auto", "SLAM_POSE", "ODOMETRY", "TRUE_POSE"),
     "slam.action_model": ("k1k2", "alpha"),
     "slam.sensor_model": ("likelihood-field", "endpoint"),
-    "slam.mapping_pose_channel": ("TRUE_POSE", "SLAM_POSE"),
-    "slam.mode": ("full", "mapping-only", "localization-only", "action-only"),
     "slam.mapping_pose_channel": ("TRUE_POSE", "SLAM_POSE"),
     "slam.mode": ("full", "mapping-only", "localization-only", "action-only"),
     "sim.weak_wheel": ("none", "left", "right"),

@@ -16,7 +16,6 @@ NODES: dict[str, str] = {
     "motion_controller": "botlab.control.motion_controller_node:MotionControllerNode",
     "sim": "botlab.sim.node:SimNode",
     "slam": "botlab.slam.slam_node:SlamNode",
-    "slam": "botlab.slam.slam_node:SlamNode",
 }
 
 
