@@ -96,6 +96,7 @@ class OdometryConfig:
     gyro_threshold: float
     gyro_bias_samples: int
     standstill_speed: float
+    standstill_steps: int
 
 
 @dataclass(frozen=True)

@@ -85,15 +85,30 @@ def test_step_is_invariant_to_full_turns_of_the_heading(dl, dr, theta, k):
 
 
 def _stand(odo: Odometry, rate: float, n: int, dt: float = 0.02) -> None:
-    for _ in range(n):
+    """Stand still long enough for ``n`` gyro samples to count toward the bias."""
+    for _ in range(odo.config.standstill_steps + n):
         odo.update(0.0, 0.0, rate, dt)
 
 
 def test_gyro_bias_is_estimated_while_standing_still():
     odo = _odo(gyro_bias_samples=20)
-    _stand(odo, 0.01, 30)
+    _stand(odo, 0.01, 19)
+    assert not odo.gyro_bias.ready
+    _stand(odo, 0.01, 1)
     assert odo.gyro_bias.ready and odo.gyro_bias.bias == pytest.approx(0.01)
     assert odo.theta == 0.0  # standing still never turns the pose
+
+
+def test_a_slow_turn_with_tickless_steps_is_not_standing_still():
+    # Turning at 0.1 rad/s the wheels move under a tick in most steps: the gyro then reads the
+    # turn, which must not be taken for bias.
+    odo = _odo(gyro_bias_samples=5, standstill_steps=10)
+    _stand(odo, 0.0, 5)
+    tick = 1.7e-4
+    for k in range(200):
+        d = tick if k % 5 == 0 else 0.0
+        odo.update(-d, d, 0.1, 0.02)
+    assert odo.gyro_bias.bias == pytest.approx(0.0)
 
 
 def test_gyrodometry_uses_the_gyro_when_the_wheels_slip():

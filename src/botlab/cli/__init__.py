@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "botlab.cli.bench_cmd",
     "botlab.cli.slam_cmd",
     "botlab.cli.bridge_cmd",
+    "botlab.cli.control_cmd",
 )
 
 

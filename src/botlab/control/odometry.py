@@ -10,7 +10,8 @@ Per firmware step, from the wheel travels ``dsL``, ``dsR`` (m) and the wheel bas
 Gyrodometry: with ``dtheta_gyro = (gyro_z - bias) dt``, if ``|dtheta_gyro - dtheta| >
 threshold`` the gyro's heading change replaces the odometry's for that step (the wheels
 slipped or disagree), else the odometry's is kept (the gyro drifts). The gyro bias is the mean
-of the last ``gyro_bias_samples`` rates read while both wheels stood still.
+of the last ``gyro_bias_samples`` rates read while both wheels stood still (no more than
+``standstill_speed`` m of travel a step) for more than ``standstill_steps`` steps.
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ class Odometry:
         self.x = self.y = self.theta = 0.0
         self.gyro_bias = GyroBias(config.gyro_bias_samples)
         self.gyro_steps = 0  # steps whose heading change came from the gyro
+        self._still_steps = 0
 
     @property
     def pose(self) -> tuple[float, float, float]:
@@ -83,8 +85,12 @@ class Odometry:
         c = self.config
         dtheta = (ds_right - ds_left) / self.wheel_base
         if gyro_z is not None and dt > 0:
-            standing = abs(ds_left) < c.standstill_speed and abs(ds_right) < c.standstill_speed
-            if standing:
+            if abs(ds_left) <= c.standstill_speed and abs(ds_right) <= c.standstill_speed:
+                self._still_steps += 1
+            else:
+                self._still_steps = 0
+            # Only a robot still for a while is standing: a slow turn can show no tick in a step.
+            if self._still_steps > c.standstill_steps:
                 self.gyro_bias.add(gyro_z)
             elif c.use_gyrodometry and self.gyro_bias.ready:
                 dtheta_gyro = (gyro_z - self.gyro_bias.bias) * dt

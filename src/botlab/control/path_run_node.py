@@ -53,7 +53,8 @@ class PathRunNode(Node):
                                    config.robot.wheel_base)
                      for key, gyro in (("plain", False), ("gyro", True))}
         self._speed = EncoderSpeed(config.robot)
-        self._gyro_z: float | None = None
+        self._gyro: tuple[int, float] | None = None           # (utime, z rate rad/s)
+        self._pending: tuple[int, float, float, float] | None = None  # (utime, dt, dl, dr)
         self._state = "pause"
         self._since = 0
         self._moved = False
@@ -80,15 +81,28 @@ class PathRunNode(Node):
             self.trace.append(((self.now() - self._t0) * 1e-6, self.poses["odometry"], self.poses["true_pose"]))
 
     def _on_imu(self, m) -> None:
-        self._gyro_z = float(m.gyro[2])
+        self._gyro = (int(m.utime), float(m.gyro[2]))
+        if self._pending is not None and self._pending[0] == self._gyro[0]:
+            self._integrate()
 
     def _on_encoders(self, m) -> None:
+        if self._pending is not None:   # no IMU sample with its stamp came: use the latest
+            self._integrate()
         got = self._speed.update(m.utime, m.leftticks, m.rightticks)
         if got is None or self.poses["odometry"] is None:
             return
-        dt, dl, dr = got
+        self._pending = (int(m.utime), *got)
+        if self._gyro is not None and self._gyro[0] == m.utime:
+            self._integrate()
+
+    def _integrate(self) -> None:
+        """Advance both odometries by the pending encoder interval, with the gyro sample of the
+        same stamp when there is one (the firmware reads both in one step)."""
+        _, dt, dl, dr = self._pending
+        self._pending = None
+        gyro_z = self._gyro[1] if self._gyro is not None else None
         for key, odo in self._odo.items():
-            self.poses[key] = odo.update(dl, dr, self._gyro_z, dt)
+            self.poses[key] = odo.update(dl, dr, gyro_z, dt)
 
     def _on_command(self, m) -> None:
         if self._state != "run":
