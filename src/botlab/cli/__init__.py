@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "botlab.cli.launch_cmd",
     "botlab.cli.bench_cmd",
     "botlab.cli.slam_cmd",
+    "botlab.cli.plot_cmd",
     "botlab.cli.bridge_cmd",
     "botlab.cli.control_cmd",
 )

@@ -25,13 +25,13 @@ from botlab.cli.common import add_json, config_from_args, emit, progress
 from botlab.cli.log_cmd import _remap
 from botlab.control.odometry import odometry_step
 from botlab.errors import BotlabError
-from botlab.messages import channels, pose_msg, wrap_angle
+from botlab.messages import channels, pose_msg
 from botlab.runtime.lcmlog import LogReader
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder, LogReplay
 from botlab.slam.map_files import load_grid, save_grid
-from botlab.slam.moving_laser_scan import interpolate_poses
+from botlab.slam.pose_error import align_to, pose_errors, rms
 from botlab.slam.slam import MAPPING_ONLY, MODES
 from botlab.slam.slam_node import SlamNode
 
@@ -79,34 +79,6 @@ class _PoseCollector(Node):
     def arrays(self, channel: str) -> tuple[np.ndarray, np.ndarray]:
         a = np.array(self.poses[channel], dtype=np.float64).reshape(-1, 4)
         return a[:, 0].astype(np.int64), a[:, 1:]
-
-
-def pose_errors(times, poses, true_times, true_poses) -> tuple[np.ndarray, np.ndarray]:
-    """Position (m) and absolute heading (rad) errors of ``poses`` against the truth
-    interpolated at their times; poses outside the truth's time span are left out."""
-    times = np.asarray(times)
-    inside = (times >= true_times[0]) & (times <= true_times[-1])
-    truth = interpolate_poses(times[inside], true_times, true_poses)
-    p = np.asarray(poses)[inside]
-    return (np.hypot(p[:, 0] - truth[:, 0], p[:, 1] - truth[:, 1]),
-            np.abs(wrap_angle(p[:, 2] - truth[:, 2])))
-
-
-def align_to(times, poses, true_times, true_poses) -> np.ndarray:
-    """``poses`` moved rigidly so that the first one inside the truth's span sits on the truth."""
-    times = np.asarray(times)
-    k = int(np.argmax(times >= true_times[0]))
-    t0 = interpolate_poses([times[k]], true_times, true_poses)[0]
-    o0 = poses[k]
-    rot = t0[2] - o0[2]
-    c, s = math.cos(rot), math.sin(rot)
-    dx, dy = poses[:, 0] - o0[0], poses[:, 1] - o0[1]
-    return np.column_stack([t0[0] + c * dx - s * dy, t0[1] + s * dx + c * dy,
-                            wrap_angle(poses[:, 2] + rot)])
-
-
-def _rms(a: np.ndarray) -> float | None:
-    return float(np.sqrt(np.mean(a ** 2))) if a.size else None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -203,16 +175,16 @@ def run(args: argparse.Namespace) -> int:
     if collector.poses[channels.TRUE_POSE] and collector.poses[channels.SLAM_POSE]:
         tt, tp = collector.arrays(channels.TRUE_POSE)
         st, sp = collector.arrays(channels.SLAM_POSE)
-        e_xy, e_th = pose_errors(st, sp, tt, tp)
-        result["slam_rms_position_m"] = _rms(e_xy)
-        result["slam_rms_heading_deg"] = math.degrees(_rms(e_th)) if e_th.size else None
+        _, e_xy, e_th = pose_errors(st, sp, tt, tp)
+        result["slam_rms_position_m"] = rms(e_xy)
+        result["slam_rms_heading_deg"] = math.degrees(rms(e_th)) if e_th.size else None
         result["slam_max_position_m"] = float(e_xy.max()) if e_xy.size else None
         result["compared_poses"] = int(e_xy.size)
         if collector.poses[channels.ODOMETRY]:
             ot, op = collector.arrays(channels.ODOMETRY)
-            o_xy, o_th = pose_errors(ot, align_to(ot, op, tt, tp), tt, tp)
-            result["odometry_rms_position_m"] = _rms(o_xy)
-            result["odometry_rms_heading_deg"] = math.degrees(_rms(o_th)) if o_th.size else None
+            _, o_xy, o_th = pose_errors(ot, align_to(ot, op, tt, tp), tt, tp)
+            result["odometry_rms_position_m"] = rms(o_xy)
+            result["odometry_rms_heading_deg"] = math.degrees(rms(o_th)) if o_th.size else None
     emit(args, result, _text)
     return 0
 

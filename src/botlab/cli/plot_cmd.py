@@ -1,0 +1,161 @@
+"""``botlab plot pose-error LOG`` and ``botlab plot map-paths LOG``: pictures of a SLAM run.
+
+- ``pose-error``: position and heading error of SLAM_POSE and of ODOMETRY against TRUE_POSE
+  over time (the odometry put in the true frame at its first pose).
+- ``map-paths``: the map (``--map FILE``, else the log's last SLAM_MAP) with the true, odometry
+  and SLAM paths drawn over it.
+
+LOG is typically the output log of ``botlab slam`` (which records SLAM_POSE, SLAM_MAP,
+ODOMETRY and TRUE_POSE); ``--remap`` renames a log's channels first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+import mbot_lcm_msgs as msgs
+from botlab.cli.common import add_json, emit
+from botlab.cli.log_cmd import _remap
+from botlab.errors import BotlabError
+from botlab.fileio import atomic_path
+from botlab.messages import channels
+from botlab.runtime.lcmlog import read_events
+from botlab.slam.map_files import load_grid
+from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.slam.pose_error import align_to, pose_errors, rms
+
+POSE_CHANNELS = (channels.TRUE_POSE, channels.ODOMETRY, channels.SLAM_POSE)
+COLOURS = {channels.TRUE_POSE: "tab:green", channels.ODOMETRY: "tab:red", channels.SLAM_POSE: "tab:blue"}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plot", help="plots of SLAM runs (PNG)")
+    psub = p.add_subparsers(dest="plot_command", metavar="PLOT", required=True)
+    e = psub.add_parser("pose-error", help="SLAM and odometry error against TRUE_POSE over time")
+    m = psub.add_parser("map-paths", help="the map with the true, odometry and SLAM paths")
+    m.add_argument("--map", metavar="FILE", help="map file (default: the log's last SLAM_MAP)")
+    for q, func in ((e, pose_error), (m, map_paths)):
+        q.add_argument("log", metavar="LOG")
+        q.add_argument("--out", metavar="PNG", help="picture to write (default: LOG's name + _<plot>.png)")
+        q.add_argument("--remap", action="append", default=[], metavar="OLD=NEW", help="rename a channel")
+        add_json(q)
+        q.set_defaults(func=func)
+
+
+def read_log(path: str, remap: dict[str, str]) -> tuple[dict[str, np.ndarray], OccupancyGrid | None]:
+    """Poses per channel as (n, 4) arrays of (utime, x, y, theta), and the last SLAM_MAP."""
+    poses: dict[str, list] = {c: [] for c in POSE_CHANNELS}
+    last_map = None
+    for ev in read_events(path, strict=True):
+        ch = remap.get(ev.channel, ev.channel)
+        if ch in poses:
+            m = msgs.pose_xyt_t.decode(ev.data)
+            poses[ch].append((m.utime, m.x, m.y, m.theta))
+        elif ch == channels.SLAM_MAP:
+            last_map = ev.data
+    grid = None
+    if last_map is not None:
+        g = msgs.occupancy_grid_t.decode(last_map)
+        cells = np.array(g.cells, dtype=np.int8).reshape(g.height, g.width)
+        grid = OccupancyGrid(g.origin_x, g.origin_y, g.meters_per_cell, cells)
+    return {c: np.array(v, dtype=np.float64).reshape(-1, 4) for c, v in poses.items()}, grid
+
+
+def _out(args, suffix: str) -> Path:
+    return Path(args.out or f"{Path(args.log).stem}_{suffix}.png")
+
+
+def _figure():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def pose_error(args: argparse.Namespace) -> int:
+    poses, _ = read_log(args.log, _remap(args.remap))
+    truth = poses[channels.TRUE_POSE]
+    if len(truth) < 2:
+        raise BotlabError(f"{args.log}: needs {channels.TRUE_POSE} to plot errors against")
+    tt, tp = truth[:, 0], truth[:, 1:]
+    plt = _figure()
+    fig, (ax_xy, ax_th) = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
+    result = {"log": args.log}
+    t0 = tt[0]
+    for ch in (channels.ODOMETRY, channels.SLAM_POSE):
+        p = poses[ch]
+        if len(p) == 0:
+            continue
+        est = align_to(p[:, 0], p[:, 1:], tt, tp) if ch == channels.ODOMETRY else p[:, 1:]
+        t, e_xy, e_th = pose_errors(p[:, 0], est, tt, tp)
+        ax_xy.plot((t - t0) / 1e6, e_xy, color=COLOURS[ch], label=f"{ch} (RMS {rms(e_xy) or 0:.3f} m)")
+        ax_th.plot((t - t0) / 1e6, np.degrees(e_th), color=COLOURS[ch],
+                   label=f"{ch} (RMS {math.degrees(rms(e_th) or 0):.2f} deg)")
+        result[ch] = {"rms_position_m": rms(e_xy), "rms_heading_deg": math.degrees(rms(e_th) or 0),
+                      "poses": int(e_xy.size)}
+    ax_xy.set_ylabel("position error (m)")
+    ax_th.set_ylabel("heading error (deg)")
+    ax_th.set_xlabel("time (s)")
+    for ax in (ax_xy, ax_th):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper left")
+    ax_xy.set_title(f"pose error against {channels.TRUE_POSE}: {Path(args.log).name}")
+    result["png"] = str(_save(fig, plt, _out(args, "pose_error")))
+    emit(args, result, lambda r: f"wrote {r['png']}")
+    return 0
+
+
+def map_paths(args: argparse.Namespace) -> int:
+    poses, logged_map = read_log(args.log, _remap(args.remap))
+    grid = load_grid(args.map) if args.map else logged_map
+    if grid is None:
+        raise BotlabError(f"{args.log}: no {channels.SLAM_MAP} in the log; give the map with --map FILE")
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(8, 8))
+    l = grid.cells.astype(np.float32)
+    grey = np.where(l > 0, 0.5 - l / 254, np.where(l < 0, 0.67 - l / 384, 0.67))
+    extent = (grid.origin_x, grid.origin_x + grid.width * grid.meters_per_cell,
+              grid.origin_y, grid.origin_y + grid.height * grid.meters_per_cell)
+    ax.imshow(grey, cmap="gray", vmin=0, vmax=1, origin="lower", extent=extent, interpolation="nearest")
+    truth = poses[channels.TRUE_POSE]
+    drawn = {}
+    for ch in POSE_CHANNELS:
+        p = poses[ch]
+        if len(p) == 0:
+            continue
+        xy = p[:, 1:]
+        if ch == channels.ODOMETRY and len(truth) > 1:
+            xy = align_to(p[:, 0], p[:, 1:], truth[:, 0], truth[:, 1:])
+        ax.plot(xy[:, 0], xy[:, 1], color=COLOURS[ch], lw=1.2, label=ch)
+        drawn[ch] = int(len(p))
+    if not drawn:
+        raise BotlabError(f"{args.log}: no poses on {', '.join(POSE_CHANNELS)}")
+    pts = np.vstack([poses[c][:, 1:3] for c in drawn])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    occ = np.argwhere(grid.cells > 0)
+    if occ.size:
+        ox, oy = grid.cell_to_world(occ[:, 1], occ[:, 0])
+        lo = np.minimum(lo, [ox.min(), oy.min()])
+        hi = np.maximum(hi, [ox.max(), oy.max()])
+    pad = 0.3
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(loc="upper right")
+    ax.set_title(Path(args.log).name)
+    png = _save(fig, plt, _out(args, "map_paths"))
+    emit(args, {"log": args.log, "png": str(png), "paths": drawn}, lambda r: f"wrote {r['png']}")
+    return 0
+
+
+def _save(fig, plt, path: Path) -> Path:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+    plt.close(fig)
+    return path
