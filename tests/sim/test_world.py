@@ -60,17 +60,28 @@ def test_bad_world_specs_are_one_clear_error(tmp_path):
 def test_maze_is_one_connected_free_space(seed, cols, rows, loops):
     w = generate_maze(cols, rows, seed=seed, loops=loops)
     assert w.is_free(0.0, 0.0) and w.disc_is_free(0.0, 0.0, ROBOT_RADIUS)
+    assert w.start[2] == (0.0 if cols > 1 else np.pi / 2)
     free = ~w.walls
     assert w.reachable().sum() == free.sum()
     # every cell centre is reachable by the robot's disc, not only by a point
-    k = round(0.6 / w.resolution)
-    cx, cy = w.cell_to_world((np.arange(cols) * k + (1 + k) / 2 - 0.5), np.zeros(cols))
     reach = w.reachable(ROBOT_RADIUS)
     for c in range(cols):
         for r in range(rows):
-            x, y = c * 0.6, r * 0.6
-            gx, gy = w.world_to_cell(x, y)
+            gx, gy = w.world_to_cell(c * 0.6, r * 0.6)
             assert reach[gy, gx], (c, r)
+    # the tour visits every cell, one open side at a time, and comes back
+    tour = w.tour
+    assert tour[0] == tour[-1] == (0.0, 0.0)
+    assert {(round(x / 0.6), round(y / 0.6)) for x, y in tour} == {(c, r) for c in range(cols) for r in range(rows)}
+    _assert_clear(w, tour, ROBOT_RADIUS + 0.15)
+
+
+def _assert_clear(w: World, tour, clearance: float) -> None:
+    for a, b in zip(tour, tour[1:]):
+        assert np.hypot(b[0] - a[0], b[1] - a[1]) > 0
+        for t in np.linspace(0, 1, 50):
+            x, y = a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])
+            assert w.disc_is_free(x, y, clearance), (a, b, t)
 
 
 def test_maze_is_seeded():
@@ -89,9 +100,12 @@ def test_maze_walls_are_thin_and_cells_about_0_6_m():
 @pytest.mark.parametrize("name", sorted(BUILTIN))
 def test_builtin_worlds_have_a_free_start(name):
     w = load_world(name)
-    x, y, _ = w.start
+    x, y, theta = w.start
+    assert (x, y, theta) == (0.0, 0.0, 0.0)          # SLAM's frame is the world's
     assert w.disc_is_free(x, y, ROBOT_RADIUS)
     assert w.reachable(ROBOT_RADIUS).sum() * w.resolution ** 2 > 2.0  # m^2 to drive in
+    assert w.tour[0] == w.tour[-1] == (0.0, 0.0)
+    _assert_clear(w, w.tour, ROBOT_RADIUS + 0.05)
 
 
 @settings(max_examples=200, deadline=None)

@@ -5,7 +5,9 @@ The lab's mazes are built from floor tiles with thin walls on the tile edges. He
 a spanning tree of the cell graph, so every cell is reachable), then a fraction ``loops`` of the
 remaining inner walls is knocked down so that there is more than one way round, as in the lab.
 The start cell is the bottom-left one; the world's origin is placed so that its centre is at
-(0, 0), where SLAM starts, facing an open side.
+(0, 0), where SLAM starts, and its east side is always open so that the robot starts facing +x
+(the frame of SLAM's map). The world's tour walks the maze depth first from the start cell,
+through every cell and back, along cell centres.
 """
 
 from __future__ import annotations
@@ -67,6 +69,8 @@ def generate_maze(cols: int, rows: int, seed: int = 0, cell_size: float = 0.6,
         raise WorldError(f"maze cell size {cell_size:g} m is under three grid cells of {resolution:g} m")
     rng = np.random.default_rng(seed)
     east, north = carve(cols, rows, rng, loops)
+    if cols > 1:
+        east[0, 0] = False   # start facing +x
     walls = np.zeros((rows * k + 1, cols * k + 1), bool)
     walls[0, :] = walls[-1, :] = True
     walls[:, 0] = walls[:, -1] = True
@@ -79,5 +83,39 @@ def generate_maze(cols: int, rows: int, seed: int = 0, cell_size: float = 0.6,
     # the start cell's free interior is grid cells 1..k-1; put its centre at (0, 0)
     centre = (1 + k) / 2 * resolution
     theta = 0.0 if not east[0, 0] else math.pi / 2
+    cell = k * resolution
+    tour = tuple((c * cell, r * cell) for c, r in depth_first_tour(east, north))
     return World(walls, -centre, -centre, resolution, (0.0, 0.0, theta),
-                 name or f"maze:{seed}:{cols}x{rows}")
+                 name or f"maze:{seed}:{cols}x{rows}", tour)
+
+
+def depth_first_tour(east: np.ndarray, north: np.ndarray) -> list[tuple[int, int]]:
+    """Cells (col, row) of a depth-first walk from (0, 0) through every reachable cell and back
+    to (0, 0), each step to a neighbour through an open side (neighbours in E, N, W, S order)."""
+    rows, cols = east.shape
+
+    def neighbours(c: int, r: int):
+        if c + 1 < cols and not east[r, c]:
+            yield c + 1, r
+        if r + 1 < rows and not north[r, c]:
+            yield c, r + 1
+        if c > 0 and not east[r, c - 1]:
+            yield c - 1, r
+        if r > 0 and not north[r - 1, c]:
+            yield c, r - 1
+
+    seen = {(0, 0)}
+    walk = [(0, 0)]
+    stack = [((0, 0), neighbours(0, 0))]
+    while stack:
+        cell, options = stack[-1]
+        nxt = next((n for n in options if n not in seen), None)
+        if nxt is None:
+            stack.pop()
+            if stack:
+                walk.append(stack[-1][0])
+            continue
+        seen.add(nxt)
+        walk.append(nxt)
+        stack.append((nxt, neighbours(*nxt)))
+    return walk

@@ -36,7 +36,9 @@ class WorldError(BotlabError):
 
 @dataclass(frozen=True, eq=False)
 class World:
-    """Walls on a grid (``walls[y, x]``, True = wall), metres, and a start pose (x, y, theta)."""
+    """Walls on a grid (``walls[y, x]``, True = wall), metres, a start pose (x, y, theta), and
+    optionally a ``tour``: waypoints (x, y) of a drive round the world from the start, clear of
+    walls (built-in worlds have one; ``botlab sim --drive tour`` follows it)."""
 
     walls: np.ndarray
     origin_x: float
@@ -44,6 +46,7 @@ class World:
     resolution: float
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)
     name: str = "world"
+    tour: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         walls = np.ascontiguousarray(self.walls, dtype=bool)
@@ -54,6 +57,7 @@ class World:
         walls.setflags(write=False)
         object.__setattr__(self, "walls", walls)
         object.__setattr__(self, "start", tuple(float(v) for v in self.start))
+        object.__setattr__(self, "tour", tuple((float(x), float(y)) for x, y in self.tour))
 
     # ----- construction ---------------------------------------------------------------------
 
@@ -268,7 +272,8 @@ def _segment_distance(px: np.ndarray, py: np.ndarray, a: tuple[float, float], b:
 
 def polygon_world(outline: list[tuple[float, float]], name: str, resolution: float = 0.025,
                   wall_thickness: float = 0.05, boxes: tuple[tuple[float, float, float, float], ...] = (),
-                  start: tuple[float, float, float] = (0.0, 0.0, 0.0), margin: float = 0.25) -> World:
+                  start: tuple[float, float, float] = (0.0, 0.0, 0.0), margin: float = 0.25,
+                  tour: tuple[tuple[float, float], ...] = ()) -> World:
     """An arena: free inside the polygon ``outline`` (metres, either winding), walls of
     ``wall_thickness`` along its edges, solid outside, and solid boxes ``(x0, y0, x1, y1)``."""
     from matplotlib.path import Path as MplPath
@@ -290,4 +295,4 @@ def polygon_world(outline: list[tuple[float, float]], name: str, resolution: flo
         walls |= _segment_distance(px, py, tuple(a), tuple(b)) < wall_thickness / 2
     for bx0, by0, bx1, by1 in boxes:
         walls |= (px >= bx0) & (px <= bx1) & (py >= by0) & (py <= by1)
-    return World(walls, ox, oy, resolution, start, name)
+    return World(walls, ox, oy, resolution, start, name, tour)

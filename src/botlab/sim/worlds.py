@@ -9,6 +9,9 @@
   ``drive_square`` ((0, 0) -> (1, 0) -> (1, 1) -> (0, 1)), with two corner boxes that break the
   room's symmetry for localization.
 
+Each built-in world has a tour (:attr:`World.tour`): a drive from the start round the world and
+back, its line at least 0.15 m from any wall, for recording logs without a planner.
+
 :func:`load_world` also reads a world from a map file (``.map``, ``.png``, ``.pgm``, ``.yaml``).
 """
 
@@ -29,19 +32,24 @@ DEFAULT_MAZE_SIZE = (5, 5)
 def obstacle_arena() -> World:
     outline = [(-1.75, 0.35), (0.2, -0.4), (1.55, 0.45), (1.55, 2.2), (0.25, 3.05), (-1.75, 2.3)]
     boxes = ((-1.0, 1.15, -0.4, 1.8), (0.25, 0.65, 1.0, 1.95))
-    return polygon_world(outline, "obstacle_arena", boxes=boxes)
+    # round both boxes, then up and down the corridor between them
+    tour = ((0.0, 0.0), (1.28, 0.5), (1.28, 2.1), (-0.08, 2.45), (-1.38, 2.1), (-1.38, 0.75),
+            (-0.08, 0.45), (-0.08, 2.3), (-0.08, 0.45), (0.0, 0.0))
+    return polygon_world(outline, "obstacle_arena", boxes=boxes, tour=tour)
 
 
 def hexagon() -> World:
     r = 1.8  # circumradius, pointy top
     outline = [(r * math.cos(a), r * math.sin(a)) for a in (math.pi / 2 + k * math.pi / 3 for k in range(6))]
-    return polygon_world(outline, "hexagon")
+    ring = [(math.cos(a), math.sin(a)) for a in (k * math.pi / 3 for k in range(7))]
+    return polygon_world(outline, "hexagon", tour=((0.0, 0.0), *ring, (0.0, 0.0)))
 
 
 def square() -> World:
     outline = [(-0.75, -0.75), (1.75, -0.75), (1.75, 1.75), (-0.75, 1.75)]
     boxes = ((0.3, 0.3, 0.7, 0.7), (-0.7, 1.35, -0.35, 1.7), (1.3, -0.7, 1.7, -0.5))
-    return polygon_world(outline, "square", boxes=boxes)
+    tour = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.0, 0.0))
+    return polygon_world(outline, "square", boxes=boxes, tour=tour)
 
 
 def maze() -> World:
