@@ -49,10 +49,10 @@ import numpy as np
 
 import mbot_lcm_msgs as msgs
 from botlab.bridges import se2
+from botlab.bridges.events import EventList
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_path
 from botlab.messages import channels, lidar_cw_angles, pose_msg, wrap_angle
-from botlab.runtime.lcmlog import LogWriter
 
 FLASER_MAX_RANGE = 80.0  # m, CARMEN's guess for lines that do not say
 # A laser pose that stays this close to odometry ⊕ (one fixed offset) is raw odometry.
@@ -344,11 +344,8 @@ def carmen_to_lcm(log: CarmenLog, out: str | Path, true_pose: str = "auto") -> d
     if out.resolve() == log.path.resolve():
         raise CarmenError(f"{out}: the output would overwrite the input")
     poses = analyse_poses(log)
-    events: list[tuple[int, int, str, bytes]] = []  # (utime, order, channel, data)
-
-    def add(utime: int, channel: str, msg) -> None:
-        events.append((int(utime), len(events), channel, msg.encode()))
-
+    events = EventList()
+    add = events.add
     for s in log.scans:
         add(s.utime, channels.LIDAR, _lidar(s, float(poses.mount[2])))
     if len(log.odometry):
@@ -382,11 +379,8 @@ def carmen_to_lcm(log: CarmenLog, out: str | Path, true_pose: str = "auto") -> d
                 x, y, th = se2.compose(s.laser_pose, mount_inv)
                 add(s.utime, channels.TRUE_POSE, pose_msg(s.utime, x, y, th))
 
-    events.sort()
-    with LogWriter(out) as w:
-        for utime, _, ch, data in events:
-            w.write(ch, data, utime)
-    counts = Counter(ch for _, _, ch, _ in events)
+    events.write(out)
+    counts = events.counts()
     rays = [len(s.ranges) for s in log.scans]
     return {
         "file": str(log.path), "out": str(out),
@@ -397,7 +391,7 @@ def carmen_to_lcm(log: CarmenLog, out: str | Path, true_pose: str = "auto") -> d
         "true_pose_source": {"truepos": "TRUEPOS lines", "laser": "laser poses", "none": "none"}[source],
         "laser_poses_corrected": poses.corrected,
         "laser_mount": [float(v) for v in poses.mount], "laser_mount_source": poses.mount_source,
-        "duration_s": (events[-1][0] - events[0][0]) / 1e6,
+        "duration_s": events.duration_s(), **events.pose_summary(),
         "skipped": dict(sorted(log.skipped.items())),
     }
 

@@ -26,9 +26,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 import mbot_lcm_msgs as msgs
+from botlab.bridges.events import EventList
 from botlab.errors import BotlabError
 from botlab.messages import channels, lidar_cw_angles, pose_msg, wrap_angle
-from botlab.runtime.lcmlog import LogWriter
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
 ODOM_TYPE = "nav_msgs/msg/Odometry"
@@ -252,10 +252,10 @@ def _write(path, out, scans, odom, odom_child, tree, base_frame, map_frame, odom
     laser = scans[0].frame
     base = _base_frame(base_frame, odom_child, tree, laser)
     t_scan = np.array([s.t_ns for s in scans], np.int64)
-    events: list[tuple[int, int, str, bytes]] = []
+    events = EventList()
 
     def add(t_ns: int, channel: str, msg) -> None:
-        events.append((int(t_ns // 1000), len(events), channel, msg.encode()))
+        events.add(int(t_ns) // 1000, channel, msg)
 
     mount = tree.lookup(base, laser, t_scan) if laser != base else None
     if laser != base and mount is None:
@@ -289,11 +289,8 @@ def _write(path, out, scans, odom, odom_child, tree, base_frame, map_frame, odom
         odom_source = _tf_poses(tree, _frame(odom_frame), base, t_scan, channels.ODOMETRY, msgs.odometry_t, add)
     true_source = _tf_poses(tree, _frame(map_frame), base, t_scan, channels.TRUE_POSE, msgs.pose_xyt_t, add)
 
-    events.sort()
-    with LogWriter(out) as w:
-        for utime, _, ch, data in events:
-            w.write(ch, data, utime)
-    counts = {ch: sum(1 for e in events if e[2] == ch) for ch in (channels.LIDAR, channels.ODOMETRY, channels.TRUE_POSE)}
+    events.write(out)
+    counts = events.counts()
     mount_xyt = (_planar(mount[0][:1], mount[1][:1])[0] if mount is not None else np.zeros(3))
     return {
         "file": str(path), "out": str(out), "scan_topic": scan_topic, "scans": counts[channels.LIDAR],
@@ -301,7 +298,7 @@ def _write(path, out, scans, odom, odom_child, tree, base_frame, map_frame, odom
         "odometry": counts[channels.ODOMETRY], "odometry_source": odom_source,
         "true_pose": counts[channels.TRUE_POSE], "true_pose_source": true_source,
         "base_frame": base, "laser_frame": laser, "laser_mount": [float(v) for v in mount_xyt],
-        "duration_s": (events[-1][0] - events[0][0]) / 1e6 if events else 0.0,
+        "duration_s": events.duration_s(), **events.pose_summary(),
     }
 
 
