@@ -763,3 +763,17 @@ class Planner:
     @staticmethod
     def _no_path(x: float, y: float, theta: float, utime: int, reason: str, expanded: int = 0) -> Plan:
         return Plan(path_message(np.array([[x, y, wrap_angle(theta)]]), utime), reason, math.inf, expanded)
+
+
+def warm_up() -> None:
+    """Load every compiled kernel (from numba's cache, or compile it) with one small plan of
+    each kind, so that the first real plan is not charged for it."""
+    grid = OccupancyGrid.empty(12, 12, 0.05, 0.0, 0.0)
+    grid.cells[:] = -100
+    grid.cells[6, 2:10] = 100
+    planner = Planner(SearchParams(0.05, 0.2, 2.0), 0.05)
+    planner.set_map(grid)
+    plan = planner.plan((0.15, 0.15), (0.45, 0.5))
+    planner.path_blocked(plan.path)
+    planner.plan_to_nearest((0.15, 0.15), grid.cells > 50)
+    planner.path_from_field(planner.cost_to_go((0.15, 0.15)), (0.15, 0.15), (0.45, 0.5))
