@@ -193,7 +193,13 @@ class ExplorationConfig:
     rate_hz: float
     replan_period: float
     goal_reached_distance: float
-    max_attempts_per_frontier: int
+    target_search_radius: float
+    frontier_distance_weight: float
+    blacklist_radius: float
+    progress_distance: float
+    stuck_timeout: float
+    max_home_attempts: int
+    start_escape_radius: float
 
 
 @dataclass(frozen=True)
@@ -260,6 +266,31 @@ class GuiConfig:
     port: int
     update_hz: float
     max_message_bytes: int
+    max_clients: int
+    save_dir: str
+
+
+@dataclass(frozen=True)
+class FaultsConfig:
+    """Injected faults (:mod:`botlab.sim.faults`, :mod:`botlab.runtime.faulty_bus`); all off by default."""
+
+    scan_dropout_probability: float
+    sector_dropout_probability: float
+    sector_width: float
+    outlier_probability: float
+    gyro_bias_step_rate: float
+    gyro_bias_step: float
+    lose_channels: str
+    lose_probability: float
+    delay_channels: str
+    delay: float
+    delay_jitter: float
+    restart_node: str
+    restart_time: float
+    restart_downtime: float
+    kidnap_time: float
+    kidnap_distance: float
+    recovery_error: float
 
 
 @dataclass(frozen=True)
@@ -275,6 +306,7 @@ class Config:
     lidar: LidarConfig
     sim: SimConfig
     gui: GuiConfig
+    faults: FaultsConfig
 
     def replace(self, **sections: Any) -> "Config":
         """A copy with whole sections or ``section={key: value}`` changes applied (validated)."""
@@ -336,7 +368,8 @@ _RULES: dict[str, tuple[float | None, float | None, bool]] = {
         "slam.map_width", "slam.map_height", "slam.meters_per_cell", "slam.max_laser_distance",
         "slam.sigma_hit", "slam.ray_stride", "lidar.scan_period", "lidar.rays_per_scan",
         "lidar.max_range", "sim.firmware_rate_hz", "sim.physics_rate_hz", "exploration.rate_hz",
-        "gui.max_message_bytes", "velocity_controller.moving_average_length",
+        "gui.max_message_bytes", "gui.max_clients", "gui.update_hz",
+        "velocity_controller.moving_average_length",
     )
 }
 _RULES.update({
@@ -364,6 +397,16 @@ _RULES.update({
     "lidar.range_noise_sigma": (0.0, None, False), "lidar.range_noise_fraction": (0.0, None, False),
     "lidar.angle_jitter": (0.0, None, False), "lidar.period_jitter": (0.0, None, False),
 })
+_RULES.update({
+    **{f"faults.{k}": (0.0, 1.0, False) for k in (
+        "scan_dropout_probability", "sector_dropout_probability", "outlier_probability",
+        "lose_probability")},
+    **{f"faults.{k}": (0.0, None, False) for k in (
+        "gyro_bias_step_rate", "delay", "delay_jitter", "restart_time", "kidnap_time",
+        "kidnap_distance")},
+    "faults.sector_width": (0.0, 6.283185307179586, True),
+    "faults.restart_downtime": (0.0, None, True), "faults.recovery_error": (0.0, None, True),
+})
 _CHOICES: dict[str, tuple[str, ...]] = {
     "motion_controller.mode": ("turn-straight", "smooth"),
     "motion_controller.pose_source": ("auto", "SLAM_POSE", "ODOMETRY", "TRUE_POSE"),
@@ -372,6 +415,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "slam.mapping_pose_channel": ("TRUE_POSE", "SLAM_POSE"),
     "slam.mode": ("full", "mapping-only", "localization-only", "action-only"),
     "sim.weak_wheel": ("none", "left", "right"),
+    "faults.restart_node": ("", "slam", "motion_controller", "exploration"),
 }
 
 

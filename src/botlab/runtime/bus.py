@@ -60,6 +60,12 @@ class Bus:
         self._subs.append(sub)
         return sub
 
+    def unsubscribe(self, sub: Any) -> None:
+        """Undo one :meth:`subscribe` / :meth:`subscribe_raw` (given what it returned)."""
+        if sub in self._subs:
+            self._subs.remove(sub)
+            self.lc.unsubscribe(sub)
+
     def _decode_failed(self, channel: str, msg_type: type, exc: Exception) -> None:
         self.decode_errors[channel] += 1
         if self.decode_errors[channel] == 1:

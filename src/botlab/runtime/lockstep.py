@@ -26,6 +26,8 @@ class LockstepRunner:
         self._seq = 0
         self._started = False
         self._stopped = False
+        # node -> the token its timers and one-shot calls carry; a removed node's are void
+        self._tokens: dict[int, object] = {}
         for node in nodes:
             self.add(node)
 
@@ -34,21 +36,37 @@ class LockstepRunner:
 
     def add(self, node: Node) -> Node:
         """Attach a node; its timers first fire one period after the current time."""
-        node.attach(self.bus, self.clock, self.call_at)
+        token = self._tokens[id(node)] = object()
+
+        def node_call_at(utime: int, callback: Callable[[int], None]) -> None:
+            self.call_at(utime, lambda t: callback(t) if self._tokens.get(id(node)) is token else None)
+
+        node.attach(self.bus, self.clock, node_call_at)
         self.nodes.append(node)
         for timer in node.timers:
-            self._schedule_periodic(self.utime + timer.period_us, timer.period_us, timer.callback)
+            self._schedule_periodic(self.utime + timer.period_us, timer.period_us, timer.callback,
+                                    node, token)
         if self._started:
             node.start(self.utime)
         return node
+
+    def remove(self, node: Node) -> None:
+        """Take a node out as if its process died: its subscriptions, timers and pending calls
+        end at once, and its ``stop`` hook is not called (what it had not saved is lost)."""
+        self.nodes.remove(node)
+        self._tokens.pop(id(node), None)
+        node.detach()
 
     def call_at(self, utime: int, callback: Callable[[int], None]) -> None:
         """Run ``callback(utime)`` once at simulated time ``utime``."""
         heapq.heappush(self._queue, (int(utime), self._seq, callback))
         self._seq += 1
 
-    def _schedule_periodic(self, first: int, period: int, callback: Callable[[int], None]) -> None:
+    def _schedule_periodic(self, first: int, period: int, callback: Callable[[int], None],
+                           node: Node, token: object) -> None:
         def fire(t: int) -> None:
+            if self._tokens.get(id(node)) is not token:
+                return  # the node was removed
             callback(t)
             self.call_at(t + period, fire)
 

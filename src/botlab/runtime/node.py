@@ -33,12 +33,13 @@ class Node:
         self._bus: Bus | None = None
         self._clock: Callable[[], int] = lambda: 0
         self._call_at: Callable[[int, Callable[[int], None]], None] | None = None
+        self._handles: list[Any] = []
 
     def subscribe(self, channel: str, msg_type: type, handler: Callable[[Any], None]) -> None:
         """Have ``handler(msg)`` called with each decoded message on ``channel``."""
         self._subscriptions.append((channel, msg_type, handler))
         if self._bus is not None:
-            self._bus.subscribe(channel, msg_type, handler)
+            self._handles.append(self._bus.subscribe(channel, msg_type, handler))
 
     def every(self, period_s: float, callback: Callable[[int], None], name: str = "") -> None:
         """Have ``callback(utime)`` called every ``period_s`` seconds of runtime clock."""
@@ -69,8 +70,16 @@ class Node:
                call_at: Callable[[int, Callable[[int], None]], None] | None = None) -> None:
         """Bind to a bus, a clock and a one-shot scheduler (called by a runner)."""
         self._bus, self._clock, self._call_at = bus, clock, call_at
-        for channel, msg_type, handler in self._subscriptions:
-            bus.subscribe(channel, msg_type, handler)
+        self._handles = [bus.subscribe(channel, msg_type, handler)
+                         for channel, msg_type, handler in self._subscriptions]
+
+    def detach(self) -> None:
+        """Leave the bus and the runner: no more messages reach the node (a runner's ``remove``)."""
+        if self._bus is not None:
+            for sub in self._handles:
+                self._bus.unsubscribe(sub)
+        self._handles = []
+        self._bus, self._call_at = None, None
 
     def start(self, utime: int) -> None:
         """Called once by the runner before the first tick."""
