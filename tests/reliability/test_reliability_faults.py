@@ -12,11 +12,12 @@ import mbot_lcm_msgs as msgs
 from botlab.config import ConfigError, default_config
 from botlab.errors import BotlabError
 from botlab.messages import channels, pose_msg
-from botlab.runtime.faulty_bus import FaultyBus
+from botlab.runtime.message_faults import MessageFaults
+from botlab.runtime.bus import Bus
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.sim.faults import (PRESETS, FaultInjector, LidarFaults, Restartable, apply_preset,
-                               fault_bus, fault_report)
+                               install_faults)
 from botlab.sim.sim import Sim
 from botlab.sim.worlds import load_world
 
@@ -54,56 +55,51 @@ class Listener(Node):
         self.ticks += 1
 
 
-def _run(bus: FaultyBus, seconds: float = 2.0) -> tuple[Talker, Listener]:
+def _run(seed: int, seconds: float = 2.0, **rules) -> tuple[Talker, Listener, MessageFaults]:
     talker, listener = Talker(), Listener()
-    runner = LockstepRunner([talker, listener], bus=bus)
-    bus.bind(runner.clock, runner.call_at)
+    runner = LockstepRunner([talker, listener])
+    faults = MessageFaults.install(runner, seed)
+    for ch, (kind, *args) in rules.items():
+        getattr(faults, kind)([ch], *args)
     runner.run_for(seconds)
-    return talker, listener
+    return talker, listener, faults
 
 
-def test_faulty_bus_loses_the_configured_share_and_is_seeded():
-    bus = FaultyBus(seed=3)
-    bus.lose([channels.SLAM_POSE], 0.3)
-    talker, listener = _run(bus, 10.0)
+def test_message_faults_lose_the_configured_share_and_are_seeded():
+    talker, listener, faults = _run(3, 10.0, SLAM_POSE=("lose", 0.3))
     lost = talker.sent - len(listener.got)
-    assert lost == bus.lost[channels.SLAM_POSE]
+    assert lost == faults.lost[channels.SLAM_POSE]
     assert 0.25 < lost / talker.sent < 0.35
-    again = FaultyBus(seed=3)
-    again.lose([channels.SLAM_POSE], 0.3)
-    assert [g[2] for g in _run(again, 10.0)[1].got] == [g[2] for g in listener.got]
+    again = _run(3, 10.0, SLAM_POSE=("lose", 0.3))[1]
+    assert [g[2] for g in again.got] == [g[2] for g in listener.got]
 
 
-def test_faulty_bus_delays_by_the_configured_time():
-    bus = FaultyBus(seed=0)
-    bus.delay([channels.SLAM_POSE], 0.05)
-    talker, listener = _run(bus)
+def test_message_faults_delay_by_the_configured_time():
+    talker, listener, _ = _run(0, SLAM_POSE=("delay", 0.05))
     lags = {recv - stamp for recv, stamp, _ in listener.got}
     assert lags == {50_000}
     assert len(listener.got) == talker.sent - 5  # the last 50 ms are still on their way
 
 
-def test_faulty_bus_jitter_reorders_but_loses_nothing():
-    bus = FaultyBus(seed=1)
-    bus.delay([channels.SLAM_POSE], 0.0, jitter=0.05)
-    talker, listener = _run(bus, 2.0)
+def test_jitter_reorders_but_loses_nothing():
+    talker, listener, _ = _run(1, SLAM_POSE=("delay", 0.0, 0.05))
     xs = [g[2] for g in listener.got]
     assert any(b < a for a, b in zip(xs, xs[1:]))  # out of order
     late = {g[0] - g[1] for g in listener.got}
     assert max(late) <= 50_000 and len(xs) >= talker.sent - 5
 
 
-def test_faulty_bus_delay_needs_a_runner():
-    bus = FaultyBus()
-    bus.delay([channels.SLAM_POSE], 0.1)
-    with pytest.raises(RuntimeError, match="bind"):
+def test_delay_needs_a_runner():
+    bus = Bus()
+    faults = MessageFaults(bus)
+    bus.interceptor = faults
+    faults.delay([channels.SLAM_POSE], 0.1)
+    with pytest.raises(RuntimeError, match="call_at"):
         bus.publish(channels.SLAM_POSE, pose_msg(0, 0, 0, 0))
 
 
 def test_other_channels_pass_untouched():
-    bus = FaultyBus(seed=0)
-    bus.lose([channels.ODOMETRY], 1.0)
-    talker, listener = _run(bus)
+    talker, listener, _ = _run(0, ODOMETRY=("lose", 1.0))
     assert len(listener.got) == talker.sent
 
 
@@ -160,9 +156,12 @@ def test_presets_are_valid_configs_and_combine():
 
 def test_unknown_channel_in_the_fault_config_names_the_key():
     cfg = default_config().replace(faults={"lose_channels": "LIDAR,LIDARR", "lose_probability": 0.1})
+    sim = Sim(cfg, load_world("square"), 0)
     with pytest.raises(ConfigError, match="faults.lose_channels: unknown channel 'LIDARR'"):
-        fault_bus(cfg, 0)
-    assert fault_bus(default_config(), 0) is None
+        install_faults(LockstepRunner(), cfg, 0, sim)
+    runner = LockstepRunner()
+    none = install_faults(runner, default_config(), 0, sim)
+    assert runner.bus.interceptor is None and none.report() == {} and not runner.nodes
 
 
 def test_fault_config_ranges_are_checked():
@@ -250,14 +249,13 @@ def test_restart_replaces_the_node_after_the_downtime():
     runner = LockstepRunner([talker, listener])
     seen = []
     entry = Restartable(listener, Listener, seen.append)
-    inj = FaultInjector(cfg, sim, 0, runner, {"slam": entry})
-    runner.add(inj)
+    installed = install_faults(runner, cfg, 0, sim, {"slam": entry})
     runner.run_for(3.0)
     old, new = listener, entry.node
     assert seen == [new] and new is not old
     # the kill and the revival come before the talker's tick at the same time (scheduled earlier)
     assert [g[1] for g in old.got] == list(range(10_000, 1_000_000, 10_000))
     assert [g[1] for g in new.got] == list(range(1_500_000, 3_000_001, 10_000))
-    assert fault_report(runner.bus, inj)["restarts"] == [{"node": "slam", "died_s": 1.0, "restarted_s": 1.5}]
+    assert installed.report()["restarts"] == [{"node": "slam", "died_s": 1.0, "restarted_s": 1.5}]
     with pytest.raises(ConfigError, match="faults.restart_node: this run has no node 'slam'"):
         FaultInjector(cfg, sim, 0, runner, {})

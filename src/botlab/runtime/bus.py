@@ -32,11 +32,21 @@ class Bus:
         self.decode_errors: Counter[str] = Counter()
         self.published: Counter[str] = Counter()
         self._subs: list[Any] = []
+        # When set, every publication goes through interceptor(channel, data) instead, which
+        # sends it (now, later, changed) with send() or not at all (botlab.runtime.message_faults).
+        self.interceptor: Callable[[str, bytes], None] | None = None
 
     def publish(self, channel: str, msg: Any) -> None:
         """Encode and publish ``msg`` (an lcm-gen message object, or raw bytes)."""
-        data = msg if isinstance(msg, (bytes, bytearray)) else msg.encode()
-        self.lc.publish(channel, bytes(data))
+        data = bytes(msg if isinstance(msg, (bytes, bytearray)) else msg.encode())
+        if self.interceptor is not None:
+            self.interceptor(channel, data)
+        else:
+            self.send(channel, data)
+
+    def send(self, channel: str, data: bytes) -> None:
+        """Publish encoded bytes as they are, past any interceptor."""
+        self.lc.publish(channel, data)
         self.published[channel] += 1
 
     def subscribe(self, channel: str, msg_type: type, handler: Callable[[Any], None]) -> Any:

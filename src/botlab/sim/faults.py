@@ -6,7 +6,7 @@ From ``[faults]`` (all off by default):
 - lidar (:class:`LidarFaults`, a transform on ``LIDAR`` messages): whole scans lost, a sector of
   a scan blinded (its rays read 0, no return, as behind a smudge or a cable), range outliers (a
   ray's range replaced by one uniform in [``lidar.min_range``, ``lidar.max_range``]);
-- lost and delayed messages on any channels (:class:`~botlab.runtime.faulty_bus.FaultyBus`);
+- lost and delayed messages on any channels (:class:`~botlab.runtime.message_faults.MessageFaults`);
 - gyro bias steps (a Poisson process of ``gyro_bias_step_rate`` per second, each
   +-``gyro_bias_step`` rad/s, through :meth:`Sim.step_gyro_bias`);
 - a node of the mission that dies at ``restart_time`` and starts again, a fresh instance,
@@ -16,7 +16,8 @@ From ``[faults]`` (all off by default):
   then times how long SLAM takes to flag itself lost and to recover (its error below
   ``recovery_error`` for :data:`RECOVERY_HOLD_S` s).
 
-:data:`PRESETS` names a typical setting of each fault (``botlab evaluate --faults``).
+:func:`install_faults` puts them into a built lockstep run; :data:`PRESETS` names a typical
+setting of each fault (``botlab evaluate --faults``).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import mbot_lcm_msgs as msgs
 from botlab.config import Config, ConfigError, parse_override
 from botlab.errors import BotlabError
 from botlab.messages import channels
-from botlab.runtime.faulty_bus import FaultyBus
+from botlab.runtime.message_faults import MessageFaults
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.sim.sim import Sim
@@ -85,7 +86,7 @@ def channel_list(text: str, key: str) -> tuple[str, ...]:
 
 class LidarFaults:
     """Scan dropouts, blinded sectors and range outliers on encoded ``lidar_t`` messages, as a
-    :class:`FaultyBus` transform (returns None for a lost scan)."""
+    :class:`MessageFaults` transform (returns None for a lost scan)."""
 
     def __init__(self, config: Config, rng: np.random.Generator) -> None:
         self.f = config.faults
@@ -128,30 +129,6 @@ class LidarFaults:
             return data
         m.ranges, m.intensities = ranges.tolist(), intensities.tolist()
         return m.encode()
-
-
-def bus_faults_configured(config: Config) -> bool:
-    f = config.faults
-    return bool((f.lose_channels and f.lose_probability > 0) or (f.delay_channels and (f.delay > 0 or f.delay_jitter > 0))
-                or f.scan_dropout_probability > 0 or f.sector_dropout_probability > 0 or f.outlier_probability > 0)
-
-
-def fault_bus(config: Config, seed: int) -> FaultyBus | None:
-    """A :class:`FaultyBus` (memq) with ``[faults]``' lidar, loss and delay faults, seeded by
-    ``seed``; None when none is configured (the plain bus is then the faithful one)."""
-    if not bus_faults_configured(config):
-        return None
-    f = config.faults
-    rng = np.random.default_rng([seed, 0xB05])
-    bus = FaultyBus(seed=rng.integers(2**63))
-    lidar = LidarFaults(config, np.random.default_rng(rng.integers(2**63)))
-    if lidar.active:
-        bus.transform(channels.LIDAR, lidar)
-    if f.lose_probability > 0:
-        bus.lose(channel_list(f.lose_channels, "faults.lose_channels"), f.lose_probability)
-    if f.delay > 0 or f.delay_jitter > 0:
-        bus.delay(channel_list(f.delay_channels, "faults.delay_channels"), f.delay, f.delay_jitter)
-    return bus
 
 
 @dataclass
@@ -293,20 +270,52 @@ class FaultInjector(Node):
         return out
 
 
-def injector_needed(config: Config) -> bool:
+def _message_faults(runner: LockstepRunner, config: Config, seed: int) -> tuple[MessageFaults | None, LidarFaults | None]:
     f = config.faults
-    return f.gyro_bias_step_rate > 0 or bool(f.restart_node) or f.kidnap_time > 0
+    rng = np.random.default_rng([seed, 0xB05])
+    lidar = LidarFaults(config, np.random.default_rng(rng.integers(2**63)))
+    lose = channel_list(f.lose_channels, "faults.lose_channels") if f.lose_probability > 0 else ()
+    late = channel_list(f.delay_channels, "faults.delay_channels") if f.delay > 0 or f.delay_jitter > 0 else ()
+    if not (lidar.active or lose or late):
+        return None, None
+    faults = MessageFaults.install(runner, rng.integers(2**63))
+    if lidar.active:
+        faults.transform(channels.LIDAR, lidar)
+    faults.lose(lose, f.lose_probability)
+    faults.delay(late, f.delay, f.delay_jitter)
+    return faults, lidar if lidar.active else None
 
 
-def fault_report(bus, injector: FaultInjector | None) -> dict:
-    """What was injected in a run: messages lost / delayed per channel, lidar faults, gyro steps,
-    restarts and the kidnapping with SLAM's reaction (empty when no fault was injected)."""
-    out: dict = {}
-    if isinstance(bus, FaultyBus):
-        out.update({k: v for k, v in bus.report().items() if v and k != "transformed"})
-        for lidar in (fn for fn in bus.transforms.get(channels.LIDAR, ()) if isinstance(fn, LidarFaults)):
-            out["lidar"] = {"scans_lost": lidar.scans_lost, "sectors_blinded": lidar.sectors,
-                            "outlier_rays": lidar.outliers}
-    if injector is not None:
-        out.update(injector.report())
-    return out
+@dataclass
+class InstalledFaults:
+    """The faults put into one run (each None when its part of ``[faults]`` is off)."""
+
+    messages: MessageFaults | None
+    lidar: LidarFaults | None
+    injector: FaultInjector | None
+
+    def report(self) -> dict:
+        """What was injected: messages lost / delayed per channel, lidar faults, gyro steps,
+        restarts and the kidnapping with SLAM's reaction (empty when nothing was)."""
+        out: dict = {}
+        if self.messages is not None:
+            out.update({k: v for k, v in self.messages.report().items() if v})
+        if self.lidar is not None:
+            out["lidar"] = {"scans_lost": self.lidar.scans_lost, "sectors_blinded": self.lidar.sectors,
+                            "outlier_rays": self.lidar.outliers}
+        if self.injector is not None:
+            out.update(self.injector.report())
+        return out
+
+
+def install_faults(runner: LockstepRunner, config: Config, seed: int, sim: Sim,
+                   restartable: dict[str, Restartable] | None = None) -> InstalledFaults:
+    """Put the faults of ``config.faults`` into a built lockstep run, seeded by ``seed``: the
+    message faults on the runner's bus, and a :class:`FaultInjector` node (gyro steps, a
+    restart of one of ``restartable``, the kidnapping of ``sim``'s robot) when any is set."""
+    f = config.faults
+    messages, lidar = _message_faults(runner, config, seed)
+    injector = None
+    if f.gyro_bias_step_rate > 0 or f.restart_node or f.kidnap_time > 0:
+        injector = runner.add(FaultInjector(config, sim, seed, runner, restartable))
+    return InstalledFaults(messages, lidar, injector)
