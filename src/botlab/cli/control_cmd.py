@@ -57,7 +57,9 @@ def _add_robot_args(p: argparse.ArgumentParser, world: str) -> None:
     p.add_argument("--url", default=None,
                    help="drive a live robot over LCM at this URL (e.g. udpm://239.255.76.67:7667?ttl=1) "
                         "instead of the simulated one")
-    p.add_argument("--world", default=world, help=f"simulated world (default {world})")
+    p.add_argument("--world", default=world,
+                   help=f"simulated world: a built-in name, maze:SEED[:WxH], a map file, or 'open' (an empty "
+                        f"7 m x 6 m room) (default {world})")
     p.add_argument("--seed", type=int, default=0, help="simulator seed (default 0)")
     add_json(p)
 
@@ -71,7 +73,9 @@ class _Robot:
         if not args.url:
             from botlab.sim.node import SimNode
             from botlab.sim.worlds import load_world
-            self.sim_node = SimNode(config, world if world is not None else load_world(args.world), seed=args.seed)
+            if world is None:
+                world = _open_world() if args.world == "open" else load_world(args.world)
+            self.sim_node = SimNode(config, world, seed=args.seed)
 
     @property
     def simulated(self) -> bool:
@@ -98,6 +102,13 @@ class _Robot:
 
             runner.run(limit_s, stop=stop)
             return time.monotonic() - start
+
+
+def _open_world():
+    """``--world open``: an empty 10 m x 10 m room with the robot in its middle, room for squares
+    either way that wander off by dead reckoning, and for 4 m of straight driving."""
+    from botlab.sim.world import polygon_world
+    return polygon_world([(-5.0, -5.0), (5.0, -5.0), (5.0, 5.0), (-5.0, 5.0)], "open").with_start(0.0, 0.0, 0.0)
 
 
 # ---------------------------------------------------------------- calibrate
@@ -169,7 +180,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     u.add_argument("--turn-speed", type=_number, default=math.pi / 4, help="top turn speed rad/s (default pi/4)")
     u.add_argument("--errors", metavar="FILE",
                    help="measured return errors instead of driving: lines 'cw|ccw x y' (m, start frame)")
-    _add_robot_args(u, "square")
+    _add_robot_args(u, "open")
     u.set_defaults(func=umbmark_cmd)
 
     w = sub.add_parser(
@@ -228,12 +239,6 @@ def calibrate(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- step-test
 
-def _open_world():
-    from botlab.sim.world import polygon_world
-    # A 7 m x 6 m empty room, the robot 1 m from one wall facing the far one.
-    return polygon_world([(-1.0, -3.0), (6.0, -3.0), (6.0, 3.0), (-1.0, 3.0)], "open").with_start(0.0, 0.0, 0.0)
-
-
 def step_test(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     steps = [("forward", v) for v in args.forward] + [("turn", w) for w in args.turn]
@@ -252,29 +257,41 @@ def step_test(args: argparse.Namespace) -> int:
             cfg = config.replace(velocity_controller={
                 "max_forward_speed": max(vc.max_forward_speed, abs(value) if forward else 0.0),
                 "max_turn_speed": max(vc.max_turn_speed, 0.0 if forward else abs(value))})
-        robot = _Robot(args, cfg, world=_open_world() if args.world == "open" else None)
+        robot = _Robot(args, cfg)
         node = StepTestNode(cfg, value if forward else 0.0, 0.0 if forward else value, hold_s=args.hold)
         robot.run([node], lambda: node.done, node.duration_s, node.duration_s + 10, f"step {kind} {value:g}")
         try:
             r = node.response()
         except ValueError as exc:
             raise BotlabError(f"step {kind} {value:g}: {exc} (is the robot publishing MBOT_ENCODERS?)") from None
+        try:
+            truth = node.response("true_pose").to_dict()
+        except ValueError:
+            truth = None  # no TRUE_POSE: a real robot
         unit = "m/s" if forward else "rad/s"
         name = f"step_{kind}_{value:g}".replace(".", "p").replace("-", "m")
-        png = plots.plot_step(node.arrays(), forward, out_dir / f"{name}.png",
+        png = plots.plot_step({**node.arrays(), "true_speed": node.measured_speed("true_pose")}, forward, out_dir / f"{name}.png",
                               f"{kind} step {value:g} {unit}: rise {r.rise_time:.3f} s, overshoot "
                               f"{r.overshoot_percent:.1f} %, steady-state error {r.steady_state_error:+.4f} {unit}")
         passed = not math.isnan(r.rise_time) and abs(r.steady_state_error) <= args.tolerance * abs(value)
         ok &= passed
-        results.append({"kind": kind, "unit": unit, **r.to_dict(), "passed": passed, "plot": str(png)})
+        results.append({"kind": kind, "unit": unit, **r.to_dict(), "passed": passed, "plot": str(png),
+                        "true_pose": truth})
+
+    def row(label: str, r: dict, tail: str) -> str:
+        rise = "never" if r["rise_time"] is None else f"{r['rise_time']:.3f}"
+        return (f"{label:<22} {rise:>7} {r['overshoot_percent']:>11.1f} {r['steady_state_error']:>+10.4f} "
+                f"{r['steady_state_ripple']:>8.4f}  {tail}")
 
     def text(rs: list) -> str:
-        lines = [f"{'step':<18} {'rise s':>8} {'overshoot %':>12} {'ss error':>10} {'ripple':>8}  plot"]
+        lines = ["measured body speed (encoders; overshoot and steady state on a 3-interval mean)"
+                 + ("; (true) from TRUE_POSE" if any(r["true_pose"] for r in rs) else ""),
+                 f"{'step':<22} {'rise s':>7} {'overshoot %':>11} {'ss error':>10} {'ripple':>8}  plot"]
         for r in rs:
-            rise = "never" if r["rise_time"] is None else f"{r['rise_time']:.3f}"
-            lines.append(f"{r['kind']} {r['target']:.4g} {r['unit']:<6} {rise:>8} {r['overshoot_percent']:>12.1f} "
-                         f"{r['steady_state_error']:>+10.4f} {r['steady_state_ripple']:>8.4f}  {r['plot']}"
-                         + ("" if r["passed"] else "  MISSED"))
+            label = f"{r['kind']} {r['target']:.4g} {r['unit']}"
+            lines.append(row(label, r, r["plot"] + ("" if r["passed"] else "  MISSED")))
+            if r["true_pose"]:
+                lines.append(row("  (true)", r["true_pose"], ""))
         return "\n".join(lines)
 
     emit(args, {"ok": ok, "steps": results}, lambda r: text(r["steps"]))

@@ -141,12 +141,13 @@ def save_calibration(cal: MotorCalibration, path: str | Path) -> Path:
     return Path(path)
 
 
-def fit_sweep(duty, speed, moving_fraction: float = 0.03) -> MotorFit:
+def fit_sweep(duty, speed, moving_fraction: float = 0.03, still_fraction: float = 0.01) -> MotorFit:
     """Least-squares ``|duty| = intercept + slope * |speed|`` over the samples where the wheel turns.
 
-    ``duty`` and ``speed`` are one direction of a sweep (m/s). A sample turns the wheel when its
-    speed exceeds ``moving_fraction`` of the sweep's largest speed; the dead band is the largest
-    duty below that.
+    ``duty`` and ``speed`` are one direction of a sweep (m/s). The line is fitted to the samples
+    faster than ``moving_fraction`` of the sweep's largest speed (just above the dead band the
+    real motors are not yet linear); the dead band is the largest duty whose speed stayed under
+    ``still_fraction`` of it.
     """
     duty = np.abs(np.asarray(duty, dtype=float))
     speed = np.abs(np.asarray(speed, dtype=float))
@@ -160,7 +161,7 @@ def fit_sweep(duty, speed, moving_fraction: float = 0.03) -> MotorFit:
     slope, intercept = np.polyfit(speed[moving], duty[moving], 1)
     if slope <= 0:
         raise CalibrationError("sweep: speed does not rise with duty")
-    still = duty[~moving]
+    still = duty[speed <= still_fraction * speed.max()]
     dead_band = float(still.max()) if still.size else 0.0
     return MotorFit(float(slope), float(max(intercept, 0.0)), dead_band)
 

@@ -57,6 +57,9 @@ def plot_step(arrays: dict[str, np.ndarray], forward: bool, path: str | Path, ti
         ax.step(cmd[:, 0], cmd[:, col], where="post", color="k", label="commanded")
     if len(speed):
         ax.plot(speed[:, 0], speed[:, col], color="tab:red", label="measured (encoders)")
+    true = arrays.get("true_speed")
+    if true is not None and len(true):
+        ax.plot(true[:, 0], true[:, col], ":", color="tab:gray", label="true (TRUE_POSE)")
     ax.set_ylabel(f"{'forward' if forward else 'turn'} speed ({unit})")
     ax.legend(fontsize=8)
     ax = axes[1]

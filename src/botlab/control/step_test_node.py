@@ -1,12 +1,15 @@
 """Speed step tests (the lab's ``plot_step``): a body-speed step, and what the robot did.
 
-Publishes ``MBOT_MOTOR_COMMAND`` every 0.05 s: zero for ``before_s``, then ``(trans_v,
+Publishes ``MBOT_MOTOR_COMMAND`` every 0.05 s: zero for ``before_s`` (long enough for the
+firmware to estimate its gyro bias), then ``(trans_v,
 angular_v)`` for ``hold_s``, then zero for ``after_s``. Records the body speeds measured from
 ``MBOT_ENCODERS``, the firmware's set-points and duties from ``MBOT_WHEEL_SPEEDS`` (botlab's own
 channel; absent on a lab MBot), and the poses on ``ODOMETRY`` and ``TRUE_POSE`` (simulator).
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -15,7 +18,7 @@ from botlab.config import Config
 from botlab.control.encoder_speed import EncoderSpeed
 from botlab.control.step_response import StepResponse, step_response
 from botlab.control.velocity_controller import body_speeds
-from botlab.messages import channels
+from botlab.messages import channels, wrap_angle
 from botlab.runtime.node import Node
 
 PERIOD_S = 0.05
@@ -24,7 +27,7 @@ PERIOD_S = 0.05
 class StepTestNode(Node):
     name = "step_test"
 
-    def __init__(self, config: Config, trans_v: float, angular_v: float, before_s: float = 0.5,
+    def __init__(self, config: Config, trans_v: float, angular_v: float, before_s: float = 1.5,
                  hold_s: float = 2.0, after_s: float = 1.0) -> None:
         super().__init__()
         self.config = config
@@ -82,14 +85,44 @@ class StepTestNode(Node):
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.array(v, dtype=float).reshape(len(v), -1) for k, v in self.series.items()}
 
-    def response(self) -> StepResponse:
-        """Figures of the measured forward speed (a forward step) or turn rate (a turn step)."""
-        speed = self.arrays()["speed"]
-        if len(speed) < 3:
-            raise ValueError("no encoder data")
+    def measured_speed(self, source: str = "encoders") -> np.ndarray:
+        """Rows (t s, v m/s, w rad/s): from the encoders, or (simulation) from ``TRUE_POSE``
+        differences, which carry no tick quantization. Each interval's mean speed is placed at
+        the interval's middle."""
+        a = self.arrays()
+        if source == "encoders":
+            speed = a["speed"]
+            if len(speed) < 3:
+                return np.zeros((0, 3))
+            t = speed[:, 0] - 0.5 * np.diff(speed[:, 0], prepend=2 * speed[0, 0] - speed[1, 0])
+            return np.column_stack([t, speed[:, 1], speed[:, 2]])
+        pose = a["true_pose"]
+        if len(pose) < 3:
+            return np.zeros((0, 3))
+        dt = np.diff(pose[:, 0])
+        dx, dy = np.diff(pose[:, 1]), np.diff(pose[:, 2])
+        th = pose[:-1, 3]
+        v = (dx * np.cos(th) + dy * np.sin(th)) / dt
+        w = wrap_angle(np.diff(pose[:, 3])) / dt
+        return np.column_stack([pose[1:, 0] - 0.5 * dt, v, w])
+
+    def response(self, source: str = "encoders", smooth: int = 3) -> StepResponse:
+        """Figures of the measured forward speed (a forward step) or turn rate (a turn step).
+
+        The encoders count whole ticks: at 50 Hz one tick of one wheel is 8.5 mm/s of wheel speed
+        (0.055 rad/s of turn), so the overshoot and the steady-state figures are taken on the
+        speed averaged over ``smooth`` intervals (centred, so a ramp keeps its timing); the rise
+        time is taken on the raw samples."""
+        m = self.measured_speed(source)
+        if len(m) < 3:
+            raise ValueError(f"no {source} data")
         forward = self.trans_v != 0.0
-        # An encoder interval's mean speed belongs to its middle: shift by half the interval.
-        t = speed[:, 0] - 0.5 * np.median(np.diff(speed[:, 0]))
-        return step_response(t, speed[:, 1] if forward else speed[:, 2],
-                             self.trans_v if forward else self.angular_v,
-                             self.before_s, self.before_s + self.hold_s)
+        col = 1 if forward else 2
+        target = self.trans_v if forward else self.angular_v
+        t_end = self.before_s + self.hold_s
+        raw = step_response(m[:, 0], m[:, col], target, self.before_s, t_end)
+        if smooth <= 1:
+            return raw
+        y = np.convolve(m[:, col], np.ones(smooth) / smooth, mode="same")
+        avg = step_response(m[:, 0], y, target, self.before_s, t_end)
+        return replace(avg, rise_time=raw.rise_time)
