@@ -7,4 +7,5 @@ a list of figures made with :func:`botlab.bench.common.figure`. Register it in :
 BENCHES: dict[str, str] = {
     "mapping": "botlab.bench.mapping",
     "pf": "botlab.bench.pf",
+    "sim": "botlab.bench.sim",
 }

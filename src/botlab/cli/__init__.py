@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "botlab.cli.plot_cmd",
     "botlab.cli.bridge_cmd",
     "botlab.cli.control_cmd",
+    "botlab.cli.sim_cmd",
     "botlab.cli.plan_cmd",
 )
 

@@ -30,6 +30,7 @@ from numba import njit
 
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
+from botlab.sim.noise import normal, truncated_normal, uniform
 from botlab.sim.world import World
 
 VALID_INTENSITY = 47.0  # the A1's typical quality value for a good return
@@ -181,15 +182,7 @@ def buffers(config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
 
 
 @njit(cache=True)
-def _truncated_normal(rng, clip):
-    z = rng.standard_normal()
-    while abs(z) > clip:
-        z = rng.standard_normal()
-    return z
-
-
-@njit(cache=True)
-def _finish_turn(ls, lp, rng):
+def _finish_turn(ls, lp, normals, cursor):
     ls[DONE_COUNT] = ls[COUNT]
     ls[DONE_BUF] = ls[ACTIVE]
     ls[DONE_END] = ls[TURN_START] + ls[TURN_PERIOD]
@@ -198,13 +191,13 @@ def _finish_turn(ls, lp, rng):
     ls[TURN_START] += ls[TURN_PERIOD]
     period = lp[P_SCAN_PERIOD]
     if lp[P_PERIOD_JITTER] > 0.0:
-        period += lp[P_PERIOD_JITTER] * _truncated_normal(rng, 3.0)
+        period += lp[P_PERIOD_JITTER] * truncated_normal(normals, cursor, 3.0)
     ls[TURN_PERIOD] = min(1.5 * lp[P_SCAN_PERIOD], max(0.5 * lp[P_SCAN_PERIOD], period))
 
 
 @njit(cache=True)
-def sample_rays(ls, lp, walls, normals, ox, oy, res, hist, t0, h, t1, utime0, rng,
-                buf_r, buf_th, buf_t, buf_i):
+def sample_rays(ls, lp, walls, wall_normals, ox, oy, res, hist, t0, h, t1, utime0, normals, uniforms,
+                cursor, buf_r, buf_th, buf_t, buf_i):
     """Take every ray due in [t0, t1) s; ``hist[j]`` is the pose (x, y, unwrapped theta) at
     ``t0 + j*h``. Rays go into the active buffer; a finished turn sets ``ls[DONE_*]``."""
     n_sub = hist.shape[0] - 1
@@ -213,7 +206,7 @@ def sample_rays(ls, lp, walls, normals, ox, oy, res, hist, t0, h, t1, utime0, rn
     while ls[NEXT_RAY] < t1:
         t = ls[NEXT_RAY]
         while t >= ls[TURN_START] + ls[TURN_PERIOD]:
-            _finish_turn(ls, lp, rng)
+            _finish_turn(ls, lp, normals, cursor)
         u = (t - t0) / h
         j = min(max(int(math.floor(u)), 0), n_sub - 1)
         f = min(max(u - j, 0.0), 1.0)
@@ -222,14 +215,14 @@ def sample_rays(ls, lp, walls, normals, ox, oy, res, hist, t0, h, t1, utime0, rn
         th = hist[j, 2] + f * (hist[j + 1, 2] - hist[j, 2])
         a = two_pi * (t - ls[TURN_START]) / ls[TURN_PERIOD]
         if lp[P_ANGLE_JITTER] > 0.0:
-            a += lp[P_ANGLE_JITTER] * rng.standard_normal()
+            a += lp[P_ANGLE_JITTER] * normal(normals, cursor)
         # jitter never moves a ray out of its turn; 6.283185 is the largest float32 below 2*pi
         a = min(max(a, 0.0), 6.283185)
         lx = x + lp[P_OFFSET_X] * math.cos(th)
         ly = y + lp[P_OFFSET_X] * math.sin(th)
-        d, cos_inc = cast_ray(walls, normals, ox, oy, res, lx, ly, th - a, lp[P_MAX_RANGE])
-        z = _truncated_normal(rng, lp[P_CLIP]) if lp[P_CLIP] > 0.0 else 0.0
-        drop = lp[P_DROPOUT] > 0.0 and rng.random() < lp[P_DROPOUT]
+        d, cos_inc = cast_ray(walls, wall_normals, ox, oy, res, lx, ly, th - a, lp[P_MAX_RANGE])
+        z = truncated_normal(normals, cursor, lp[P_CLIP]) if lp[P_CLIP] > 0.0 else 0.0
+        drop = lp[P_DROPOUT] > 0.0 and uniform(uniforms, cursor) < lp[P_DROPOUT]
         r = 0.0
         if d >= lp[P_MIN_RANGE] and cos_inc >= lp[P_COS_GRAZING] and not drop:
             r = d + z * (lp[P_SIGMA] + lp[P_FRACTION] * d)
@@ -243,7 +236,7 @@ def sample_rays(ls, lp, walls, normals, ox, oy, res, hist, t0, h, t1, utime0, rn
             ls[COUNT] = k + 1
         ls[NEXT_RAY] += lp[P_RAY_DT]
     if t1 >= ls[TURN_START] + ls[TURN_PERIOD]:
-        _finish_turn(ls, lp, rng)
+        _finish_turn(ls, lp, normals, cursor)
 
 
 def take_scan(ls: np.ndarray, utime0: int, bufs) -> LidarScan | None:

@@ -74,11 +74,3 @@ def steady_speed(duty, polarity, db_forward, db_backward, slope_forward, slope_b
 def first_order(value, target, alpha):
     """One step of a first-order lag: ``alpha = 1 - exp(-h / tau)``."""
     return value + (target - value) * alpha
-
-
-@njit(cache=True)
-def ou_step(x, sigma, tau, h, normal):
-    """Exact Ornstein-Uhlenbeck step of stationary deviation ``sigma`` and correlation time
-    ``tau`` (s) over ``h`` s, with a standard normal draw."""
-    a = math.exp(-h / tau)
-    return a * x + sigma * math.sqrt(1.0 - a * a) * normal

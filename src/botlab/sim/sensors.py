@@ -22,6 +22,8 @@ import math
 
 from numba import njit
 
+from botlab.sim.noise import normal, uniform
+
 GRAVITY = 9.80665  # m/s^2
 
 
@@ -38,15 +40,15 @@ def encoder_reading(counts, glitch, polarity):
 
 
 @njit(cache=True)
-def glitch_step(rng, probability, max_ticks):
+def glitch_step(uniforms, cursor, probability, max_ticks):
     """Counts gained (+) or lost (-) by a glitch on this reading (0 most of the time)."""
-    if probability <= 0.0 or rng.random() >= probability:
+    if probability <= 0.0 or uniform(uniforms, cursor) >= probability:
         return 0
-    n = 1 + int(rng.integers(0, max(1, max_ticks)))
-    return n if rng.random() < 0.5 else -n
+    n = 1 + int(uniform(uniforms, cursor) * max(1, max_ticks))
+    return n if uniform(uniforms, cursor) < 0.5 else -n
 
 
 @njit(cache=True)
-def gyro_z(true_rate, bias, drift, noise, rng):
+def gyro_z(true_rate, bias, drift, noise, normals, cursor):
     """Measured yaw rate (rad/s): truth + bias + drift + white noise."""
-    return true_rate + bias + drift + noise * rng.standard_normal()
+    return true_rate + bias + drift + noise * normal(normals, cursor)

@@ -8,8 +8,9 @@ each cast from the pose it was taken at; all in one Numba kernel call. It return
 :class:`SimReading`: what the firmware reads (encoder counters, gyro, accelerometer), the finished
 lidar scan if a turn ended, and the ground truth (pose, collisions).
 
-All randomness comes from one ``np.random.Generator`` seeded by :meth:`Sim.reset`, drawn in a
-fixed order, so a seed gives the same run, reading for reading.
+All randomness comes from one ``np.random.Generator`` seeded by :meth:`Sim.reset`, drawn in
+blocks (:mod:`botlab.sim.noise`) and used in a fixed order, so a seed gives the same run,
+reading for reading.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from numba import njit
 from botlab.config import Config, ConfigError
 from botlab.sim import lidar
 from botlab.sim.lidar import LidarScan
-from botlab.sim.motors import MotorModel, first_order, ou_step, steady_speed
+from botlab.sim.motors import MotorModel, first_order, steady_speed
+from botlab.sim.noise import RandomStream, normal, ou_step, uniform
 from botlab.sim.robot import arc_step, move_disc, wrap
 from botlab.sim.sensors import GRAVITY, counts_per_radian, encoder_reading, glitch_step, gyro_z
 from botlab.sim.world import World, disc_is_free
@@ -31,8 +33,8 @@ from botlab.sim.world import World, disc_is_free
 # state vector
 (S_X, S_Y, S_TH, S_WL, S_WR, S_NL, S_NR, S_GL, S_GR, S_SLIP_L, S_SLIP_R, S_CL, S_CR,
  S_GLITCH_L, S_GLITCH_R, S_ROT_L, S_ROT_R, S_DRIFT, S_YAW, S_V, S_TOUCH, S_COLLISIONS,
- S_GYRO_X, S_GYRO_Y, S_GYRO_Z, S_ACC_X, S_ACC_Y, S_ACC_Z) = range(28)
-STATE_SIZE = 28
+ S_GYRO_X, S_GYRO_Y, S_GYRO_Z, S_ACC_X, S_ACC_Y, S_ACC_Z, S_TICKS_L, S_TICKS_R) = range(30)
+STATE_SIZE = 30
 
 # parameter vector (the left motor's six, then the right's, then the rest)
 (P_L_POL, P_L_DBF, P_L_DBB, P_L_KF, P_L_KB, P_L_GAIN,
@@ -40,8 +42,8 @@ STATE_SIZE = 28
  P_TAU, P_MOTOR_NOISE, P_MOTOR_NOISE_TIME, P_RADIUS_L, P_RADIUS_R, P_BASE, P_BODY_RADIUS,
  P_TRACTION_NOISE, P_TRACTION_TIME, P_TRACTION_L, P_TRACTION_R, P_SLIP_RATE, P_SLIP_FRACTION,
  P_SLIP_DURATION, P_COUNTS_PER_RAD, P_GLITCH_P, P_GLITCH_TICKS, P_GYRO_BIAS, P_GYRO_NOISE,
- P_GYRO_DRIFT, P_ACCEL_NOISE) = range(33)
-PARAM_SIZE = 33
+ P_GYRO_DRIFT, P_ACCEL_NOISE, P_ENC_POL_L, P_ENC_POL_R) = range(35)
+PARAM_SIZE = 35
 
 CONTACT_MARGIN = 0.005  # m from a wall within which a contact lasts
 
@@ -97,22 +99,24 @@ def _params(config: Config) -> np.ndarray:
     p[P_GYRO_NOISE] = s.gyro_noise
     p[P_GYRO_DRIFT] = s.gyro_drift
     p[P_ACCEL_NOISE] = s.accel_noise
+    p[P_ENC_POL_L] = robot.left_encoder_polarity
+    p[P_ENC_POL_R] = robot.right_encoder_polarity
     return p
 
 
 @njit(cache=True)
-def _slip(remaining, rate, duration, h, rng):
+def _slip(remaining, rate, duration, h, uniforms, cursor):
     """Seconds of slip left on a wheel after a sub-step (slips start at ``rate`` per second)."""
     if remaining > 0.0:
         return remaining - h
-    if rate > 0.0 and rng.random() < rate * h:
+    if rate > 0.0 and uniform(uniforms, cursor) < rate * h:
         return duration
     return 0.0
 
 
 @njit(cache=True)
-def _advance(s, p, duty_l, duty_r, t0, t1, n_sub, walls, clearance, normals, ox, oy, res, rng,
-             hist, ls, lp, utime0, buf_r, buf_th, buf_t, buf_i):
+def _advance(s, p, duty_l, duty_r, t0, t1, n_sub, walls, clearance, wall_normals, ox, oy, res,
+             rn, ru, cur, hist, ls, lp, utime0, buf_r, buf_th, buf_t, buf_i):
     """One firmware period [t0, t1) s of physics, sensors and lidar; updates ``s`` and ``ls``."""
     h = (t1 - t0) / n_sub
     alpha = 1.0 - math.exp(-h / p[P_TAU]) if p[P_TAU] > 0.0 else 1.0
@@ -122,8 +126,8 @@ def _advance(s, p, duty_l, duty_r, t0, t1, n_sub, walls, clearance, normals, ox,
     hist[0, 0], hist[0, 1], hist[0, 2] = x, y, th
     for j in range(n_sub):
         if p[P_MOTOR_NOISE] > 0.0:
-            s[S_NL] = ou_step(s[S_NL], p[P_MOTOR_NOISE], p[P_MOTOR_NOISE_TIME], h, rng.standard_normal())
-            s[S_NR] = ou_step(s[S_NR], p[P_MOTOR_NOISE], p[P_MOTOR_NOISE_TIME], h, rng.standard_normal())
+            s[S_NL] = ou_step(s[S_NL], p[P_MOTOR_NOISE], p[P_MOTOR_NOISE_TIME], h, normal(rn, cur))
+            s[S_NR] = ou_step(s[S_NR], p[P_MOTOR_NOISE], p[P_MOTOR_NOISE_TIME], h, normal(rn, cur))
         target_l = steady_speed(duty_l, p[P_L_POL], p[P_L_DBF], p[P_L_DBB], p[P_L_KF], p[P_L_KB], p[P_L_GAIN])
         target_r = steady_speed(duty_r, p[P_R_POL], p[P_R_DBF], p[P_R_DBB], p[P_R_KF], p[P_R_KB], p[P_R_GAIN])
         s[S_WL] = first_order(s[S_WL], target_l * (1.0 + s[S_NL]), alpha)
@@ -133,10 +137,10 @@ def _advance(s, p, duty_l, duty_r, t0, t1, n_sub, walls, clearance, normals, ox,
         s[S_CL] += s[S_WL] * h * p[P_COUNTS_PER_RAD]
         s[S_CR] += s[S_WR] * h * p[P_COUNTS_PER_RAD]
         if p[P_TRACTION_NOISE] > 0.0:
-            s[S_GL] = ou_step(s[S_GL], p[P_TRACTION_NOISE], p[P_TRACTION_TIME], h, rng.standard_normal())
-            s[S_GR] = ou_step(s[S_GR], p[P_TRACTION_NOISE], p[P_TRACTION_TIME], h, rng.standard_normal())
-        s[S_SLIP_L] = _slip(s[S_SLIP_L], p[P_SLIP_RATE], p[P_SLIP_DURATION], h, rng)
-        s[S_SLIP_R] = _slip(s[S_SLIP_R], p[P_SLIP_RATE], p[P_SLIP_DURATION], h, rng)
+            s[S_GL] = ou_step(s[S_GL], p[P_TRACTION_NOISE], p[P_TRACTION_TIME], h, normal(rn, cur))
+            s[S_GR] = ou_step(s[S_GR], p[P_TRACTION_NOISE], p[P_TRACTION_TIME], h, normal(rn, cur))
+        s[S_SLIP_L] = _slip(s[S_SLIP_L], p[P_SLIP_RATE], p[P_SLIP_DURATION], h, ru, cur)
+        s[S_SLIP_R] = _slip(s[S_SLIP_R], p[P_SLIP_RATE], p[P_SLIP_DURATION], h, ru, cur)
         grip_l = (1.0 + s[S_GL]) * p[P_TRACTION_L] * (1.0 - p[P_SLIP_FRACTION] if s[S_SLIP_L] > 0.0 else 1.0)
         grip_r = (1.0 + s[S_GR]) * p[P_TRACTION_R] * (1.0 - p[P_SLIP_FRACTION] if s[S_SLIP_R] > 0.0 else 1.0)
         v_l = s[S_WL] * p[P_RADIUS_L] * grip_l
@@ -159,18 +163,20 @@ def _advance(s, p, duty_l, duty_r, t0, t1, n_sub, walls, clearance, normals, ox,
     dt = t1 - t0
     rate = (th - th_start) / dt
     if p[P_GYRO_DRIFT] > 0.0:
-        s[S_DRIFT] += p[P_GYRO_DRIFT] * math.sqrt(dt) * rng.standard_normal()
-    s[S_GYRO_Z] = gyro_z(rate, p[P_GYRO_BIAS], s[S_DRIFT], p[P_GYRO_NOISE], rng)
-    s[S_GYRO_X] = p[P_GYRO_NOISE] * rng.standard_normal()
-    s[S_GYRO_Y] = p[P_GYRO_NOISE] * rng.standard_normal()
+        s[S_DRIFT] += p[P_GYRO_DRIFT] * math.sqrt(dt) * normal(rn, cur)
+    s[S_GYRO_Z] = gyro_z(rate, p[P_GYRO_BIAS], s[S_DRIFT], p[P_GYRO_NOISE], rn, cur)
+    s[S_GYRO_X] = p[P_GYRO_NOISE] * normal(rn, cur)
+    s[S_GYRO_Y] = p[P_GYRO_NOISE] * normal(rn, cur)
     s[S_YAW] = wrap(s[S_YAW] + s[S_GYRO_Z] * dt)
     an = p[P_ACCEL_NOISE]
-    s[S_ACC_X] = (s[S_V] - v_start) / dt + an * rng.standard_normal()
-    s[S_ACC_Y] = s[S_V] * rate + an * rng.standard_normal()
-    s[S_ACC_Z] = GRAVITY + an * rng.standard_normal()
-    s[S_GLITCH_L] += glitch_step(rng, p[P_GLITCH_P], int(p[P_GLITCH_TICKS]))
-    s[S_GLITCH_R] += glitch_step(rng, p[P_GLITCH_P], int(p[P_GLITCH_TICKS]))
-    lidar.sample_rays(ls, lp, walls, normals, ox, oy, res, hist, t0, h, t1, utime0, rng,
+    s[S_ACC_X] = (s[S_V] - v_start) / dt + an * normal(rn, cur)
+    s[S_ACC_Y] = s[S_V] * rate + an * normal(rn, cur)
+    s[S_ACC_Z] = GRAVITY + an * normal(rn, cur)
+    s[S_GLITCH_L] += glitch_step(ru, cur, p[P_GLITCH_P], int(p[P_GLITCH_TICKS]))
+    s[S_GLITCH_R] += glitch_step(ru, cur, p[P_GLITCH_P], int(p[P_GLITCH_TICKS]))
+    s[S_TICKS_L] = encoder_reading(s[S_CL], s[S_GLITCH_L], p[P_ENC_POL_L])
+    s[S_TICKS_R] = encoder_reading(s[S_CR], s[S_GLITCH_R], p[P_ENC_POL_R])
+    lidar.sample_rays(ls, lp, walls, wall_normals, ox, oy, res, hist, t0, h, t1, utime0, rn, ru, cur,
                       buf_r, buf_th, buf_t, buf_i)
 
 
@@ -185,9 +191,9 @@ class Sim:
         self.world = world
         self.period_us = max(1, round(1e6 / config.sim.firmware_rate_hz))
         self._params = _params(config)
+        self._radii = (float(self._params[P_RADIUS_L]), float(self._params[P_RADIUS_R]))
         self._lidar_params = lidar.lidar_params(config)
         self._physics_rate = config.sim.physics_rate_hz
-        self._polarity = (config.robot.left_encoder_polarity, config.robot.right_encoder_polarity)
         self._hist = np.zeros((2, 3))
         self._bufs = lidar.buffers(config)
         self._grid = (world._walls_u8, world.clearance_bound, world.wall_normals,
@@ -199,6 +205,7 @@ class Sim:
         """Start over at ``pose`` (default the world's start, moved to the nearest spot where the
         robot fits) at ``utime`` us, standing still, with a generator seeded by ``seed``."""
         self.rng = np.random.default_rng(seed)
+        self._noise = RandomStream(self.rng)
         x, y, theta = self.world.start if pose is None else pose
         x, y = self.world.place(x, y, self.config.robot.radius)
         self._state = np.zeros(STATE_SIZE)
@@ -218,26 +225,30 @@ class Sim:
         n_sub = max(1, math.ceil(dt_us * 1e-6 * self._physics_rate - 1e-9))
         if n_sub + 1 > self._hist.shape[0]:
             self._hist = np.zeros((n_sub + 1, 3))
-        walls, clearance, normals, ox, oy, res = self._grid
+        walls, clearance, wall_normals, ox, oy, res = self._grid
         r, th, t, i = self._bufs
+        noise = self._noise
+        noise.ensure()
         _advance(self._state, self._params, float(left_duty), float(right_duty), t0, t1, n_sub,
-                 walls, clearance, normals, ox, oy, res, self.rng, self._hist[:n_sub + 1],
-                 self._lidar_state, self._lidar_params, self.start_utime, r, th, t, i)
+                 walls, clearance, wall_normals, ox, oy, res, noise.normals, noise.uniforms,
+                 noise.cursor, self._hist[:n_sub + 1], self._lidar_state, self._lidar_params,
+                 self.start_utime, r, th, t, i)
         return self._reading(lidar.take_scan(self._lidar_state, self.start_utime, self._bufs))
 
     def _reading(self, scan: LidarScan | None) -> SimReading:
-        s = self._state
+        v = self._state.tolist()
+        th = v[S_TH]
         return SimReading(
             utime=self.utime,
-            left_ticks=encoder_reading(s[S_CL], s[S_GLITCH_L], self._polarity[0]),
-            right_ticks=encoder_reading(s[S_CR], s[S_GLITCH_R], self._polarity[1]),
-            gyro=(s[S_GYRO_X], s[S_GYRO_Y], s[S_GYRO_Z]),
-            accel=(s[S_ACC_X], s[S_ACC_Y], s[S_ACC_Z]),
-            yaw=s[S_YAW],
-            pose=self.pose,
-            wheel_speeds=(s[S_WL] * self._params[P_RADIUS_L], s[S_WR] * self._params[P_RADIUS_R]),
-            collisions=int(s[S_COLLISIONS]),
-            touching=bool(s[S_TOUCH]),
+            left_ticks=int(v[S_TICKS_L]),
+            right_ticks=int(v[S_TICKS_R]),
+            gyro=(v[S_GYRO_X], v[S_GYRO_Y], v[S_GYRO_Z]),
+            accel=(v[S_ACC_X], v[S_ACC_Y], v[S_ACC_Z]),
+            yaw=v[S_YAW],
+            pose=(v[S_X], v[S_Y], math.pi - (math.pi - th) % (2.0 * math.pi)),
+            wheel_speeds=(v[S_WL] * self._radii[0], v[S_WR] * self._radii[1]),
+            collisions=int(v[S_COLLISIONS]),
+            touching=v[S_TOUCH] != 0.0,
             scan=scan,
         )
 
@@ -260,7 +271,8 @@ class Sim:
     def pose(self) -> tuple[float, float, float]:
         """True pose (x m, y m, theta rad in (-pi, pi]) of the axle centre."""
         s = self._state
-        return float(s[S_X]), float(s[S_Y]), float(wrap(s[S_TH]))
+        th = float(s[S_TH])
+        return float(s[S_X]), float(s[S_Y]), math.pi - (math.pi - th) % (2.0 * math.pi)
 
     @property
     def collisions(self) -> int:
@@ -274,4 +286,4 @@ class Sim:
     @property
     def wheel_radii(self) -> tuple[float, float]:
         """The true wheel radii (m)."""
-        return float(self._params[P_RADIUS_L]), float(self._params[P_RADIUS_R])
+        return self._radii

@@ -1,0 +1,212 @@
+"""``botlab sim``: run the simulated MBot, drive it, and record the lab's log channels.
+
+Drives: ``none`` (stand still), ``square`` (the lab's drive_square: ``--laps`` squares of
+``--side`` m, turning left), ``tour`` (the world's built-in tour), ``path:FILE`` (waypoints
+``x y`` per line, world frame), ``teleop`` (real time over LCM: something else, such as the GUI,
+sends ``MBOT_MOTOR_COMMAND``). Square, tour and path drives go through the motion controller
+(``botlab.control.motion_controller_node``) on ``CONTROLLER_PATH``, after the robot has stood
+still for its gyro bias. The log holds the channels the lab's logs carried
+(``channels.LAB_LOG_CHANNELS``), or every channel with ``--all-channels``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+from botlab.cli.common import add_json, config_from_args, emit, progress
+from botlab.errors import BotlabError
+from botlab.messages import channels, wrap_angle
+from botlab.runtime.bus import UDPM
+
+Pose = tuple[float, float, float]
+DRIVES = ("none", "square", "tour", "path:FILE", "teleop")
+
+
+def _drive_spec(text: str) -> str:
+    if text in ("none", "square", "tour", "teleop") or (text.startswith("path:") and len(text) > 5):
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r}: expected one of {', '.join(DRIVES)}")
+
+
+def _pose(text: str) -> Pose:
+    try:
+        x, y, theta = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected X,Y,THETA (m, m, rad)") from None
+    if not all(math.isfinite(v) for v in (x, y, theta)):
+        raise argparse.ArgumentTypeError(f"{text!r}: values must be finite")
+    return x, y, theta
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sim", help="run the simulated MBot and record a log like the lab's",
+        description="Run the simulated MBot in a world, drive it, and record a log with the channels "
+                    "the lab's logs carried (LIDAR, MBOT_ENCODERS, MBOT_IMU, MBOT_MOTOR_COMMAND, "
+                    "MBOT_TIMESYNC, ODOMETRY, TRUE_POSE, CONTROLLER_PATH). Simulated time, as fast as "
+                    "the CPU allows, unless --realtime or --drive teleop. Exit 1 if a drive did not "
+                    "finish within --duration.")
+    p.add_argument("--world", default=None,
+                   help="maze, obstacle_arena, hexagon, square, maze:SEED[:WxH], or a map file "
+                        "(.map .png .pgm .yaml); default sim.world")
+    p.add_argument("--drive", type=_drive_spec, default="none", metavar="|".join(DRIVES),
+                   help="how the robot is driven (default none)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="seconds to run (default: until the drive is done; 30 s for none and teleop)")
+    p.add_argument("--log", metavar="OUT.log", help="record the log here")
+    p.add_argument("--all-channels", action="store_true", help="record every channel, not the lab's set")
+    p.add_argument("--seed", type=int, default=None, help="simulator seed (default sim.seed)")
+    p.add_argument("--start", type=_pose, default=None, metavar="X,Y,THETA",
+                   help="start pose in the world (default the world's start)")
+    p.add_argument("--laps", type=int, default=1, help="laps of the square or the tour (default 1)")
+    p.add_argument("--side", type=float, default=1.0, help="side of the square, m (default 1)")
+    p.add_argument("--speed", type=float, default=None,
+                   help="top forward speed of the drive, m/s (default motion_controller.max_forward_speed)")
+    p.add_argument("--realtime", action="store_true",
+                   help="run on the wall clock over LCM (--url) so that a GUI can watch or drive")
+    p.add_argument("--url", default=UDPM, help=f"LCM URL with --realtime (default {UDPM})")
+    add_json(p)
+    p.set_defaults(func=run)
+
+
+def _compose(a: Pose, b: Pose) -> Pose:
+    """Pose ``b`` given in the frame of pose ``a``, in ``a``'s parent frame."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2])
+
+
+def _relative(a: Pose, b: Pose) -> Pose:
+    """Pose ``b`` (parent frame) in the frame of pose ``a``."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[2] - a[2])
+
+
+def _through(start: Pose, points: list[tuple[float, float]]) -> list[Pose]:
+    """A path from ``start`` through ``points``; each theta faces the next pose."""
+    seq = [start[:2]]
+    for p in points:
+        if math.dist(p, seq[-1]) > 1e-6:   # a tour repeated starts where it ended
+            seq.append(p)
+    return [(x, y, math.atan2(seq[i + 1][1] - y, seq[i + 1][0] - x) if i + 1 < len(seq) else start[2])
+            for i, (x, y) in enumerate(seq)]
+
+
+def _waypoint_path(world_start: Pose, points: list[tuple[float, float]], laps: int):
+    """A path maker for :class:`PathRunNode`: world-frame ``points`` (``laps`` times) carried into
+    the odometry frame, which starts where the robot starts."""
+    def make(odo_start: Pose) -> list[Pose]:
+        local = [_relative(world_start, (x, y, 0.0)) for x, y in points * laps]
+        return _through(odo_start, [_compose(odo_start, p)[:2] for p in local])
+    return make
+
+
+def _path_length(path: list[Pose]) -> float:
+    return sum(math.dist(a[:2], b[:2]) for a, b in zip(path, path[1:]))
+
+
+def run(args: argparse.Namespace) -> int:
+    from botlab.control.motion_controller_node import MotionControllerNode
+    from botlab.control.path_run_node import PathRunNode
+    from botlab.control.umbmark import square_path
+    from botlab.runtime.lockstep import LockstepRunner
+    from botlab.runtime.realtime import RealtimeRunner
+    from botlab.runtime.recorder import LogRecorder
+    from botlab.sim.node import SimNode
+    from botlab.sim.worlds import load_world
+
+    config = config_from_args(args)
+    if args.duration is not None and not args.duration > 0:
+        raise BotlabError(f"--duration {args.duration}: must be positive")
+    if args.laps < 1:
+        raise BotlabError(f"--laps {args.laps}: must be at least 1")
+    if not args.side > 0:
+        raise BotlabError(f"--side {args.side}: must be positive")
+    if args.speed is not None:
+        if not args.speed > 0:
+            raise BotlabError(f"--speed {args.speed}: must be positive")
+        config = config.replace(motion_controller={"max_forward_speed": args.speed})
+    world = load_world(args.world or config.sim.world)
+    if args.start is not None:
+        world = world.with_start(*args.start)
+    seed = config.sim.seed if args.seed is None else args.seed
+    sim = SimNode(config, world, seed)
+
+    drive = args.drive
+    make_path = None
+    if drive == "square":
+        make_path = lambda start: square_path(start, args.side, clockwise=False, laps=args.laps)  # noqa: E731
+    elif drive == "tour":
+        if not world.tour:
+            raise BotlabError(f"world {world.name} has no tour: use --drive path:FILE")
+        make_path = _waypoint_path(world.start, list(world.tour), args.laps)
+    elif drive.startswith("path:"):
+        from botlab.cli.control_cmd import _read_waypoints
+        make_path = _waypoint_path(world.start, _read_waypoints(drive[5:]), 1)
+
+    mc = config.motion_controller
+    if make_path is not None:
+        path = make_path((0.0, 0.0, 0.0))
+        expected = (_path_length(path) / mc.max_forward_speed * 1.5
+                    + len(path) * math.pi / mc.max_turn_speed + 5.0)
+    else:
+        expected = args.duration or 30.0
+    limit = args.duration or (expected * 3 + 30 if make_path is not None else 30.0)
+    runner_node = PathRunNode(config, [make_path], run_timeout_s=limit) if make_path is not None else None
+    nodes = [sim] + ([MotionControllerNode(config), runner_node] if runner_node else [])
+    recorded = channels.ALL if args.all_channels else channels.LAB_LOG_CHANNELS
+    recorder = LogRecorder(args.log, () if args.all_channels else recorded) if args.log else None
+    if recorder:
+        nodes.append(recorder)
+    done = (lambda: runner_node.done) if runner_node else (lambda: False)  # noqa: E731
+
+    realtime = args.realtime or drive == "teleop"
+    t_wall = time.perf_counter()
+    with progress(total=round(min(expected, limit), 1), desc=f"sim {world.name}", unit="s") as bar:
+        if realtime:
+            runner = RealtimeRunner(nodes, url=args.url)
+            start = time.monotonic()
+
+            def stop() -> bool:
+                bar.update(round(min(time.monotonic() - start, expected) - bar.n, 1))
+                return done()
+
+            runner.run(limit, stop=stop)
+            published = runner.bus.published
+        else:
+            runner = LockstepRunner(nodes)
+            t0 = runner.utime
+            while not done() and runner.utime - t0 < limit * 1e6:
+                runner.run_until(min(runner.utime + 500_000, t0 + round(limit * 1e6)), stop=done)
+                bar.update(round(min((runner.utime - t0) * 1e-6, expected) - bar.n, 1))
+            runner.stop()
+            published = runner.bus.published
+    wall = time.perf_counter() - t_wall
+
+    reading = sim.reading
+    sim_s = (reading.utime - sim.sim.start_utime) * 1e-6
+    odo_world = _compose(world.start, sim.firmware.pose)
+    result = {
+        "world": world.name, "drive": drive, "seed": seed, "log": args.log,
+        "sim_seconds": sim_s, "wall_seconds": wall, "realtime_factor": sim_s / wall if wall > 0 else None,
+        "messages": {ch: int(published.get(ch, 0)) for ch in recorded},
+        "lidar_scans": sim.scans, "collisions": reading.collisions,
+        "true_pose": list(reading.pose), "odometry": list(sim.firmware.pose),
+        "odometry_error": math.dist(odo_world[:2], reading.pose[:2]),
+        "odometry_heading_error": abs(wrap_angle(odo_world[2] - reading.pose[2])),
+    }
+    ok = True
+    if runner_node is not None:
+        finished = bool(runner_node.runs) and bool(runner_node.runs[-1].end) and not runner_node.runs[-1].timed_out
+        result["drive_done"] = finished
+        result["path_poses"] = len(runner_node.runs[-1].path) if runner_node.runs else 0
+        ok = finished
+    emit(args, result, lambda r: (
+        f"sim {r['world']} ({r['drive']}, seed {r['seed']}): {r['sim_seconds']:.1f} s simulated in "
+        f"{r['wall_seconds']:.1f} s ({r['realtime_factor']:.0f}x real time), {r['lidar_scans']} scans, "
+        f"{r['collisions']} collisions; odometry {r['odometry_error'] * 100:.1f} cm off the true pose"
+        + (f"; log {r['log']}" if r["log"] else "")
+        + ("" if r.get("drive_done", True) else "; the drive did NOT finish")))
+    return 0 if ok else 1
