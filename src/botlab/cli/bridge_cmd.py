@@ -55,6 +55,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the pose channel that places base_link (default SLAM_POSE, else TRUE_POSE, else ODOMETRY)")
     add_json(x)
     x.set_defaults(func=export_mcap)
+    cs = esub.add_parser(
+        "carmen-sim", help="a CARMEN dataset (FLASER + ODOM) from a drive of the simulated MBot",
+        description="Drive a world's tour with the simulated MBot and write what a classic 2D SLAM "
+                    "dataset holds: a SICK-like 181-beam front laser at 5 Hz with the corrected "
+                    "(here: true) laser pose on FLASER lines, and the firmware's odometry on ODOM lines.")
+    cs.add_argument("out", metavar="OUT.clf", help="the file to write (gzipped when it ends in .gz)")
+    cs.add_argument("--world", default="office", metavar="WORLD",
+                    help="office (default), or a built-in world with a tour (maze, square, ...)")
+    cs.add_argument("--laps", type=int, default=2, help="times round the tour (default 2)")
+    cs.add_argument("--seed", type=int, default=0, help="the simulator's seed (default 0)")
+    add_json(cs)
+    cs.set_defaults(func=export_carmen_sim)
     cmp_ = sub.add_parser("compare", help="map and trajectory quality against a reference")
     csub = cmp_.add_subparsers(dest="compare_command", metavar="WHAT", required=True)
     m = csub.add_parser(
@@ -212,4 +224,14 @@ def export_mcap(args: argparse.Namespace) -> int:
         + (f"; base_link from {r['frame_source']}" if r["frame_source"] else "")
         + (f"; skipped {', '.join(r['skipped'])}" if r["skipped"] else "")
         + (f"\nwarning: {r['warning']}" if r["warning"] else "")))
+    return 0
+
+
+def export_carmen_sim(args: argparse.Namespace) -> int:
+    from botlab.bridges.sim_dataset import make_dataset
+    from botlab.cli.common import config_from_args
+
+    result = make_dataset(args.out, config_from_args(args), args.world, args.laps, args.seed)
+    emit(args, result, lambda r: (f"wrote {r['file']}: {r['scans']} scans, {r['odometry']} odometry "
+                                  f"poses, {r['duration_s']:.1f} s, {r['travelled_m']:.1f} m in {r['world']}"))
     return 0
