@@ -182,6 +182,7 @@ class PlannerConfig:
     cost_exponent: float
     unknown_is_obstacle: bool
     replan_period: float
+    landmarks: int
 
 
 @dataclass(frozen=True)
@@ -194,11 +195,11 @@ class ExplorationConfig:
     replan_period: float
     goal_reached_distance: float
     target_search_radius: float
-    frontier_distance_weight: float
     blacklist_radius: float
     progress_distance: float
     stuck_timeout: float
     max_home_attempts: int
+    settle_time: float
     start_escape_radius: float
 
 

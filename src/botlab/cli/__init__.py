@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 
 from botlab import __version__
@@ -27,7 +28,10 @@ COMMAND_MODULES = (
     "botlab.cli.bridge_cmd",
     "botlab.cli.control_cmd",
     "botlab.cli.sim_cmd",
+    "botlab.cli.gui_cmd",
     "botlab.cli.plan_cmd",
+    "botlab.cli.evaluate_cmd",
+    "botlab.cli.explore_cmd",
 )
 
 
@@ -61,6 +65,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("botlab: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of stdout went away (``| head``): stop quietly, as Unix tools do.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     return int(status or 0)
 
 

@@ -16,6 +16,7 @@ NODES: dict[str, str] = {
     "motion_controller": "botlab.control.motion_controller_node:MotionControllerNode",
     "sim": "botlab.sim.node:SimNode",
     "slam": "botlab.slam.slam_node:SlamNode",
+    "exploration": "botlab.planning.exploration_node:ExplorationNode",
 }
 
 

@@ -1,0 +1,91 @@
+"""``botlab explore``: the main job, the simulated MBot exploring a world and returning home."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from botlab.cli.common import add_json, config_from_args, emit, progress
+from botlab.errors import BotlabError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "explore", help="explore a world in simulation and return home (the main job)",
+        description="Run simulator, SLAM, motion controller and frontier exploration together in "
+                    "simulated time; write the map (.map and PNG), the run's LCM log and a JSON "
+                    "summary into --out. Exit status 0 when exploration completed with no "
+                    "collision and the robot stopped at home, 1 otherwise.")
+    p.add_argument("--world", default="maze",
+                   help="a built-in world (maze, obstacle_arena, hexagon, square), maze:SEED[:WxH], "
+                        "or a map file (default: maze)")
+    p.add_argument("--start", metavar="X,Y[,THETA]",
+                   help="start pose (default: the built-in world's start; (0, 0, 0) for a file)")
+    p.add_argument("--seed", type=int, default=0, help="simulator seed (default 0)")
+    p.add_argument("--time-limit", type=float, default=600.0, metavar="S",
+                   help="simulated seconds before giving up (default 600, the competition's limit)")
+    p.add_argument("--out", metavar="DIR", default="explore_out", help="output folder (default explore_out)")
+    p.add_argument("--no-log", action="store_true", help="do not record the run's LCM log")
+    p.add_argument("--gui", action="store_true", help="watch (and steer) the run in the browser, paced to real time")
+    add_json(p)
+    p.set_defaults(func=run)
+
+
+def parse_pose(text: str, what: str = "--start") -> tuple[float, float, float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise BotlabError(f"{what} {text!r}: expected X,Y or X,Y,THETA in metres and radians") from None
+    if len(values) not in (2, 3) or not all(map(lambda v: v == v and abs(v) < 1e6, values)):
+        raise BotlabError(f"{what} {text!r}: expected X,Y or X,Y,THETA in metres and radians")
+    return (values[0], values[1], values[2] if len(values) == 3 else 0.0)
+
+
+def _text(r: dict) -> str:
+    return (f"{r['world']}: {r['status']} in {r['sim_seconds']:.0f} simulated s ({r['wall_seconds']:.1f} s wall); "
+            f"driven {r['distance_driven_m']:.1f} m, {r['collisions']} collisions, home error "
+            f"{r['home_error_m'] * 100:.1f} cm, coverage {r['coverage']:.3f}, map accuracy "
+            f"{r['map_accuracy']:.3f}" + (f"\nwrote {r['files']['summary']}" if r.get("files") else ""))
+
+
+def run(args: argparse.Namespace) -> int:
+    from botlab.missions.explore import build_mission, mission_succeeded, run_mission
+    from botlab.sim.worlds import load_world
+
+    if not args.time_limit > 0:
+        raise BotlabError(f"--time-limit must be positive, got {args.time_limit}")
+    config = config_from_args(args)
+    world = load_world(args.world)
+    if args.start:
+        world = world.with_start(*parse_pose(args.start))
+    elif Path(args.world).suffix:
+        world = world.with_start(0.0, 0.0, 0.0)
+    if not world.disc_is_free(world.start[0], world.start[1], config.robot.radius):
+        raise BotlabError(f"start ({world.start[0]:g}, {world.start[1]:g}) is not free for a robot of "
+                          f"radius {config.robot.radius:g} m in world {world.name}")
+    out = Path(args.out)
+    mission = build_mission(config, world, args.seed, out, record=not args.no_log)
+    stepper = None
+    gui = None
+    if args.gui:
+        from botlab.gui.server import start_in_thread
+        from botlab.runtime.pacing import PacedRunner
+
+        gui = start_in_thread(config, runner=mission.runner)
+        paced = PacedRunner(mission.runner)
+        stepper = lambda m, s: paced.run(s)  # noqa: E731
+    bar = progress(total=args.time_limit, desc=f"explore {world.name}", unit="sim s")
+    last = [0.0]
+
+    def on_progress(sim_s: float) -> None:
+        bar.update(sim_s - last[0])
+        last[0] = sim_s
+
+    try:
+        summary = run_mission(mission, args.time_limit, on_progress, stepper)
+    finally:
+        bar.close()
+        if gui is not None:
+            gui.stop()
+    emit(args, summary, _text)
+    return 0 if mission_succeeded(summary, config.exploration.home_tolerance) else 1

@@ -1,0 +1,168 @@
+"""The main job: the simulated MBot explores a world and returns home, in simulated time.
+
+Simulator, SLAM (full), motion controller and exploration run as nodes in one lockstep runner,
+exactly the nodes that run as separate processes on a robot. The run is recorded to an LCM log;
+the final map is scored against the world's ground truth (:mod:`botlab.missions.scoring`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mbot_lcm_msgs as msgs
+from botlab.config import Config
+from botlab.control.motion_controller_node import MotionControllerNode
+from botlab.fileio import atomic_open
+from botlab.messages import channels
+from botlab.missions.scoring import score_map
+from botlab.planning.exploration import State
+from botlab.planning.exploration_node import ExplorationNode
+from botlab.runtime.lockstep import LockstepRunner
+from botlab.runtime.node import Node
+from botlab.runtime.recorder import LogRecorder
+from botlab.sim.node import SimNode
+from botlab.sim.world import World
+from botlab.slam.map_files import render_png
+from botlab.slam.slam_node import SlamNode
+
+# What the run's log carries: the lab's channels plus SLAM's and exploration's outputs.
+LOG_CHANNELS = (
+    *channels.LAB_LOG_CHANNELS, channels.SLAM_POSE, channels.SLAM_MAP, channels.SLAM_STATUS,
+    channels.EXPLORATION_STATUS, channels.MBOT_WHEEL_SPEEDS,
+)
+
+
+class TruthMonitor(Node):
+    """Distance driven (from ``TRUE_POSE``) and the latest true and SLAM poses, for the summary."""
+
+    name = "truth_monitor"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.distance = 0.0
+        self.true_pose: tuple[float, float, float] | None = None
+        self.slam_pose: tuple[float, float, float] | None = None
+        self.subscribe(channels.TRUE_POSE, msgs.pose_xyt_t, self.on_true)
+        self.subscribe(channels.SLAM_POSE, msgs.pose_xyt_t, self.on_slam)
+
+    def on_true(self, m: msgs.pose_xyt_t) -> None:
+        if self.true_pose is not None:
+            self.distance += math.hypot(m.x - self.true_pose[0], m.y - self.true_pose[1])
+        self.true_pose = (m.x, m.y, m.theta)
+
+    def on_slam(self, m: msgs.pose_xyt_t) -> None:
+        self.slam_pose = (m.x, m.y, m.theta)
+
+
+@dataclass
+class Mission:
+    """The assembled stack of one exploration run."""
+
+    config: Config
+    world: World
+    runner: LockstepRunner
+    sim: SimNode
+    slam: SlamNode
+    exploration: ExplorationNode
+    monitor: TruthMonitor
+    out_dir: Path | None
+    recorder: LogRecorder | None = None
+    history: list[dict] = field(default_factory=list)
+
+
+def mission_config(config: Config, world: World) -> Config:
+    """SLAM starts at the world's start pose, so its map frame is the world's frame."""
+    x, y, th = world.start
+    return config.replace(slam={"start_x": x, "start_y": y, "start_theta": th})
+
+
+def build_mission(config: Config, world: World, seed: int, out_dir: Path | None = None,
+                  record: bool = True) -> Mission:
+    """Assemble simulator, SLAM, motion controller and exploration in one lockstep runner."""
+    config = mission_config(config, world)
+    sim = SimNode(config, world, seed=seed)
+    slam = SlamNode(config, mode="full")
+    controller = MotionControllerNode(config)
+    exploration = ExplorationNode(config, map_path=out_dir / "map.map" if out_dir else None)
+    monitor = TruthMonitor()
+    nodes: list[Node] = [sim, slam, controller, exploration, monitor]
+    recorder = None
+    if out_dir is not None and record:
+        recorder = LogRecorder(out_dir / "run.log", LOG_CHANNELS)
+        nodes.append(recorder)
+    runner = LockstepRunner(nodes)
+    return Mission(config, world, runner, sim, slam, exploration, monitor, out_dir, recorder)
+
+
+def _finished(m: Mission) -> bool:
+    return m.exploration.core.state in (State.COMPLETED_EXPLORATION, State.FAILED_EXPLORATION)
+
+
+def run_mission(m: Mission, time_limit_s: float, on_progress: Callable[[float], None] | None = None,
+                stepper: Callable[[Mission, float], None] | None = None) -> dict:
+    """Run until exploration completes or fails, or ``time_limit_s`` simulated seconds pass;
+    return the summary. ``stepper(mission, seconds)`` advances the runner (default: as fast as
+    possible; the GUI passes a paced one)."""
+    wall0 = time.perf_counter()
+    step = stepper or (lambda mission, s: mission.runner.run_for(s, stop=lambda: _finished(mission)))
+    sim_s = 0.0
+    chunk = 1.0
+    while sim_s < time_limit_s and not _finished(m):
+        step(m, min(chunk, time_limit_s - sim_s))
+        sim_s = m.runner.utime / 1e6
+        if on_progress:
+            on_progress(sim_s)
+        grid = m.slam.slam.grid
+        if int(sim_s) % 10 == 0 and grid is not None:
+            cov = score_map(grid, m.world, m.config.robot.radius).coverage
+            m.history.append({"sim_s": round(sim_s, 1), "coverage": round(cov, 4)})
+    if _finished(m):
+        step(m, 1.0)  # let the robot come to rest before judging where it stopped
+    m.runner.stop()
+    return summarize(m, time.perf_counter() - wall0)
+
+
+def summarize(m: Mission, wall_s: float) -> dict:
+    core = m.exploration.core
+    grid = m.slam.slam.grid
+    score = score_map(grid, m.world, m.config.robot.radius)
+    home = m.world.start
+    true = m.monitor.true_pose or home
+    status = {State.COMPLETED_EXPLORATION: "completed", State.FAILED_EXPLORATION: "failed"}.get(
+        core.state, "timed out")
+    summary = {
+        "world": m.world.name,
+        "status": status,
+        "state": core.state.name.lower(),
+        "reason": core.reason,
+        "sim_seconds": round(m.runner.utime / 1e6, 2),
+        "wall_seconds": round(wall_s, 2),
+        "distance_driven_m": round(m.monitor.distance, 3),
+        "collisions": int(m.sim.sim.collisions),
+        "home_error_m": round(math.hypot(true[0] - home[0], true[1] - home[1]), 4),
+        **score.as_dict(),
+        "slam_final_error_m": (round(math.hypot(m.monitor.slam_pose[0] - true[0],
+                                                m.monitor.slam_pose[1] - true[1]), 4)
+                               if m.monitor.slam_pose else None),
+        "coverage_over_time": m.history,
+    }
+    if m.out_dir is not None:
+        grid.save_map(m.out_dir / "map.map")
+        render_png(grid, m.out_dir / "map.png")
+        summary["files"] = {"map": str(m.out_dir / "map.map"), "png": str(m.out_dir / "map.png"),
+                            "log": str(m.out_dir / "run.log") if m.recorder else None,
+                            "summary": str(m.out_dir / "summary.json")}
+        with atomic_open(m.out_dir / "summary.json", "w") as fh:
+            json.dump(summary, fh, indent=2)
+    return summary
+
+
+def mission_succeeded(summary: dict, home_tolerance: float = 0.05) -> bool:
+    """The mission's own goal: completed, no collision, home within the tolerance."""
+    return (summary["status"] == "completed" and summary["collisions"] == 0
+            and summary["home_error_m"] <= home_tolerance)

@@ -1,0 +1,104 @@
+"""Global localization mission: the robot is put somewhere in a known map without being told
+where; SLAM (localization-only, particles over all free space) runs while the robot turns in
+place and then wanders on its lidar, until SLAM says the estimate can be trusted."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import mbot_lcm_msgs as msgs
+from botlab.config import Config
+from botlab.messages import channels, wrap_angle
+from botlab.missions.explore import TruthMonitor
+from botlab.planning.wander_node import WanderNode
+from botlab.runtime.lockstep import LockstepRunner
+from botlab.runtime.node import Node
+from botlab.sim.node import SimNode
+from botlab.sim.world import World
+from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.slam.slam_node import SlamNode
+
+
+def known_map(world: World) -> OccupancyGrid:
+    """The map the robot is given: the world's ground truth (free -127, walls +127)."""
+    return world.to_occupancy_grid(visible_only=False)
+
+
+def random_start(world: World, radius: float, rng: np.random.Generator, margin: float = 0.05) -> tuple[float, float, float]:
+    """A uniform random pose among the cells reachable from the world's start at least
+    ``radius + margin`` from any wall, with a uniform heading."""
+    ok = world.reachable(radius=radius) & (world.distance_grid >= radius + margin)
+    ys, xs = np.nonzero(ok)
+    i = int(rng.integers(len(xs)))
+    x, y = world.cell_to_world(xs[i], ys[i])
+    return float(x), float(y), float(rng.uniform(-math.pi, math.pi))
+
+
+class ConvergenceWatch(Node):
+    """Records when SLAM first claims convergence and how far off it was then."""
+
+    name = "convergence_watch"
+
+    def __init__(self, truth: TruthMonitor) -> None:
+        super().__init__()
+        self.truth = truth
+        self.first_utime: int | None = None
+        self.claims_while_wrong = 0
+        self.worst_claim_error = 0.0
+        self.subscribe(channels.SLAM_STATUS, msgs.slam_status_t, self.on_status)
+
+    def on_status(self, m: msgs.slam_status_t) -> None:
+        if not m.converged or self.truth.slam_pose is None or self.truth.true_pose is None:
+            return
+        err = math.hypot(self.truth.slam_pose[0] - self.truth.true_pose[0],
+                         self.truth.slam_pose[1] - self.truth.true_pose[1])
+        self.worst_claim_error = max(self.worst_claim_error, err)
+        if err > 0.3:
+            self.claims_while_wrong += 1
+        if self.first_utime is None:
+            self.first_utime = m.utime
+
+
+@dataclass
+class LocalizeResult:
+    summary: dict = field(default_factory=dict)
+
+
+def run_localization(config: Config, world: World, seed: int, time_limit_s: float = 60.0,
+                     grid: OccupancyGrid | None = None) -> dict:
+    """One global localization run from a seeded random pose; the summary as a dict."""
+    rng = np.random.default_rng(seed)
+    start = random_start(world, config.robot.radius, rng)
+    world = world.with_start(*start)
+    grid = grid if grid is not None else known_map(world)
+    sim = SimNode(config, world, seed=seed)
+    slam = SlamNode(config, mode="localization-only", map=grid,
+                    num_particles=config.slam.global_particles, global_localization=True)
+    driver = WanderNode(config)
+    truth = TruthMonitor()
+    watch = ConvergenceWatch(truth)
+    runner = LockstepRunner([sim, slam, driver, truth, watch])
+    wall0 = time.perf_counter()
+    runner.run_for(time_limit_s, stop=lambda: driver.converged and runner.utime - driver.converged_utime > 1e6)
+    runner.stop()
+    wall = time.perf_counter() - wall0
+    tp, sp = truth.true_pose, truth.slam_pose
+    err = math.hypot(sp[0] - tp[0], sp[1] - tp[1]) if sp and tp else math.inf
+    herr = abs(wrap_angle(sp[2] - tp[2])) if sp and tp else math.inf
+    converged = watch.first_utime is not None
+    return {
+        "world": world.name, "seed": seed, "start": [round(v, 3) for v in start],
+        "converged": converged,
+        "time_to_converge_s": round(watch.first_utime / 1e6, 2) if converged else None,
+        "final_error_m": round(err, 4), "final_heading_error_deg": round(math.degrees(herr), 2),
+        "claims_while_wrong": watch.claims_while_wrong,
+        "worst_claim_error_m": round(watch.worst_claim_error, 4),
+        "collisions": int(sim.sim.collisions), "sim_seconds": round(runner.utime / 1e6, 2),
+        "wall_seconds": round(wall, 2), "particles": config.slam.global_particles,
+        "success": bool(converged and err <= 0.05 and math.degrees(herr) <= 5.0
+                        and watch.claims_while_wrong == 0),
+    }
