@@ -130,6 +130,26 @@ def test_cost_to_go_is_dijkstra_everywhere_and_nearest_goal_is_its_minimum(world
         assert goals[near.cells[-1][1], near.cells[-1][0]]
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 4), st.sampled_from([0.1, 0.2, 0.35]))
+def test_landmark_heuristic_keeps_plans_cheapest(seed, landmarks, wall_p):
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(8, 30, size=2)
+    grid = OccupancyGrid.empty(int(w), int(h), MPC, 0.0, 0.0)
+    grid.cells[:] = np.where(rng.random((h, w)) < wall_p, 100, -100)
+    planner = Planner(SearchParams(0.05, 0.3, 2.0), 0.05, True, landmarks)
+    planner.set_map(grid)
+    assert planner.landmarks.shape == ((landmarks, h * w) if landmarks else (0, 0))
+    dist = planner.distances.distances
+    for _ in range(5):
+        s, g = rng.integers(0, [w, h], size=(2, 2))
+        plan = planner.plan(grid.cell_to_world(*s), grid.cell_to_world(*g))
+        reference = _dijkstra(dist, tuple(int(v) for v in s), planner.params)[g[1], g[0]]
+        assert plan.found == np.isfinite(reference)
+        if plan.found:
+            assert plan.cost == pytest.approx(reference, rel=1e-9, abs=1e-12)
+
+
 def _corridor_grid() -> OccupancyGrid:
     """4 m x 2 m free room with walls round it and a wall with a 0.6 m door at x = 2 m."""
     grid = OccupancyGrid.empty(80, 40, MPC, 0.0, 0.0)

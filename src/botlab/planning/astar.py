@@ -30,6 +30,7 @@ it visits.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -55,11 +56,15 @@ _DY = np.array([0, 0, 1, -1, 1, -1, 1, -1], np.int64)
 # ----- compiled kernels ----------------------------------------------------------------------
 
 @njit(cache=True)
-def _search(dist, mpc, clear, max_d, expo, start, goal, goal_mask, g, parent, state, gen,
+def _search(dist, mpc, clear, max_d, expo, starts, goal, goal_mask, lm, g, parent, state, gen,
             hf, hh, hn, pos):
-    """A* from flat cell ``start``. It stops at ``goal`` (octile heuristic) when ``goal >= 0``,
+    """A* from the flat cells ``starts`` (cost 0 each). It stops at ``goal`` when ``goal >= 0``,
     else at the first cell settled with ``goal_mask`` set (Dijkstra) when a mask is given, else
     it settles every reachable cell. Returns (the cell it stopped at or -1, cells expanded).
+
+    Toward a goal the heuristic is the octile distance, raised by the landmark bound
+    ``lm[j, goal] - lm[j, n]`` for each row ``j`` of ``lm`` (costs from landmarks, see
+    ``Planner``): both are lower bounds of the cost to the goal and consistent, so is their max.
 
     ``state`` is ``2 * gen`` for cells whose ``g`` and ``parent`` are set in this search and
     ``2 * gen + 1`` for settled ones, so nothing needs clearing between searches. The open set
@@ -75,14 +80,23 @@ def _search(dist, mpc, clear, max_d, expo, start, goal, goal_mask, g, parent, st
     octile_k = (SQRT2 - 1.0) * mpc
     op = 2 * gen
     done = op + 1
-    g[start] = 0.0
-    parent[start] = -1
-    state[start] = op
-    hf[0] = 0.0
-    hh[0] = 0.0
-    hn[0] = start
-    pos[start] = 0
-    size = 1
+    n_lm = lm.shape[0] if goal >= 0 else 0
+    lm_goal = np.empty(n_lm)
+    for j in range(n_lm):
+        lm_goal[j] = lm[j, goal]
+    size = 0
+    for start in starts:
+        if state[start] == op:
+            continue
+        g[start] = 0.0
+        parent[start] = -1
+        state[start] = op
+        # every start has f = h; a Dijkstra's starts all have 0, so the heap order holds
+        hf[size] = 0.0
+        hh[size] = 0.0
+        hn[size] = start
+        pos[start] = size
+        size += 1
     expanded = 0
     while size > 0:
         c = hn[0]
@@ -152,6 +166,10 @@ def _search(dist, mpc, clear, max_d, expo, start, goal, goal_mask, g, parent, st
                     ax = abs(nx - gx)
                     ay = abs(ny - gy)
                     hv = max(ax, ay) * mpc + min(ax, ay) * octile_k
+                    for j in range(n_lm):
+                        v = lm_goal[j] - lm[j, nb]
+                        if v > hv:
+                            hv = v
                 i = size
                 size += 1
             elif ng < g[nb]:
@@ -195,6 +213,19 @@ def _trace(parent, end):
         out[i] = c
         c = parent[c]
     return out
+
+
+@njit(cache=True)
+def _farthest(score, labels, n_labels):
+    """Per label 1..n_labels, the flat cell of the largest finite ``score`` (-1 for none)."""
+    best = np.full(n_labels + 1, -np.inf)
+    arg = np.full(n_labels + 1, -1, np.int64)
+    for c in range(score.size):
+        r = labels[c]
+        if r > 0 and score[c] < np.inf and score[c] > best[r]:
+            best[r] = score[c]
+            arg[r] = c
+    return arg[1:]
 
 
 @njit(cache=True)
@@ -327,7 +358,7 @@ def _end_cell(dist, x, y, ox, oy, mpc, clear):
 
 
 @njit(cache=True)
-def _plan(dist, regions, mpc, ox, oy, clear, max_d, expo, sx, sy, sth, gx, gy, gth,
+def _plan(dist, regions, lm, mpc, ox, oy, clear, max_d, expo, sx, sy, sth, gx, gy, gth,
           g, parent, state, gen, hf, hh, hn, pos):
     """Planner.plan in one compiled call: returns (status, cells expanded, cost, poses, cell
     path); status 0 found, 1 bad start, 2 bad goal, 3 start and goal in separate regions,
@@ -343,8 +374,10 @@ def _plan(dist, regions, mpc, ox, oy, clear, max_d, expo, sx, sy, sth, gx, gy, g
     w = dist.shape[1]
     if regions[s // w, s % w] != regions[t // w, t % w]:
         return 3, 0, np.inf, none, empty
-    end, expanded = _search(dist, mpc, clear, max_d, expo, s, t, np.zeros(0, np.bool_), g, parent,
-                            state, gen, hf, hh, hn, pos)
+    starts = np.empty(1, np.int64)
+    starts[0] = s
+    end, expanded = _search(dist, mpc, clear, max_d, expo, starts, t, np.zeros(0, np.bool_), lm, g,
+                            parent, state, gen, hf, hh, hn, pos)
     if end < 0:
         return 4, expanded, np.inf, none, empty
     flat = _trace(parent, end)
@@ -389,11 +422,14 @@ class Workspace:
         self.gen = 0
 
     def search(self, dist: np.ndarray, meters_per_cell: float, params: "SearchParams",
-               start: int, goal: int, goal_mask: np.ndarray) -> tuple[int, int]:
-        """Run the kernel (see ``_search``) in a fresh generation."""
+               start: int | np.ndarray, goal: int, goal_mask: np.ndarray,
+               landmarks: np.ndarray | None = None) -> tuple[int, int]:
+        """Run the kernel (see ``_search``) in a fresh generation from one flat cell or many."""
         self.next_generation()
+        starts = np.atleast_1d(np.asarray(start, dtype=np.int64))
         return _search(dist, meters_per_cell, params.threshold, params.max_distance_with_cost,
-                       params.cost_exponent, start, goal, goal_mask, self.g, self.parent,
+                       params.cost_exponent, starts, goal, goal_mask,
+                       _NO_LANDMARKS if landmarks is None else landmarks, self.g, self.parent,
                        self.state, self.gen, self.hf, self.hh, self.hn, self.pos)
 
     def next_generation(self) -> int:
@@ -410,6 +446,7 @@ class Workspace:
 
 
 _NO_MASK = np.zeros(0, np.bool_)
+_NO_LANDMARKS = np.zeros((0, 0))
 
 
 def _workspace(dist: np.ndarray, ws: Workspace | None) -> Workspace:
@@ -576,12 +613,14 @@ def path_message(poses: np.ndarray, utime: int = 0) -> msgs.robot_path_t:
     return out
 
 
-@dataclass
+@dataclass(eq=False)
 class Plan:
-    """A planning answer: the path message (length 1, the start, when there is no path), why
-    not, and the cell path the search found before simplification."""
+    """A planning answer: the poses (the start alone when there is no path), why not, and the
+    cell path the search found before simplification. The ``robot_path_t`` is built from the
+    poses on first use of :attr:`path` (Python objects, about a microsecond a pose)."""
 
-    path: msgs.robot_path_t
+    poses: np.ndarray          # (n, 3) x, y, theta; the first pose is the start
+    utime: int = 0
     reason: str = ""           # empty when a path was found
     cost: float = math.inf     # m, weighted by the obstacle cost
     expanded: int = 0          # cells the search took off its heap
@@ -590,7 +629,11 @@ class Plan:
 
     @property
     def found(self) -> bool:
-        return self.path.path_length > 1
+        return len(self.poses) > 1
+
+    @functools.cached_property
+    def path(self) -> msgs.robot_path_t:
+        return path_message(self.poses, self.utime)
 
     @property
     def cells(self) -> np.ndarray:
@@ -607,13 +650,16 @@ class Planner:
     caller-given version such as the SLAM map's utime, else the map's content). A start and
     goal in different regions fail at once, without a search."""
 
-    def __init__(self, params: SearchParams, robot_radius: float, unknown_is_obstacle: bool = True) -> None:
+    def __init__(self, params: SearchParams, robot_radius: float, unknown_is_obstacle: bool = True,
+                 landmarks: int = 0) -> None:
         self.params = params
         self.robot_radius = robot_radius
         self.unknown_is_obstacle = unknown_is_obstacle
+        self.n_landmarks = landmarks
         self.grid: OccupancyGrid | None = None
         self.distances: ObstacleDistanceGrid | None = None
         self.regions: np.ndarray | None = None
+        self.landmarks: np.ndarray = _NO_LANDMARKS  # (k, cells) costs from the landmarks
         self._dist: np.ndarray | None = None
         self._version: object = None
         self._ws: Workspace | None = None
@@ -622,7 +668,7 @@ class Planner:
     def from_config(cls, config: Config, robot_radius: float | None = None) -> "Planner":
         radius = config.planner.robot_radius if robot_radius is None else robot_radius
         return cls(SearchParams.from_config(config.planner, radius), radius,
-                   config.planner.unknown_is_obstacle)
+                   config.planner.unknown_is_obstacle, config.planner.landmarks)
 
     def set_map(self, grid: OccupancyGrid, version: object = None) -> bool:
         """Use ``grid``; returns whether the distance grid was rebuilt."""
@@ -635,11 +681,38 @@ class Planner:
             grid.origin_x, grid.origin_y, grid.meters_per_cell,
             obstacle_distances(grid.cells, grid.meters_per_cell, self.unknown_is_obstacle))
         self._dist = self.distances.distances
-        self.regions = ndimage.label(self._dist > self.params.threshold)[0]
+        self.regions, n_regions = ndimage.label(self._dist > self.params.threshold)
         self._version = key
         if self._ws is None or self._ws.g.size != self._dist.size:
             self._ws = Workspace(self._dist.size)
+        self.landmarks = self._landmark_costs(n_regions) if self.n_landmarks > 0 else _NO_LANDMARKS
         return True
+
+    def _landmark_costs(self, n_regions: int) -> np.ndarray:
+        """ALT landmarks (Goldberg & Harrelson 2005), chosen farthest-first in every region:
+        row j holds the cost from region r's j-th landmark to each cell of region r (one
+        multi-source Dijkstra per row, the regions being apart). Then for cells n, t of one
+        region d(L, t) <= d(L, n) + d(n, t), so ``lm[j, t] - lm[j, n]`` is a consistent lower
+        bound of the cost from n to t (the step costs are directed, so only this sense holds)."""
+        labels = self.regions.ravel()
+        if n_regions == 0:
+            return _NO_LANDMARKS
+        _, first = np.unique(labels, return_index=True)
+        sources = first[1:] if labels[first[0]] == 0 else first  # one seed cell per region
+        rows = []
+        score = self._flood(sources)
+        for _ in range(self.n_landmarks):
+            sources = _farthest(score, labels, n_regions)
+            row = self._flood(sources[sources >= 0])
+            rows.append(row)
+            score = row if len(rows) == 1 else np.minimum(score, row)
+        return np.stack(rows)
+
+    def _flood(self, sources: np.ndarray) -> np.ndarray:
+        """Dijkstra costs from the nearest of ``sources`` (flat cells) to every cell."""
+        ws = self._ws
+        ws.search(self._dist, self.distances.meters_per_cell, self.params, sources, -1, _NO_MASK)
+        return np.where(ws.reached(), ws.g, np.inf)
 
     def _require_map(self) -> ObstacleDistanceGrid:
         if self.distances is None:
@@ -676,11 +749,11 @@ class Planner:
         ws.next_generation()
         p = self.params
         status, expanded, cost, poses, flat = _plan(
-            self._dist, self.regions, dg.meters_per_cell, dg.origin_x, dg.origin_y, p.threshold,
+            self._dist, self.regions, self.landmarks, dg.meters_per_cell, dg.origin_x, dg.origin_y, p.threshold,
             p.max_distance_with_cost, p.cost_exponent, sx, sy, sth, gx, gy, gth, ws.g, ws.parent,
             ws.state, ws.gen, ws.hf, ws.hh, ws.hn, ws.pos)
         if status == 0:
-            return Plan(path_message(poses, utime), "", float(cost), expanded, flat, self._dist.shape[1])
+            return Plan(poses, utime, "", float(cost), expanded, flat, self._dist.shape[1])
         if status == 1:
             why = self.check(sx, sy, "start")[1]
         elif status == 2:
@@ -758,11 +831,11 @@ class Planner:
         poses = _poses(flat, self._dist, self._dist.shape[1], dg.meters_per_cell, dg.origin_x,
                        dg.origin_y, self.params.threshold, self.params.max_distance_with_cost,
                        start[0], start[1], start[2], goal[0], goal[1], goal[2])
-        return Plan(path_message(poses, utime), "", cost, expanded, flat, self._dist.shape[1])
+        return Plan(poses, utime, "", cost, expanded, flat, self._dist.shape[1])
 
     @staticmethod
     def _no_path(x: float, y: float, theta: float, utime: int, reason: str, expanded: int = 0) -> Plan:
-        return Plan(path_message(np.array([[x, y, wrap_angle(theta)]]), utime), reason, math.inf, expanded)
+        return Plan(np.array([[x, y, wrap_angle(theta)]]), utime, reason, math.inf, expanded)
 
 
 def warm_up() -> None:

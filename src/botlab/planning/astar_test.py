@@ -266,7 +266,7 @@ def planner_for(config: Config, robot_radius: float) -> Planner:
     """The harness's planner: clearance = robot radius, obstacle cost from ``[planner]``."""
     p = config.planner
     return Planner(SearchParams(robot_radius, p.max_distance_with_cost, p.cost_exponent),
-                   robot_radius, p.unknown_is_obstacle)
+                   robot_radius, p.unknown_is_obstacle, p.landmarks)
 
 
 def run_grid_test(test: GridTest, planner: Planner, repeats: int = 1,
