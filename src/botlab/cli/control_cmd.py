@@ -3,7 +3,8 @@
 
 Each runs against the simulated MBot in lockstep (the default: simulated time, as fast as the
 CPU allows) or against a live robot over LCM with ``--url`` (real time; the robot's own firmware
-answers, and ``TRUE_POSE`` is used where something publishes it).
+answers, and ``TRUE_POSE`` is used where something publishes it). Matplotlib
+(:mod:`botlab.control.plots`) is imported only by a command that draws.
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ import numpy as np
 
 from botlab.cli.common import add_json, config_from_args, emit, progress
 from botlab.config import Config
-from botlab.control import plots
 from botlab.control.calibration import CalibrationError, fit_tables, save_calibration
 from botlab.control.calibration_sweep_node import CalibrationSweepNode
 from botlab.control.motion_controller_node import MotionControllerNode
@@ -185,10 +185,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     w = sub.add_parser(
         "drive-waypoints", help="follow a list of waypoints (e.g. through a maze)",
-        description="Follow waypoints from a file (one 'x y' per line, metres, map frame; '#' comments) with "
-                    "the motion controller, from the world's start. Reports the final position error and the "
-                    "collisions. Exit 1 if it did not reach the last waypoint within --tolerance or collided.")
-    w.add_argument("file", metavar="FILE")
+        description="Follow waypoints from a file (one 'x y' per line, metres, map frame; '#' comments), or "
+                    "the simulated world's tour, with the motion controller from the robot's pose. Reports the "
+                    "final position error and the collisions. Exit 1 if it did not reach the last waypoint "
+                    "within --tolerance or collided.")
+    w.add_argument("file", metavar="FILE", nargs="?", help="the waypoints (default: --tour)")
+    w.add_argument("--tour", action="store_true",
+                   help="follow the simulated world's tour (every maze cell and back) instead of a file")
     w.add_argument("--speed", type=_number, default=None, help="top forward speed m/s (default: config)")
     w.add_argument("--turn-speed", type=_number, default=None, help="top turn speed rad/s (default: config)")
     w.add_argument("--smooth", action="store_true", help="smooth mode (drive while turning)")
@@ -199,6 +202,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def calibrate(args: argparse.Namespace) -> int:
+    from botlab.control import plots
+
     config = config_from_args(args)
     plot_path = Path(args.plot) if args.plot else Path(args.out).with_suffix(".png")
     if args.from_table:
@@ -240,6 +245,8 @@ def calibrate(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- step-test
 
 def step_test(args: argparse.Namespace) -> int:
+    from botlab.control import plots
+
     config = config_from_args(args)
     steps = [("forward", v) for v in args.forward] + [("turn", w) for w in args.turn]
     if not steps:
@@ -326,6 +333,8 @@ def _square_seconds(side: float, laps: int, speed: float, turn_speed: float) -> 
 
 
 def drive_square(args: argparse.Namespace) -> int:
+    from botlab.control import plots
+
     config = config_from_args(args)
     if args.weak_wheel:
         config = config.replace(sim={"weak_wheel": args.weak_wheel})
@@ -491,8 +500,20 @@ def _read_waypoints(path: str) -> list[tuple[float, float]]:
 
 
 def drive_waypoints(args: argparse.Namespace) -> int:
+    from botlab.control import plots
+
     config = config_from_args(args)
-    points = _read_waypoints(args.file)
+    world = None
+    if args.file:
+        points = _read_waypoints(args.file)
+    elif args.url:
+        raise BotlabError("give a waypoint file: --tour needs the simulated world")
+    else:
+        from botlab.sim.worlds import load_world
+        world = load_world(args.world)
+        if not world.tour:
+            raise BotlabError(f"world {args.world} has no tour: give a waypoint file")
+        points = [tuple(p) for p in world.tour]
     config = _path_config(config, args.speed, args.turn_speed, mode="smooth" if args.smooth else config.motion_controller.mode)
 
     def make_path(start: Pose) -> list[Pose]:
@@ -503,15 +524,19 @@ def drive_waypoints(args: argparse.Namespace) -> int:
     length = sum(math.dist(a, b) for a, b in zip(points, points[1:])) + 1.0
     mcfg = config.motion_controller
     expected = length / mcfg.max_forward_speed * 1.5 + len(points) * math.pi / mcfg.max_turn_speed + 5
-    robot, node = _drive(args, config, [make_path], "drive-waypoints", expected)
+    robot, node = _drive(args, config, [make_path], "drive-waypoints", expected, world=world)
     run = node.runs[-1] if node.runs else None
     if run is None or not run.end:
         raise BotlabError("the drive never started: no ODOMETRY from the robot?")
-    key = "true_pose" if "true_pose" in run.end else "odometry"
-    final = math.dist(run.end[key][:2], points[-1])
-    result = {"waypoints": len(points), "final_error": final, "measured_by": key, "timed_out": run.timed_out,
-              "duration_s": (run.end_utime - run.start_utime) * 1e-6,
-              "odometry_vs_true": _error(run.end["odometry"], run.end["true_pose"]) if key == "true_pose" else None}
+    # Reaching is judged by the pose the controller follows (all a real robot knows); the truth,
+    # where there is one, says how far dead reckoning drifted on the way.
+    source = "slam_pose" if "slam_pose" in run.end and config.motion_controller.pose_source == "auto" else "odometry"
+    final = math.dist(run.end[source][:2], points[-1])
+    result = {"waypoints": len(points), "final_error": final, "pose_source": source, "timed_out": run.timed_out,
+              "duration_s": (run.end_utime - run.start_utime) * 1e-6}
+    if "true_pose" in run.end:
+        result["final_true_error"] = math.dist(run.end["true_pose"][:2], points[-1])
+        result["odometry_vs_true"] = _error(run.end["odometry"], run.end["true_pose"])
     ok = final <= args.tolerance and not run.timed_out
     if robot.simulated:
         result["collisions"] = robot.sim_node.sim.collisions
@@ -523,7 +548,9 @@ def drive_waypoints(args: argparse.Namespace) -> int:
             traces["true"] = np.array([p[2][:2] for p in node.trace if p[2]])
         result["plot"] = str(plots.plot_paths(traces, [p[:2] for p in run.path], args.plot, "drive-waypoints"))
     emit(args, result, lambda r: (
-        f"drive-waypoints: {r['waypoints']} waypoints in {r['duration_s']:.1f} s; final {r['measured_by']} "
-        f"{r['final_error'] * 100:.1f} cm from the last" + (f", {r['collisions']} collisions" if "collisions" in r else "")
+        f"drive-waypoints: {r['waypoints']} waypoints in {r['duration_s']:.1f} s; final {r['pose_source']} "
+        f"{r['final_error'] * 100:.1f} cm from the last"
+        + (f", true pose {r['final_true_error'] * 100:.1f} cm" if "final_true_error" in r else "")
+        + (f", {r['collisions']} collisions" if "collisions" in r else "")
         + (" (TIMED OUT)" if r["timed_out"] else "")))
     return 0 if ok else 1

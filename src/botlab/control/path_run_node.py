@@ -5,7 +5,8 @@ path from the current odometry pose, publish it on ``CONTROLLER_PATH``, and wait
 controller to finish: its exact zero ``MBOT_MOTOR_COMMAND`` after moving (a following controller
 never commands exactly zero). Then stand still again and record the end poses.
 
-Besides the firmware's ``ODOMETRY`` (and ``TRUE_POSE`` in simulation) it keeps two odometries
+Besides the firmware's ``ODOMETRY`` (and ``SLAM_POSE`` when SLAM runs, ``TRUE_POSE`` in
+simulation) it keeps two odometries
 of its own from ``MBOT_ENCODERS`` and ``MBOT_IMU``, one plain and one gyrodometry, so one drive
 compares them on the same wheel motion.
 """
@@ -23,7 +24,7 @@ from botlab.messages import channels, pose_msg
 from botlab.runtime.node import Node
 
 Pose = tuple[float, float, float]
-ESTIMATES = ("odometry", "plain", "gyro", "true_pose")
+ESTIMATES = ("odometry", "plain", "gyro", "true_pose", "slam_pose")
 
 
 @dataclass
@@ -61,6 +62,7 @@ class PathRunNode(Node):
         self._t0 = 0
         self.subscribe(channels.ODOMETRY, msgs.odometry_t, lambda m: self._on_pose("odometry", m))
         self.subscribe(channels.TRUE_POSE, msgs.pose_xyt_t, lambda m: self._on_pose("true_pose", m))
+        self.subscribe(channels.SLAM_POSE, msgs.pose_xyt_t, lambda m: self._on_pose("slam_pose", m))
         self.subscribe(channels.MBOT_ENCODERS, msgs.mbot_encoder_t, self._on_encoders)
         self.subscribe(channels.MBOT_IMU, msgs.mbot_imu_t, self._on_imu)
         self.subscribe(channels.MBOT_MOTOR_COMMAND, msgs.mbot_motor_command_t, self._on_command)
