@@ -198,6 +198,27 @@ def test_export_with_static_map_and_frame_source(tmp_path):
     assert not (tmp_path / "bad.mcap").exists()
 
 
+def test_export_merges_the_logs_of_a_run(tmp_path):
+    """The input log and a SLAM output log: merged in time, a channel in both taken once."""
+    from botlab.runtime.lcmlog import read_events
+
+    drive, _ = _write_run(tmp_path / "run.log")
+    inputs = {channels.LIDAR, channels.TRUE_POSE, channels.MBOT_IMU}
+    with LogWriter(tmp_path / "in.log") as a, LogWriter(tmp_path / "out.log") as b:
+        for ev in read_events(tmp_path / "run.log"):
+            if ev.channel in inputs:
+                a.write(ev.channel, ev.data, ev.timestamp)
+            if ev.channel not in inputs or ev.channel == channels.TRUE_POSE:
+                b.write(ev.channel, ev.data, ev.timestamp)
+    merged = export_mcap([tmp_path / "in.log", tmp_path / "out.log"], tmp_path / "m.mcap")
+    single = export_mcap(tmp_path / "run.log", tmp_path / "s.mcap")
+    assert merged["topics"] == single["topics"] and merged["topics"]["/TRUE_POSE"] == len(drive.t)
+    times = [m.log_time for v in _read(tmp_path / "m.mcap").values() for _, _, m in v]
+    assert len(times) == sum(merged["topics"].values())
+    assert main(["export", "mcap", str(tmp_path / "in.log"), str(tmp_path / "out.log"),
+                 "--out", str(tmp_path / "c.mcap")]) == 0
+
+
 def test_even_scan_bins_irregular_angles():
     cw = lidar_cw_angles(np.array([0.0, 0.1, 0.21, 0.3, 0.5]))
     start, inc, r = even_scan(cw, np.array([1.0, 2.0, 3.0, 0.0, 5.0]))
@@ -213,4 +234,4 @@ def test_cli_export_mcap(tmp_path, capsys):
     assert "nope.log: no such log file" in capsys.readouterr().err
     (tmp_path / "empty.log").write_bytes(b"")
     assert main(["export", "mcap", str(tmp_path / "empty.log"), "--out", str(tmp_path / "x.mcap")]) == 2
-    assert "has no events" in capsys.readouterr().err and not (tmp_path / "x.mcap").exists()
+    assert "empty.log: no events" in capsys.readouterr().err and not (tmp_path / "x.mcap").exists()

@@ -1,4 +1,4 @@
-"""An LCM log (a recorded run) as an MCAP file with Foxglove's schemas, to open in Foxglove or
+"""LCM logs (a recorded run: its input and output logs) as one MCAP file with Foxglove's schemas, to open in Foxglove or
 Lichtblick: maps as ``foxglove.Grid``, scans as ``foxglove.LaserScan``, poses as
 ``foxglove.PoseInFrame``, particles as ``foxglove.PosesInFrame`` plus a ``foxglove.PointCloud``
 with their weights, paths as ``foxglove.PosesInFrame``, and the robot's frame on ``/tf``.
@@ -19,6 +19,7 @@ Needs the optional ``foxglove-sdk`` (``pip install 'botlab[viewers]'``).
 
 from __future__ import annotations
 
+import heapq
 import struct
 from collections import Counter
 from collections.abc import Callable
@@ -144,31 +145,51 @@ def grid_bytes(grid: OccupancyGrid) -> bytes:
     return rgba.tobytes()
 
 
-def _frame_source(log: Path, given: str | None) -> str | None:
-    present = {c["channel"]: c["type"] for c in log_info(log)["channels"]}
+def _channels(logs: list[Path]) -> tuple[dict[str, str], dict[str, Path]]:
+    """Each channel's type, and the log it is taken from (the first that has it)."""
+    types: dict[str, str] = {}
+    owner: dict[str, Path] = {}
+    for log in logs:
+        for c in log_info(log)["channels"]:
+            types.setdefault(c["channel"], c["type"])
+            owner.setdefault(c["channel"], log)
+    return types, owner
+
+
+def _owned(reader: LogReader, owner: dict[str, Path]):
+    return (ev for ev in reader if owner.get(ev.channel) == reader.path)
+
+
+def _frame_source(types: dict[str, str], given: str | None) -> str | None:
     if given is not None:
-        if present.get(given) not in ("pose_xyt_t", "odometry_t"):
-            raise BotlabError(f"{log}: --frame-source {given}: no poses on that channel; pose channels: "
-                              f"{', '.join(sorted(c for c, t in present.items() if t in ('pose_xyt_t', 'odometry_t'))) or 'none'}")
+        if types.get(given) not in ("pose_xyt_t", "odometry_t"):
+            poses = sorted(c for c, t in types.items() if t in ("pose_xyt_t", "odometry_t"))
+            raise BotlabError(f"--frame-source {given}: no poses on that channel; pose channels: "
+                              f"{', '.join(poses) or 'none'}")
         return given
-    return next((c for c in FRAME_SOURCES if c in present), None)
+    return next((c for c in FRAME_SOURCES if c in types), None)
 
 
-def export_mcap(log: str | Path, out: str | Path, map_file: str | Path | None = None,
+def export_mcap(logs, out: str | Path, map_file: str | Path | None = None,
                 frame_source: str | None = None, progress: Callable[[int], None] | None = None) -> dict:
-    """Write ``log`` (and a static map) as MCAP; return a summary of topics and counts."""
+    """Write one or more logs of a run (say the input log and ``botlab slam``'s output log),
+    merged in time, and a static map as MCAP; a channel in several logs is taken from the first
+    that has it. Returns a summary of topics and counts."""
     from botlab.slam.map_files import load_grid
 
-    log, out = Path(log), Path(out)
-    reader = LogReader(log)
+    logs = [Path(p) for p in ([logs] if isinstance(logs, (str, Path)) else logs)]
+    out = Path(out)
+    readers = [LogReader(p) for p in logs]
     static_map = load_grid(map_file) if map_file else None
-    source = _frame_source(log, frame_source)
+    types, owner = _channels(logs)
+    source = _frame_source(types, frame_source)
+    streams = [_owned(r, owner) for r in readers]
     skipped: Counter = Counter()
     first_ns: int | None = None
     with atomic_path(out) as tmp:
         ex = McapExporter(tmp)
         try:
-            for ev in reader:
+            for ev in heapq.merge(*streams, key=lambda e: e.timestamp):
                 ns = ev.timestamp * 1000
                 if first_ns is None:
                     first_ns = ns
@@ -204,7 +225,8 @@ def export_mcap(log: str | Path, out: str | Path, map_file: str | Path | None = 
         finally:
             ex.close()
         if first_ns is None:
-            raise BotlabError(f"{log}: the log has no events" + (f" ({reader.problem()})" if reader.error else ""))
-    return {"log": str(log), "out": str(out), "frame_source": source,
+            problems = "; ".join(r.problem() for r in readers if r.error)
+            raise BotlabError(f"{', '.join(map(str, logs))}: no events" + (f" ({problems})" if problems else ""))
+    return {"logs": [str(p) for p in logs], "out": str(out), "frame_source": source,
             "topics": dict(sorted(ex.counts.items())), "skipped": dict(sorted(skipped.items())),
-            "warning": reader.problem()}
+            "warning": "; ".join(r.problem() for r in readers if r.error) or None}

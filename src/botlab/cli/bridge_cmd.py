@@ -44,11 +44,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     exp = sub.add_parser("export", help="write LCM logs in other tools' formats")
     esub = exp.add_subparsers(dest="export_command", metavar="FORMAT", required=True)
     x = esub.add_parser(
-        "mcap", help="an LCM log -> MCAP with Foxglove schemas (opens in Foxglove / Lichtblick)",
+        "mcap", help="LCM logs of a run -> MCAP with Foxglove schemas (opens in Foxglove / Lichtblick)",
         description="Scans (LaserScan), poses (PoseInFrame), maps (Grid), particles (PosesInFrame "
                     "and a PointCloud of weights) and paths (PosesInFrame), with map -> base_link "
                     "on /tf. Needs foxglove-sdk (pip install 'botlab[viewers]').")
-    x.add_argument("log", metavar="LOG")
+    x.add_argument("logs", metavar="LOG", nargs="+",
+                   help="one or more logs of a run, merged in time (a channel in several is taken "
+                        "from the first that has it), e.g. the input log and botlab slam's output log")
     x.add_argument("--out", metavar="FILE.mcap", required=True)
     x.add_argument("--map", metavar="MAP", help="also a static map on /map (.map, .yaml, .png, .pgm)")
     x.add_argument("--frame-source", metavar="CHANNEL",
@@ -215,10 +217,12 @@ def export_mcap(args: argparse.Namespace) -> int:
     from botlab.bridges.foxglove import export_mcap as run
     from botlab.runtime.lcmlog import LogError
 
-    if not os.path.isfile(args.log):
-        raise LogError(f"{args.log}: no such log file")
-    with progress(total=os.path.getsize(args.log), desc="export", unit="B", unit_scale=True) as bar:
-        result = run(args.log, args.out, args.map, args.frame_source, bar.update)
+    for log in args.logs:
+        if not os.path.isfile(log):
+            raise LogError(f"{log}: no such log file")
+    total = sum(os.path.getsize(p) for p in args.logs)
+    with progress(total=total, desc="export", unit="B", unit_scale=True) as bar:
+        result = run(args.logs, args.out, args.map, args.frame_source, bar.update)
     emit(args, result, lambda r: (
         f"wrote {r['out']}: " + ", ".join(f"{k} x{v}" for k, v in r["topics"].items())
         + (f"; base_link from {r['frame_source']}" if r["frame_source"] else "")
