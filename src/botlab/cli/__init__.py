@@ -31,6 +31,7 @@ COMMAND_MODULES = (
     "botlab.cli.gui_cmd",
     "botlab.cli.plan_cmd",
     "botlab.cli.evaluate_cmd",
+    "botlab.cli.evaluate_cmd",
     "botlab.cli.explore_cmd",
 )
 
