@@ -31,8 +31,8 @@ COMMAND_MODULES = (
     "botlab.cli.gui_cmd",
     "botlab.cli.plan_cmd",
     "botlab.cli.evaluate_cmd",
-    "botlab.cli.evaluate_cmd",
     "botlab.cli.explore_cmd",
+    "botlab.cli.localize_cmd",
 )
 
 
