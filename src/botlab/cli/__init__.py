@@ -32,7 +32,6 @@ COMMAND_MODULES = (
     "botlab.cli.plan_cmd",
     "botlab.cli.evaluate_cmd",
     "botlab.cli.explore_cmd",
-    "botlab.cli.localize_cmd",
 )
 
 
