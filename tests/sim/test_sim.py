@@ -202,3 +202,19 @@ def test_start_in_a_wall_is_moved_to_the_nearest_free_spot():
     r = sim.reset(0, pose=(0.5, 0.5, 0.0))       # inside the central block
     assert w.disc_is_free(r.pose[0], r.pose[1], CONFIG.robot.radius)
     assert math.hypot(r.pose[0] - 0.5, r.pose[1] - 0.5) < 0.45
+
+
+def test_teleport_and_gyro_bias_step():
+    w = load_world("hexagon")
+    sim = Sim(CONFIG, w, 0)
+    _run(sim, 0.3, -0.3, 20)
+    pose = sim.teleport(0.5, -0.4, 4.0)
+    assert pose == pytest.approx((0.5, -0.4, 4.0 - 2 * math.pi))
+    assert sim.teleport(10.0, 10.0, 0.0)[:2] != (10.0, 10.0)               # outside: nearest free spot
+    sim.reset(0)
+    sim.step_gyro_bias(0.1)
+    assert sim.gyro_bias == pytest.approx(CONFIG.sim.gyro_bias + 0.1)
+    gz = np.mean([sim.step(0.0, 0.0).gyro[2] for _ in range(100)])
+    assert gz == pytest.approx(CONFIG.sim.gyro_bias + 0.1, abs=1e-3)
+    sim.reset(0)
+    assert sim.gyro_bias == CONFIG.sim.gyro_bias

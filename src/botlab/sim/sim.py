@@ -206,6 +206,7 @@ class Sim:
         robot fits) at ``utime`` us, standing still, with a generator seeded by ``seed``."""
         self.rng = np.random.default_rng(seed)
         self._noise = RandomStream(self.rng)
+        self._params = _params(self.config)   # undoes faults stepped in since
         x, y, theta = self.world.start if pose is None else pose
         x, y = self.world.place(x, y, self.config.robot.radius)
         self._state = np.zeros(STATE_SIZE)
@@ -266,6 +267,23 @@ class Sim:
         """Add ``delta`` rad/s to the gyro's bias from now on (a bias step, as after a knock or a
         temperature jump), on top of ``sim.gyro_bias`` and the drift."""
         self._state[S_DRIFT] += float(delta)
+
+    def teleport(self, x: float, y: float, theta: float) -> tuple[float, float, float]:
+        """Carry the robot to (x, y, theta) (moved to the nearest spot where it fits), as a
+        kidnapping does: its wheels, sensors and lidar go on as they were. Returns the new pose."""
+        x, y = self.world.place(x, y, self.config.robot.radius)
+        s = self._state
+        s[S_X], s[S_Y], s[S_TH], s[S_TOUCH] = x, y, wrap(theta), 0.0
+        return self.pose
+
+    def step_gyro_bias(self, delta: float) -> None:
+        """Change the gyro's bias by ``delta`` rad/s from the next step on (a fault)."""
+        self._params[P_GYRO_BIAS] += float(delta)
+
+    @property
+    def gyro_bias(self) -> float:
+        """The gyro's present bias (rad/s)."""
+        return float(self._params[P_GYRO_BIAS])
 
     @property
     def pose(self) -> tuple[float, float, float]:
