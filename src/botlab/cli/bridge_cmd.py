@@ -112,6 +112,16 @@ def _import_text(r: dict) -> str:
     if mount and any(abs(v) > 1e-9 for v in mount):
         lines.append(f"  laser mount offset x {mount[0]:.3f} m, y {mount[1]:.3f} m, theta {mount[2]:.3f} rad "
                      f"({r.get('laser_mount_source', 'tf')}): set robot.lidar_offset_x for SLAM")
+    frames = {"true_pose": "mapping-only maps in this frame", "odometry": "full SLAM maps in this frame moved to slam.start_*"}
+    for ch, use in frames.items():
+        if f"{ch}_extent" in r:
+            x0, y0, x1, y1 = r[f"{ch}_extent"]
+            lines.append(f"  {ch.upper()} spans x [{x0:g}, {x1:g}] m, y [{y0:g}, {y1:g}] m: {use} "
+                         "(slam.map_origin_x/y, map_width/height must hold it and the walls seen)")
+    if "true_pose_first" in r:
+        x, y, th = r["true_pose_first"]
+        lines.append(f"  to start full SLAM at the first reference pose: --set slam.start_x={x:g} "
+                     f"--set slam.start_y={y:g} --set slam.start_theta={th:g}")
     if r.get("skipped"):
         lines.append("  skipped: " + ", ".join(f"{k} x{v}" for k, v in r["skipped"].items()))
     return "\n".join(lines)
