@@ -9,10 +9,13 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
+
 import mbot_lcm_msgs as msgs
 from botlab.config import RobotConfig
 from botlab.errors import BotlabError
-from botlab.messages import pose_msg, wrap_angle
+from botlab.messages import wrap_angle
+from botlab.planning.astar import path_message
 
 Pose = tuple[float, float, float]
 
@@ -42,14 +45,6 @@ def motor_command(v: float, w: float) -> msgs.mbot_motor_command_t:
     return m
 
 
-def path_message(poses: list[Pose]) -> msgs.robot_path_t:
-    """A ``robot_path_t`` of the given (x, y, theta) poses."""
-    out = msgs.robot_path_t()
-    out.path = [pose_msg(0, x, y, th) for x, y, th in poses]
-    out.path_length = len(out.path)
-    return out
-
-
 def odometry_goal_path(target: tuple[float, float], odometry: Pose, slam: Pose | None) -> msgs.robot_path_t:
     """The lab's Ctrl-click path: two poses in the odometry frame, from the robot's odometry
     pose to the clicked map point carried into the odometry frame.
@@ -66,7 +61,7 @@ def odometry_goal_path(target: tuple[float, float], odometry: Pose, slam: Pose |
         c, s = math.cos(dth), math.sin(dth)
         x, y = odometry[0] + c * dx - s * dy, odometry[1] + s * dx + c * dy
     heading = math.atan2(y - odometry[1], x - odometry[0])
-    return path_message([(odometry[0], odometry[1], heading), (x, y, heading)])
+    return path_message(np.array([(odometry[0], odometry[1], heading), (x, y, heading)]))
 
 
 def exploration_command(name: str) -> msgs.exploration_command_t:

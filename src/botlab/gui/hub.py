@@ -29,6 +29,7 @@ import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.gui.protocol import encode_frame
 from botlab.messages import channels, lidar_ccw_angles, wrap_angle
+from botlab.planning.frontiers import find_frontiers
 from botlab.planning.obstacle_distance_grid import obstacle_distances
 from botlab.slam.occupancy_grid import OccupancyGrid
 
@@ -177,7 +178,6 @@ class Hub:
         self.epoch = 0           # bumped by reset(): clients drop what they hold
         self.seq = 0             # bumped by each update that changed something
         self.extra: dict[str, Any] = {}   # mode-specific header (replay position...)
-        self._frontier_finder = _find_frontier_module()
 
     # ----- LCM thread ----------------------------------------------------------------------
 
@@ -323,13 +323,15 @@ class Hub:
             {"distance": np.minimum(dist, 255).astype(np.uint8)})
 
     def _update_frontiers(self) -> None:
-        if self._frontier_finder is None:
-            self.slots["frontiers"].set({"available": False})
-            return
-        pose = self.pose(channels.SLAM_POSE) or (0.0, 0.0, 0.0)
-        cells = self._frontier_finder(self.grid, pose, self.config)
-        self.slots["frontiers"].set({"available": True, "count": int(len(cells))},
-                                    {"points": np.asarray(cells, np.float32).reshape(-1)})
+        """The frontier cells exploration would consider (centres, metres), and each
+        frontier's centroid."""
+        found = find_frontiers(self.grid, self.config.exploration.min_frontier_length)
+        cells = np.concatenate([f.cells for f in found]) if found else np.zeros((0, 2), int)
+        x, y = self.grid.cell_to_world(cells[:, 0], cells[:, 1])
+        self.slots["frontiers"].set(
+            {"available": True, "count": len(found),
+             "centroids": [[round(f.centroid[0], 3), round(f.centroid[1], 3)] for f in found]},
+            {"points": np.column_stack([x, y]).astype(np.float32)})
 
     def _on_lidar(self, data: bytes) -> None:
         scan = self._decode(channels.LIDAR, msgs.lidar_t, data)
@@ -437,12 +439,3 @@ class Hub:
         view.seq_seen = self.seq
         return encode_frame(header, blobs)
 
-
-def _find_frontier_module():
-    """The planner's frontier finder, when ``botlab.planning.frontiers`` is installed: returns
-    ``f(grid, pose, config) -> (n, 2) frontier cell centres (m)``; None otherwise."""
-    try:
-        from botlab.planning import frontiers  # noqa: PLC0415 (lands with the planner)
-    except ImportError:
-        return None
-    return getattr(frontiers, "frontier_points", None)
