@@ -17,6 +17,7 @@ NODES: dict[str, str] = {
     "sim": "botlab.sim.node:SimNode",
     "slam": "botlab.slam.slam_node:SlamNode",
     "exploration": "botlab.planning.exploration_node:ExplorationNode",
+    "motion_planner": "botlab.planning.motion_planner_node:MotionPlannerNode",
 }
 
 
