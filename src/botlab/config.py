@@ -95,6 +95,7 @@ class OdometryConfig:
     use_gyrodometry: bool
     gyro_threshold: float
     gyro_bias_samples: int
+    gyro_bias_min_samples: int
     standstill_speed: float
     standstill_steps: int
 
@@ -153,6 +154,7 @@ class SlamConfig:
     z_rand: float
     ray_stride: int
     max_likelihood_distance: float
+    likelihood_upsample: int
     alpha_slow: float
     alpha_fast: float
     map_publish_period: float
@@ -190,6 +192,7 @@ class ExplorationConfig:
     """Frontier exploration that returns home."""
 
     min_frontier_length: float
+    planning_clearance: float
     home_tolerance: float
     rate_hz: float
     replan_period: float
@@ -367,7 +370,7 @@ _RULES: dict[str, tuple[float | None, float | None, bool]] = {
         "robot.radius", "robot.max_forward_speed", "robot.max_turn_speed",
         "wheel_controller.rate_hz", "motion_controller.rate_hz", "slam.num_particles",
         "slam.map_width", "slam.map_height", "slam.meters_per_cell", "slam.max_laser_distance",
-        "slam.sigma_hit", "slam.ray_stride", "lidar.scan_period", "lidar.rays_per_scan",
+        "slam.sigma_hit", "slam.ray_stride", "slam.likelihood_upsample", "lidar.scan_period", "lidar.rays_per_scan",
         "lidar.max_range", "sim.firmware_rate_hz", "sim.physics_rate_hz", "exploration.rate_hz",
         "gui.max_message_bytes", "gui.max_clients", "gui.update_hz",
         "velocity_controller.moving_average_length",

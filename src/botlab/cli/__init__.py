@@ -32,6 +32,7 @@ COMMAND_MODULES = (
     "botlab.cli.plan_cmd",
     "botlab.cli.evaluate_cmd",
     "botlab.cli.explore_cmd",
+    "botlab.cli.localize_cmd",
 )
 
 

@@ -80,7 +80,7 @@ class Exploration:
     def __init__(self, config: Config) -> None:
         self.config = config
         self.cfg = config.exploration
-        self.planner = Planner.from_config(config)
+        self.planner = Planner.from_config(config, robot_radius=config.exploration.planning_clearance)
         self.reset()
 
     def reset(self) -> None:
