@@ -91,18 +91,20 @@ def _stand(odo: Odometry, rate: float, n: int, dt: float = 0.02) -> None:
 
 
 def test_gyro_bias_is_estimated_while_standing_still():
-    odo = _odo(gyro_bias_samples=20)
+    odo = _odo(gyro_bias_samples=40, gyro_bias_min_samples=20)
     _stand(odo, 0.01, 19)
     assert not odo.gyro_bias.ready
     _stand(odo, 0.01, 1)
     assert odo.gyro_bias.ready and odo.gyro_bias.bias == pytest.approx(0.01)
+    _stand(odo, 0.03, 40)      # the window keeps the last 40 samples
+    assert odo.gyro_bias.bias == pytest.approx(0.03)
     assert odo.theta == 0.0  # standing still never turns the pose
 
 
 def test_a_slow_turn_with_tickless_steps_is_not_standing_still():
     # Turning at 0.1 rad/s the wheels move under a tick in most steps: the gyro then reads the
     # turn, which must not be taken for bias.
-    odo = _odo(gyro_bias_samples=5, standstill_steps=10)
+    odo = _odo(gyro_bias_samples=5, gyro_bias_min_samples=5, standstill_steps=10)
     _stand(odo, 0.0, 5)
     tick = 1.7e-4
     for k in range(200):
@@ -114,7 +116,7 @@ def test_a_slow_turn_with_tickless_steps_is_not_standing_still():
 def test_gyrodometry_uses_the_gyro_when_the_wheels_slip():
     # The left wheel spins in place (slips): the encoders claim a turn, the gyro (biased) says none.
     dt, bias = 0.02, 0.01
-    gyro, plain = _odo(gyro_bias_samples=10), _odo(use_gyrodometry=False, gyro_bias_samples=10)
+    gyro, plain = _odo(gyro_bias_min_samples=10), _odo(use_gyrodometry=False, gyro_bias_min_samples=10)
     for odo in (gyro, plain):
         _stand(odo, bias, 10, dt)
         for _ in range(50):
@@ -126,7 +128,7 @@ def test_gyrodometry_uses_the_gyro_when_the_wheels_slip():
 
 def test_gyrodometry_keeps_the_wheels_below_the_threshold():
     dt = 0.02
-    odo = _odo(gyro_bias_samples=5, gyro_threshold=0.002)
+    odo = _odo(gyro_bias_min_samples=5, gyro_threshold=0.002)
     _stand(odo, 0.0, 5, dt)
     wheel_turn = (0.0101 - 0.01) / B           # 0.00065 rad per step
     for _ in range(10):
@@ -136,6 +138,6 @@ def test_gyrodometry_keeps_the_wheels_below_the_threshold():
 
 
 def test_gyrodometry_waits_for_a_bias_estimate():
-    odo = _odo(gyro_bias_samples=50)
+    odo = _odo(gyro_bias_min_samples=50)
     odo.update(0.02, 0.01, 0.5, 0.02)
     assert odo.theta == pytest.approx(-0.01 / B)

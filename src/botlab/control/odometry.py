@@ -11,7 +11,8 @@ Gyrodometry: with ``dtheta_gyro = (gyro_z - bias) dt``, if ``|dtheta_gyro - dthe
 threshold`` the gyro's heading change replaces the odometry's for that step (the wheels
 slipped or disagree), else the odometry's is kept (the gyro drifts). The gyro bias is the mean
 of the last ``gyro_bias_samples`` rates read while both wheels stood still (no more than
-``standstill_speed`` m of travel a step) for more than ``standstill_steps`` steps.
+``standstill_speed`` m of travel a step) for more than ``standstill_steps`` steps; gyrodometry
+starts once ``gyro_bias_min_samples`` are in.
 """
 
 from __future__ import annotations
@@ -42,23 +43,29 @@ def odometry_step(x: float, y: float, theta: float, ds_left: float, ds_right: fl
 
 @dataclass
 class GyroBias:
-    """Mean gyro rate (rad/s) over the last ``samples`` readings taken at standstill."""
+    """Mean gyro rate (rad/s) over the last ``samples`` readings taken at standstill; usable
+    once ``min_samples`` are in (the estimate's error falls as one over the root of the count)."""
 
     samples: int
+    min_samples: int
     bias: float = 0.0
     count: int = 0
 
     def __post_init__(self) -> None:
         self._window: deque[float] = deque(maxlen=max(1, self.samples))
+        self._sum = 0.0
 
     def add(self, rate: float) -> None:
+        if len(self._window) == self._window.maxlen:
+            self._sum -= self._window[0]
         self._window.append(rate)
+        self._sum += rate
         self.count += 1
-        self.bias = sum(self._window) / len(self._window)
+        self.bias = self._sum / len(self._window)
 
     @property
     def ready(self) -> bool:
-        return len(self._window) >= self._window.maxlen
+        return len(self._window) >= min(self.min_samples, self._window.maxlen)
 
 
 class Odometry:
@@ -68,7 +75,7 @@ class Odometry:
         self.config = config
         self.wheel_base = wheel_base
         self.x = self.y = self.theta = 0.0
-        self.gyro_bias = GyroBias(config.gyro_bias_samples)
+        self.gyro_bias = GyroBias(config.gyro_bias_samples, config.gyro_bias_min_samples)
         self.gyro_steps = 0  # steps whose heading change came from the gyro
         self._still_steps = 0
 

@@ -1,6 +1,7 @@
 """Runs of a path follower, and how far dead reckoning drifted (drive-square, UMBmark, waypoints).
 
-For each run: stand still ``pause_s`` (the firmware estimates its gyro bias), build the run's
+For each run: stand still ``pause_s`` (``first_pause_s`` before the first: the firmware
+estimates its gyro bias, better the longer it stands), build the run's
 path from the current odometry pose, publish it on ``CONTROLLER_PATH``, and wait for the motion
 controller to finish: its exact zero ``MBOT_MOTOR_COMMAND`` after moving (a following controller
 never commands exactly zero). Then stand still again and record the end poses.
@@ -41,11 +42,12 @@ class PathRunNode(Node):
     name = "path_run"
 
     def __init__(self, config: Config, make_paths: list[Callable[[Pose], list[Pose]]],
-                 pause_s: float = 1.5, run_timeout_s: float = 300.0) -> None:
+                 pause_s: float = 1.5, first_pause_s: float = 5.0, run_timeout_s: float = 300.0) -> None:
         super().__init__()
         self.config = config
         self.make_paths = list(make_paths)
         self.pause_us, self.timeout_us = round(pause_s * 1e6), round(run_timeout_s * 1e6)
+        self.first_pause_us = round(first_pause_s * 1e6)
         self.runs: list[Run] = []
         self.done = False
         self.poses: dict[str, Pose | None] = dict.fromkeys(ESTIMATES)
@@ -136,7 +138,8 @@ class PathRunNode(Node):
         if self.done:
             return
         if self._state == "pause":
-            if utime - self._since >= self.pause_us and self.poses["odometry"] is not None:
+            pause = self.first_pause_us if not self.runs else self.pause_us
+            if utime - self._since >= pause and self.poses["odometry"] is not None:
                 start = self.poses["odometry"]
                 path = self.make_paths[len(self.runs)](start)
                 self.runs.append(Run(path, start=self._snapshot(), start_utime=utime))
