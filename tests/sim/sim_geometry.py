@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from botlab.sim.world import World
 
 RES = 0.05

@@ -7,13 +7,12 @@ import math
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from sim_geometry import PILLAR, true_distance
 
 from botlab.config import default_config
 from botlab.messages import lidar_ccw_angles
 from botlab.sim.lidar import cast_rays, noise_bound
 from botlab.sim.sim import Sim
-
-from sim_geometry import PILLAR, true_distance
 
 CONFIG = default_config()
 FLOAT_TOL = 1e-5  # ranges travel as float32

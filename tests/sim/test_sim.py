@@ -63,7 +63,8 @@ def test_encoder_ticks_integrate_to_the_true_wheel_travel(commands, seed):
         for _ in range(steps):
             r = sim.step(left, right)
             rim = np.array(sim.wheel_rotation) * np.array(sim.wheel_radii)
-            ticks = np.array([(r.left_ticks - r0.left_ticks) * pol[0], (r.right_ticks - r0.right_ticks) * pol[1]])
+            ticks = np.array([(r.left_ticks - r0.left_ticks) * pol[0],
+                              (r.right_ticks - r0.right_ticks) * pol[1]])
             assert np.all(np.abs(ticks * m_per_tick - rim) <= m_per_tick + 1e-12)
 
 
@@ -148,7 +149,8 @@ def test_same_seed_same_run_other_seed_other_run():
         out = []
         for k in range(120):
             r = sim.step(0.4 + 0.2 * math.sin(k / 10), -0.35)
-            out.append((r.pose, r.left_ticks, r.right_ticks, r.gyro, None if r.scan is None else r.scan.ranges.tobytes()))
+            scan = None if r.scan is None else r.scan.ranges.tobytes()
+            out.append((r.pose, r.left_ticks, r.right_ticks, r.gyro, scan))
         return out
 
     assert trace(7) == trace(7)

@@ -9,7 +9,7 @@ import pytest
 
 from botlab.cli import main
 from botlab.messages import channels
-from botlab.runtime.lcmlog import log_info
+from botlab.runtime.lcmlog import read_events
 
 
 def _sim(capsys, *argv):
@@ -23,8 +23,7 @@ def test_drive_square_records_the_lab_channels(tmp_path, capsys):
     status, r = _sim(capsys, "--world", "square", "--drive", "square", "--log", str(log))
     assert status == 0 and r["drive_done"] and r["collisions"] == 0
     assert math.hypot(*r["true_pose"][:2]) < 0.1                  # back at the start corner
-    info = log_info(log)
-    names = set(info["channels"]) if isinstance(info["channels"], dict) else {c["channel"] for c in info["channels"]}
+    names = {ev.channel for ev in read_events(log)}
     assert names == set(channels.LAB_LOG_CHANNELS)
     assert r["messages"][channels.CONTROLLER_PATH] == 1
     assert r["messages"][channels.LIDAR] == r["lidar_scans"] > 100

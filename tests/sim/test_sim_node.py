@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections import Counter, defaultdict
+from collections import defaultdict
 
 import numpy as np
 import pytest
@@ -163,5 +163,5 @@ def test_every_lab_map_loads_and_can_be_driven_in(data_dir):
         x, y, _ = node.reading.pose
         assert math.hypot(x, y) > 0.1 or node.reading.touching, path.name
         assert world.disc_is_free(x, y, CONFIG.robot.radius), path.name
-        counts = Counter(np.count_nonzero(np.asarray(s.ranges) > 0) > 100 for s in listener.got[channels.LIDAR])
-        assert counts[True] >= 15, path.name                 # the lidar sees the map's walls
+        seen = [np.count_nonzero(np.asarray(s.ranges) > 0) for s in listener.got[channels.LIDAR]]
+        assert sum(n > 100 for n in seen) >= 15, path.name   # the lidar sees the map's walls

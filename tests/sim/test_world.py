@@ -72,7 +72,8 @@ def test_maze_is_one_connected_free_space(seed, cols, rows, loops):
     # the tour visits every cell, one open side at a time, and comes back
     tour = w.tour
     assert tour[0] == tour[-1] == (0.0, 0.0)
-    assert {(round(x / 0.6), round(y / 0.6)) for x, y in tour} == {(c, r) for c in range(cols) for r in range(rows)}
+    visited = {(round(x / 0.6), round(y / 0.6)) for x, y in tour}
+    assert visited == {(c, r) for c in range(cols) for r in range(rows)}
     _assert_clear(w, tour, ROBOT_RADIUS + 0.15)
 
 

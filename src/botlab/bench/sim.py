@@ -66,7 +66,8 @@ def run(config: Config, quick: bool) -> list[dict]:
     for name in ("obstacle_arena", "maze"):
         world = load_world(name)
         alone = [_sim_alone(config, world, steps) for _ in range(repeats)]
-        node = [_node_lockstep(config, world, steps / config.sim.firmware_rate_hz / 5) for _ in range(repeats)]
+        node_s = steps / config.sim.firmware_rate_hz / 5
+        node = [_node_lockstep(config, world, node_s) for _ in range(repeats)]
         params = {"world": name, "grid_resolution_m": world.resolution,
                   "firmware_rate_hz": config.sim.firmware_rate_hz,
                   "physics_rate_hz": config.sim.physics_rate_hz,

@@ -199,7 +199,8 @@ def run(args: argparse.Namespace) -> int:
     }
     ok = True
     if runner_node is not None:
-        finished = bool(runner_node.runs) and bool(runner_node.runs[-1].end) and not runner_node.runs[-1].timed_out
+        last = runner_node.runs[-1] if runner_node.runs else None
+        finished = last is not None and bool(last.end) and not last.timed_out
         result["drive_done"] = finished
         result["path_poses"] = len(runner_node.runs[-1].path) if runner_node.runs else 0
         ok = finished

@@ -21,7 +21,8 @@ from botlab.sim.world import World, WorldError
 MAX_CELLS = 60  # per side; larger mazes are legal but make no sense for a 10 m lab map
 
 
-def carve(cols: int, rows: int, rng: np.random.Generator, loops: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def carve(cols: int, rows: int, rng: np.random.Generator,
+          loops: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The walls of a maze as two boolean arrays: ``east[r, c]`` the wall between cell (c, r) and
     (c + 1, r), ``north[r, c]`` between (c, r) and (c, r + 1) (the last column / row are the
     outer walls, always True)."""

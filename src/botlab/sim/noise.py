@@ -1,7 +1,7 @@
 """The simulator's random numbers: one seeded ``np.random.Generator``, drawn in blocks.
 
-Handing a Generator to a Numba kernel costs about 10 us per call, a third of a firmware period's
-whole budget, so the simulator draws standard normals and uniforms from its Generator in blocks
+Handing a Generator to a Numba kernel costs about 10 us per call, a third of what a whole
+firmware period of the simulator costs, so it draws standard normals and uniforms from its Generator in blocks
 of :data:`BLOCK` and its kernels read them in order through a cursor. The order of draws is
 fixed, so a seed still gives the same run.
 """

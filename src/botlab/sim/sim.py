@@ -259,25 +259,12 @@ class Sim:
         robot). Returns the pose it was put down at."""
         x, y = self.world.place(x, y, self.config.robot.radius)
         s = self._state
-        s[S_X], s[S_Y], s[S_TH] = x, y, wrap(theta)
-        s[S_TOUCH] = 0.0
-        return self.pose
-
-    def step_gyro_bias(self, delta: float) -> None:
-        """Add ``delta`` rad/s to the gyro's bias from now on (a bias step, as after a knock or a
-        temperature jump), on top of ``sim.gyro_bias`` and the drift."""
-        self._state[S_DRIFT] += float(delta)
-
-    def teleport(self, x: float, y: float, theta: float) -> tuple[float, float, float]:
-        """Carry the robot to (x, y, theta) (moved to the nearest spot where it fits), as a
-        kidnapping does: its wheels, sensors and lidar go on as they were. Returns the new pose."""
-        x, y = self.world.place(x, y, self.config.robot.radius)
-        s = self._state
         s[S_X], s[S_Y], s[S_TH], s[S_TOUCH] = x, y, wrap(theta), 0.0
         return self.pose
 
     def step_gyro_bias(self, delta: float) -> None:
-        """Change the gyro's bias by ``delta`` rad/s from the next step on (a fault)."""
+        """Add ``delta`` rad/s to the gyro's bias from the next step on (a bias step, as after a
+        knock or a temperature jump), on top of the drift; :meth:`reset` undoes it."""
         self._params[P_GYRO_BIAS] += float(delta)
 
     @property

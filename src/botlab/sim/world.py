@@ -262,7 +262,8 @@ def disc_is_free(walls, clearance, ox, oy, res, x, y, r) -> bool:
 
 # ----- drawing worlds from shapes -------------------------------------------------------------
 
-def _segment_distance(px: np.ndarray, py: np.ndarray, a: tuple[float, float], b: tuple[float, float]) -> np.ndarray:
+def _segment_distance(px: np.ndarray, py: np.ndarray, a: tuple[float, float],
+                      b: tuple[float, float]) -> np.ndarray:
     ax, ay = a
     bx, by = b
     vx, vy = bx - ax, by - ay
