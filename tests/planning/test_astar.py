@@ -139,6 +139,7 @@ def test_landmark_heuristic_keeps_plans_cheapest(seed, landmarks, wall_p):
     grid.cells[:] = np.where(rng.random((h, w)) < wall_p, 100, -100)
     planner = Planner(SearchParams(0.05, 0.3, 2.0), 0.05, True, landmarks)
     planner.set_map(grid)
+    planner.prepare()
     assert planner.landmarks.shape == ((landmarks, h * w) if landmarks else (0, 0))
     dist = planner.distances.distances
     for _ in range(5):

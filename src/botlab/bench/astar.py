@@ -3,7 +3,8 @@
 For each of the lab's six tests (``../shared/data/botlab/astar`` with a 0.1 m robot and
 ``astar_f18`` with 0.075 m, or the built-in suite when the data is absent) every case is planned
 ``repeats`` times, as the lab's harness does: ``Planner.set_map`` (distance grid and regions)
-once per map outside the timed call, then ``Planner.plan`` from pose to ``robot_path_t`` timed.
+and ``Planner.prepare`` (ALT landmarks) once per map outside the timed call (``set_map_ms``
+reports them), then ``Planner.plan`` from pose to poses timed.
 The peers get the same problem, built once per map outside their timed calls too: the same
 start and goal cells, the same blocked cells (within the clearance) and the same per-cell cost
 (``pyastar2d.astar_path`` with those weights and diagonals; ``networkx.astar_path`` on the
@@ -91,6 +92,7 @@ def _bench_test(test: GridTest, planner: Planner, repeats: int, nx_repeats: int)
 
     t0 = time.perf_counter()
     planner.set_map(test.grid)
+    planner.prepare()
     set_map_ms = (time.perf_counter() - t0) * 1e3
     grid = test.grid
     mult = _step_multiplier(planner)

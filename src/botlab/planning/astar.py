@@ -21,6 +21,10 @@ length. The result is a ``robot_path_t`` in the map frame: the start pose first,
 centres of the kept waypoints, then the goal pose; each theta points to the next pose (the last
 keeps the goal's theta). No path is a path of length 1 holding the start.
 
+Where the octile distance is a poor guess (a wall between start and goal, a maze) the
+:class:`Planner` raises it with ALT landmarks (A*, landmarks and the triangle inequality,
+Goldberg & Harrelson 2005): exact costs from a few far-apart cells, computed once per map.
+
 Two further calls serve exploration over one compiled kernel: :func:`cost_to_go` (Dijkstra
 from the start over the whole grid, with the parents to extract a path to any cell) and
 :func:`nearest_goal` (the cheapest path to any cell of a mask). :class:`Planner` caches the
@@ -648,7 +652,10 @@ class Planner:
     (4-connected: a diagonal step needs both orthogonal cells passable, so 8-connected moves
     reach exactly these regions); both are rebuilt only when the map's version changes (a
     caller-given version such as the SLAM map's utime, else the map's content). A start and
-    goal in different regions fail at once, without a search."""
+    goal in different regions fail at once, without a search. With ``landmarks`` > 0 the
+    first ``plan`` on a map (or :meth:`prepare`) also floods the map from that many ALT
+    landmarks per region, whose costs tighten the heuristic: it pays when a map is planned on
+    many times (it costs ``landmarks + 1`` Dijkstra floods of the free space)."""
 
     def __init__(self, params: SearchParams, robot_radius: float, unknown_is_obstacle: bool = True,
                  landmarks: int = 0) -> None:
@@ -660,6 +667,8 @@ class Planner:
         self.distances: ObstacleDistanceGrid | None = None
         self.regions: np.ndarray | None = None
         self.landmarks: np.ndarray = _NO_LANDMARKS  # (k, cells) costs from the landmarks
+        self._n_regions = 0
+        self._landmarks_ready = True
         self._dist: np.ndarray | None = None
         self._version: object = None
         self._ws: Workspace | None = None
@@ -685,8 +694,19 @@ class Planner:
         self._version = key
         if self._ws is None or self._ws.g.size != self._dist.size:
             self._ws = Workspace(self._dist.size)
-        self.landmarks = self._landmark_costs(n_regions) if self.n_landmarks > 0 else _NO_LANDMARKS
+        self._n_regions = n_regions
+        self._landmarks_ready = self.n_landmarks <= 0
+        self.landmarks = _NO_LANDMARKS
         return True
+
+    def prepare(self) -> None:
+        """Compute the landmark costs of the current map if not yet done (``plan`` does this on
+        its first call per map; a caller that times plans, as the lab's harness times
+        ``planPath`` after ``setMap``, calls it after :meth:`set_map`)."""
+        self._require_map()
+        if not self._landmarks_ready:
+            self.landmarks = self._landmark_costs(self._n_regions)
+            self._landmarks_ready = True
 
     def _landmark_costs(self, n_regions: int) -> np.ndarray:
         """ALT landmarks (Goldberg & Harrelson 2005), chosen farthest-first in every region:
@@ -743,6 +763,7 @@ class Planner:
     def plan(self, start, goal, utime: int = 0) -> Plan:
         """Path from pose ``start`` to pose ``goal`` (``pose_xyt_t`` or (x, y[, theta]))."""
         dg = self._require_map()
+        self.prepare()
         sx, sy, sth = _pose(start)
         gx, gy, gth = _pose(goal)
         ws = self._ws

@@ -271,9 +271,11 @@ def planner_for(config: Config, robot_radius: float) -> Planner:
 
 def run_grid_test(test: GridTest, planner: Planner, repeats: int = 1,
                   clock: Callable[[], int] = time.perf_counter_ns) -> GridTestResult:
-    """Run one test as the lab's ``test_saved_poses``: ``set_map`` untimed, then each case
-    planned ``repeats`` times, each attempt timed (microseconds)."""
+    """Run one test as the lab's ``test_saved_poses``: ``set_map`` and ``prepare`` (the lab's
+    ``setMap``) untimed, then each case planned ``repeats`` times, each attempt timed
+    (microseconds)."""
     planner.set_map(test.grid)
+    planner.prepare()
     success: list[float] = []
     fail: list[float] = []
     results = []
