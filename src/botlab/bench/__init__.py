@@ -5,6 +5,7 @@ a list of figures made with :func:`botlab.bench.common.figure`. Register it in :
 """
 
 BENCHES: dict[str, str] = {
+    "astar": "botlab.bench.astar",
     "carmen_slam": "botlab.bench.carmen_slam",
     "mapping": "botlab.bench.mapping",
     "pf": "botlab.bench.pf",
