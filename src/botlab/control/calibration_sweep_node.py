@@ -56,7 +56,7 @@ class CalibrationSweepNode(Node):
         self.steps: list[SweepStep] = []
         self.done = False
         self._speed = EncoderSpeed(config.robot)
-        self._t0: int | None = None
+        self._end = 0  # us, set with the steps at start
         self.subscribe(channels.MBOT_ENCODERS, msgs.mbot_encoder_t, self._on_encoders)
         self.every(REPUBLISH_S, self._tick)
 
@@ -66,7 +66,6 @@ class CalibrationSweepNode(Node):
         return (2 * (len(self.duties) * per + self.pause_us)) * 1e-6
 
     def start(self, utime: int) -> None:
-        self._t0 = utime
         t = utime + self.pause_us  # stand still first: the encoders start counting
         per = self.settle_us + self.measure_us
         for sign in (1.0, -1.0):   # left forward / right backward, then the reverse
