@@ -14,7 +14,8 @@ from scipy import ndimage
 
 from botlab.config import default_config
 from botlab.planning.astar import (
-    Planner, SearchParams, astar_cells, cost_to_go, nearest_goal, segment_clear, world_to_cell32)
+    Planner, SearchParams, astar_cells, cost_to_go, nearest_goal, segment_clear, simplify,
+    world_to_cell32)
 from botlab.planning.obstacle_distance_grid import obstacle_distances
 from botlab.slam.occupancy_grid import OccupancyGrid
 
@@ -189,6 +190,18 @@ def test_simplified_segments_stay_clear_of_walls():
     for a, b in zip(cells[:-1], cells[1:]):
         assert segment_clear(planner.distances.distances, a, b, planner.params)
     assert not planner.path_blocked(plan.path)
+
+
+def test_simplify_keeps_the_ends_and_a_subsequence_of_clear_segments():
+    planner = _planner()
+    dist = planner.distances.distances
+    found = astar_cells(dist, MPC, (10, 6), (70, 34), planner.params)
+    kept = simplify(found.cells, dist, planner.params)
+    assert 2 < len(kept) < len(found.cells) / 5
+    assert tuple(kept[0]) == (10, 6) and tuple(kept[-1]) == (70, 34)
+    index = [int(np.flatnonzero((found.cells == k).all(axis=1))[0]) for k in kept]
+    assert index == sorted(index)
+    assert all(segment_clear(dist, a, b, planner.params) for a, b in zip(kept[:-1], kept[1:]))
 
 
 def test_a_straight_run_is_one_segment():

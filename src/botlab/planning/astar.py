@@ -1,7 +1,7 @@
 """A* over the obstacle distance grid: 8-connected, with a clearance and an obstacle cost.
 
 The search (Hart, Nilsson & Raphael 1968) runs over grid cells in a compiled kernel with a
-binary heap (lazy deletion). A cell is passable when its obstacle distance ``d`` (metres, see
+binary heap (with decrease-key, so each cell is in it at most once). A cell is passable when its obstacle distance ``d`` (metres, see
 :mod:`botlab.planning.obstacle_distance_grid`) is more than the clearance ``c`` (the larger of
 the robot radius and ``[planner].min_distance_to_obstacle``). A step of length ``L`` (one cell
 or sqrt(2) cells, in metres) into a cell costs
