@@ -190,6 +190,7 @@ class Sim:
         self.config = config
         self.world = world
         self.period_us = max(1, round(1e6 / config.sim.firmware_rate_hz))
+        self._max_step_us = int(0.5 * config.lidar.scan_period * 1e6)
         self._params = _params(config)
         self._radii = (float(self._params[P_RADIUS_L]), float(self._params[P_RADIUS_R]))
         self._lidar_params = lidar.lidar_params(config)
@@ -218,8 +219,11 @@ class Sim:
 
     def step(self, left_duty: float, right_duty: float, dt: float | None = None) -> SimReading:
         """Apply driver duties (in [-1, 1], motor polarity applied) for ``dt`` s (default one
-        firmware period, rounded to whole microseconds) and read the sensors."""
+        firmware period, rounded to whole microseconds; at most half a lidar turn, so that a step
+        ends one turn at most) and read the sensors."""
         dt_us = self.period_us if dt is None else max(1, round(dt * 1e6))
+        if dt_us > self._max_step_us:
+            raise ValueError(f"step of {dt_us} us: at most {self._max_step_us} us (half a lidar turn)")
         t0 = (self.utime - self.start_utime) * 1e-6
         self.utime += dt_us
         t1 = (self.utime - self.start_utime) * 1e-6
