@@ -27,7 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--repeats", metavar="N", type=int, default=1,
                    help="plan each case N times for the timing (default 1)")
     t.add_argument("--robot-radius", metavar="R", type=float,
-                   help="metres; the clearance the planner keeps (default [planner].robot_radius)")
+                   help="metres (default [planner].robot_radius); the planner keeps R from walls, "
+                        "as the lab's harness sets minDistanceToObstacle to the robot radius")
     add_json(t)
     t.set_defaults(func=astar_test)
 
@@ -40,7 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--start", metavar="X,Y[,THETA]", required=True, help="metres (and radians)")
     p.add_argument("--goal", metavar="X,Y[,THETA]", required=True, help="metres (and radians)")
     p.add_argument("--robot-radius", metavar="R", type=float,
-                   help="metres (default [planner].robot_radius)")
+                   help="metres (default [planner].robot_radius); the planner keeps the larger "
+                        "of R and [planner].min_distance_to_obstacle from walls")
     p.add_argument("--png", metavar="OUT", help="draw the path over the map and the distance grid")
     add_json(p)
     p.set_defaults(func=plan)
