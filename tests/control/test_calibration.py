@@ -6,8 +6,16 @@ import numpy as np
 import pytest
 
 from botlab.config import default_config
-from botlab.control.calibration import (CalibrationError, MotorCalibration, MotorFit, fit_sweep, fit_tables,
-                                        load_calibration, read_table, save_calibration)
+from botlab.control.calibration import (
+    CalibrationError,
+    MotorCalibration,
+    MotorFit,
+    fit_sweep,
+    fit_tables,
+    load_calibration,
+    read_table,
+    save_calibration,
+)
 
 
 def test_fit_recovers_a_line_with_a_dead_band():
@@ -85,7 +93,7 @@ def test_missing_file():
 def test_lab_tables_fit(data_dir):
     d = default_config().robot.wheel_diameter
     t1, t3 = data_dir / "calibration/calibrationMotor1.txt", data_dir / "calibration/calibrationMotor3.txt"
-    duty, speed, polarity = read_table(t1, d)
+    duty, _, polarity = read_table(t1, d)
     assert polarity == -1 and duty.size == 26
     cal, samples = fit_tables([t1, t3], d)
     # Both motors: a dead band near 0.1 duty, then about 250 RPM (1.1 m/s at 84 mm) at full duty.

@@ -20,7 +20,7 @@ def _run(capsys, *argv: str) -> tuple[int, dict]:
 
 def test_calibrate_recovers_the_simulated_motors(tmp_path, capsys):
     out = tmp_path / "cal.toml"
-    rc, r = _run(capsys, "calibrate", "--out", str(out), "--duty-step", "0.1", "--settle", "0.25",
+    rc, _ = _run(capsys, "calibrate", "--out", str(out), "--duty-step", "0.1", "--settle", "0.25",
                  "--measure", "0.25")
     assert rc == 0 and (tmp_path / "cal.png").stat().st_size > 0
     cal, cfg = load_calibration(out), default_config()

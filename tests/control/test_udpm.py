@@ -29,7 +29,7 @@ def test_step_test_over_udpm_against_the_sim_in_another_process(tmp_path):
         assert _wait_for("MBOT_ENCODERS", 30), "the sim node never published"
         out = subprocess.run([sys.executable, "-m", "botlab", "step-test", "--url", URL, "--forward", "0.3",
                               "--turn", "", "--hold", "1.0", "--json", "--plot-dir", str(tmp_path)],
-                             capture_output=True, text=True, timeout=60)
+                             capture_output=True, text=True, timeout=60, check=False)
     finally:
         robot.terminate()
         robot.wait(timeout=10)

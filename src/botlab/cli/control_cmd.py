@@ -10,8 +10,9 @@ answers, and ``TRUE_POSE`` is used where something publishes it). Matplotlib
 from __future__ import annotations
 
 import argparse
+import ast
+import itertools
 import math
-import re
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -36,17 +37,32 @@ Pose = tuple[float, float, float]
 
 
 def _number(text: str) -> float:
-    """A number, or an expression of numbers and ``pi`` (``pi/4``, ``-2*pi/3``)."""
-    t = text.strip()
-    if not re.fullmatch(r"[0-9.eE+\-*/() ]*(pi[0-9.eE+\-*/() ]*)*", t) or not t:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}")
+    """A number, or arithmetic of numbers and ``pi`` (``pi/4``, ``-2*pi/3``)."""
+
+    def value(node: ast.AST) -> float:
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+            return float(node.value)
+        if isinstance(node, ast.Name) and node.id == "pi":
+            return math.pi
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.UAdd, ast.USub)):
+            v = value(node.operand)
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub, ast.Mult, ast.Div)):
+            a, b = value(node.left), value(node.right)
+            if isinstance(node.op, ast.Div):
+                if b == 0:
+                    raise ValueError
+                return a / b
+            return a + b if isinstance(node.op, ast.Add) else a - b if isinstance(node.op, ast.Sub) else a * b
+        raise ValueError
+
     try:
-        value = float(eval(t, {"__builtins__": {}}, {"pi": math.pi}))  # noqa: S307 (checked above)
-    except Exception:
+        result = value(ast.parse(text.strip(), mode="eval").body)
+    except (SyntaxError, ValueError):
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
+    if not math.isfinite(result):
         raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
-    return value
+    return result
 
 
 def _numbers(text: str) -> list[float]:
@@ -266,7 +282,7 @@ def step_test(args: argparse.Namespace) -> int:
                 "max_turn_speed": max(vc.max_turn_speed, 0.0 if forward else abs(value))})
         robot = _Robot(args, cfg)
         node = StepTestNode(cfg, value if forward else 0.0, 0.0 if forward else value, hold_s=args.hold)
-        robot.run([node], lambda: node.done, node.duration_s, node.duration_s + 10, f"step {kind} {value:g}")
+        robot.run([node], lambda node=node: node.done, node.duration_s, node.duration_s + 10, f"step {kind} {value:g}")
         try:
             r = node.response()
         except ValueError as exc:
@@ -456,16 +472,18 @@ def umbmark_cmd(args: argparse.Namespace) -> int:
     result["ok"] = ok
 
     def text(d: dict) -> str:
-        lines = [f"UMBmark over {len(d['cw_errors'])} CW and {len(d['ccw_errors'])} CCW runs of {d['side']:g} m "
-                 f"({d['source']})",
-                 f"  centre of gravity CW  ({d['cw_center'][0] * 100:+.1f}, {d['cw_center'][1] * 100:+.1f}) cm, "
-                 f"CCW ({d['ccw_center'][0] * 100:+.1f}, {d['ccw_center'][1] * 100:+.1f}) cm; "
-                 f"E_max,syst {d['e_max_systematic'] * 100:.1f} cm",
-                 f"  alpha {math.degrees(d['alpha']):+.3f} deg, beta {math.degrees(d['beta']):+.3f} deg",
-                 f"  wheel base: nominal {d['nominal_wheel_base']:.4f} m -> corrected {d['wheel_base']:.4f} m "
-                 f"(E_b {d['wheel_base_factor']:.4f})",
-                 f"  wheel diameters: D_R/D_L {d['wheel_diameter_ratio']:.4f}; left {d['left_diameter'] * 1000:.2f} mm,"
-                 f" right {d['right_diameter'] * 1000:.2f} mm"]
+        lines = [
+            (f"UMBmark over {len(d['cw_errors'])} CW and {len(d['ccw_errors'])} CCW runs of {d['side']:g} m "
+             f"({d['source']})"),
+            (f"  centre of gravity CW  ({d['cw_center'][0] * 100:+.1f}, {d['cw_center'][1] * 100:+.1f}) cm, "
+             f"CCW ({d['ccw_center'][0] * 100:+.1f}, {d['ccw_center'][1] * 100:+.1f}) cm; "
+             f"E_max,syst {d['e_max_systematic'] * 100:.1f} cm"),
+            f"  alpha {math.degrees(d['alpha']):+.3f} deg, beta {math.degrees(d['beta']):+.3f} deg",
+            (f"  wheel base: nominal {d['nominal_wheel_base']:.4f} m -> corrected {d['wheel_base']:.4f} m "
+             f"(E_b {d['wheel_base_factor']:.4f})"),
+            (f"  wheel diameters: D_R/D_L {d['wheel_diameter_ratio']:.4f}; left {d['left_diameter'] * 1000:.2f} mm, "
+             f"right {d['right_diameter'] * 1000:.2f} mm"),
+        ]
         if "true_wheel_base" in d:
             lines.append(f"  true wheel base {d['true_wheel_base']:.4f} m: corrected is "
                          f"{d['wheel_base_error_percent']:+.2f} % off")
@@ -521,7 +539,7 @@ def drive_waypoints(args: argparse.Namespace) -> int:
         return [(x, y, math.atan2(seq[i + 1][1] - y, seq[i + 1][0] - x) if i + 1 < len(seq) else 0.0)
                 for i, (x, y) in enumerate(seq)]
 
-    length = sum(math.dist(a, b) for a, b in zip(points, points[1:])) + 1.0
+    length = sum(math.dist(a, b) for a, b in itertools.pairwise(points)) + 1.0
     mcfg = config.motion_controller
     expected = length / mcfg.max_forward_speed * 1.5 + len(points) * math.pi / mcfg.max_turn_speed + 5
     robot, node = _drive(args, config, [make_path], "drive-waypoints", expected, world=world)

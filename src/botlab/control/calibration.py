@@ -82,7 +82,7 @@ class MotorCalibration:
         return math.copysign(fit.duty(speed), speed)
 
     @classmethod
-    def from_fits(cls, fits: dict[tuple[str, str], MotorFit], source: str = "") -> "MotorCalibration":
+    def from_fits(cls, fits: dict[tuple[str, str], MotorFit], source: str = "") -> MotorCalibration:
         return cls(**{f"{w}_{d}": fits[(w, d)] for w in WHEELS for d in DIRECTIONS}, source=source)
 
     def to_toml(self) -> str:

@@ -5,16 +5,20 @@ stops), ``SLAM_POSE``, ``ODOMETRY`` and ``TRUE_POSE``. Its pose is chosen by
 ``motion_controller.pose_source``: ``auto`` uses ``SLAM_POSE`` while one has arrived within
 ``pose_timeout``, else ``ODOMETRY``. Every ``1 / rate_hz`` s while it follows a path it publishes
 the command of :class:`~botlab.control.motion_controller.MotionController`; it publishes one stop
-command when the path ends, is replaced by an empty one, or its pose goes stale, and is silent
-when idle (so that teleoperation can drive the robot).
+command when the path ends, is replaced by an empty one, its pose goes stale or jumps (further
+between two ticks than ``pose_jump_distance`` / ``pose_jump_angle``: a relocalization, or a
+switch of pose source between frames that differ), and is silent when idle (so that
+teleoperation can drive the robot).
 """
 
 from __future__ import annotations
 
+import math
+
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.control.motion_controller import MotionController, Phase, Pose
-from botlab.messages import channels
+from botlab.messages import channels, wrap_angle
 from botlab.runtime.node import Node
 
 
@@ -29,6 +33,8 @@ class MotionControllerNode(Node):
         self._poses: dict[str, tuple[int, Pose]] = {}
         self._pending_path: list[Pose] | None = None
         self._moving = False
+        self._last_pose: Pose | None = None
+        self.jumps = 0
         self.last_command = (0.0, 0.0)
         for ch in (channels.SLAM_POSE, channels.ODOMETRY, channels.TRUE_POSE):
             self.subscribe(ch, msgs.pose_xyt_t if ch != channels.ODOMETRY else msgs.odometry_t,
@@ -64,8 +70,22 @@ class MotionControllerNode(Node):
         self.last_command = (m.trans_v, m.angular_v)
         self.publish(channels.MBOT_MOTOR_COMMAND, m)
 
+    def _jumped(self, pose: Pose | None) -> bool:
+        """Whether the pose moved further since the last tick than the robot can (a
+        relocalization, or a switch between pose sources whose frames differ): the path was
+        planned from a pose that no longer holds."""
+        last, self._last_pose = self._last_pose, pose
+        if pose is None or last is None:
+            return False
+        c = self.config.motion_controller
+        return (math.hypot(pose[0] - last[0], pose[1] - last[1]) > c.pose_jump_distance
+                or abs(wrap_angle(pose[2] - last[2])) > c.pose_jump_angle)
+
     def _tick(self, utime: int) -> None:
         pose = self.current_pose()
+        if self._jumped(pose) and self.controller.active:
+            self.jumps += 1
+            self.controller.stop()  # never follow a path from a pose that no longer holds
         if self._pending_path is not None:
             path, self._pending_path = self._pending_path, None
             if path and pose is not None:

@@ -5,27 +5,29 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from botlab.control.calibration import DIRECTIONS, WHEELS, MotorCalibration  # noqa: E402
-from botlab.fileio import atomic_path  # noqa: E402
+from botlab.control.calibration import DIRECTIONS, WHEELS, MotorCalibration
+from botlab.fileio import atomic_path
 
 
-def _save(fig, path: str | Path) -> Path:
+def _figure(rows: int, cols: int, figsize: tuple[float, float], **kw):
+    """A figure without pyplot (no GUI backend, no global state) and its axes."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(rows, cols, **kw)
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)
     return Path(path)
 
 
 def plot_calibration(samples: dict, cal: MotorCalibration, path: str | Path, title: str = "") -> Path:
     """Measured loaded wheel speed against duty, with the fitted lines, per wheel and direction.
     ``samples[(wheel, direction)] = (duty magnitudes, speed magnitudes m/s)``."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    fig, axes = _figure(1, 2, (10, 4), sharey=True)
     for ax, wheel in zip(axes, WHEELS):
         for direction, colour in zip(DIRECTIONS, ("tab:blue", "tab:orange")):
             if (wheel, direction) not in samples:
@@ -48,7 +50,7 @@ def plot_calibration(samples: dict, cal: MotorCalibration, path: str | Path, tit
 
 def plot_step(arrays: dict[str, np.ndarray], forward: bool, path: str | Path, title: str) -> Path:
     """Commanded and measured speed, wheel set-points and speeds, duty, x and heading vs time."""
-    fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
+    fig, axes = _figure(4, 1, (8, 10), sharex=True)
     cmd, speed, wheels = arrays["command"], arrays["speed"], arrays["wheels"]
     col = 1 if forward else 2
     unit = "m/s" if forward else "rad/s"
@@ -96,7 +98,7 @@ def plot_step(arrays: dict[str, np.ndarray], forward: bool, path: str | Path, ti
 
 def plot_paths(traces: dict[str, np.ndarray], waypoints: list, path: str | Path, title: str) -> Path:
     """Driven paths (``traces[name]`` rows x, y) over the waypoints, in the map frame."""
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, ax = _figure(1, 1, (6, 6))
     if waypoints:
         w = np.array(waypoints)
         ax.plot(w[:, 0], w[:, 1], "k--", lw=1, label="path")
