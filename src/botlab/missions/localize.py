@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -38,34 +37,24 @@ def random_start(world: World, radius: float, rng: np.random.Generator, margin: 
     return float(x), float(y), float(rng.uniform(-math.pi, math.pi))
 
 
-class ConvergenceWatch(Node):
-    """Records when SLAM first claims convergence and how far off it was then."""
+class ClaimWatch(Node):
+    """How far off the estimate was when the mission said it was sure, and afterwards."""
 
-    name = "convergence_watch"
+    name = "claim_watch"
 
-    def __init__(self, truth: TruthMonitor) -> None:
+    def __init__(self, truth: TruthMonitor, driver: WanderNode) -> None:
         super().__init__()
-        self.truth = truth
-        self.first_utime: int | None = None
+        self.truth, self.driver = truth, driver
         self.claims_while_wrong = 0
         self.worst_claim_error = 0.0
-        self.subscribe(channels.SLAM_STATUS, msgs.slam_status_t, self.on_status)
+        self.subscribe(channels.SLAM_POSE, msgs.pose_xyt_t, self.on_pose)
 
-    def on_status(self, m: msgs.slam_status_t) -> None:
-        if not m.converged or self.truth.slam_pose is None or self.truth.true_pose is None:
+    def on_pose(self, m: msgs.pose_xyt_t) -> None:
+        if not self.driver.sure or self.truth.true_pose is None:
             return
-        err = math.hypot(self.truth.slam_pose[0] - self.truth.true_pose[0],
-                         self.truth.slam_pose[1] - self.truth.true_pose[1])
+        err = math.hypot(m.x - self.truth.true_pose[0], m.y - self.truth.true_pose[1])
         self.worst_claim_error = max(self.worst_claim_error, err)
-        if err > 0.3:
-            self.claims_while_wrong += 1
-        if self.first_utime is None:
-            self.first_utime = m.utime
-
-
-@dataclass
-class LocalizeResult:
-    summary: dict = field(default_factory=dict)
+        self.claims_while_wrong += err > 0.3
 
 
 def run_localization(config: Config, world: World, seed: int, time_limit_s: float = 60.0,
@@ -80,20 +69,27 @@ def run_localization(config: Config, world: World, seed: int, time_limit_s: floa
                     num_particles=config.slam.global_particles, global_localization=True)
     driver = WanderNode(config)
     truth = TruthMonitor()
-    watch = ConvergenceWatch(truth)
+    watch = ClaimWatch(truth, driver)
     runner = LockstepRunner([sim, slam, driver, truth, watch])
     wall0 = time.perf_counter()
-    runner.run_for(time_limit_s, stop=lambda: driver.converged and runner.utime - driver.converged_utime > 1e6)
+    done_at: list[int] = []
+
+    def finished() -> bool:
+        if driver.sure and not done_at:
+            done_at.append(runner.utime)
+        return bool(done_at) and runner.utime - done_at[0] > 1e6  # a second to come to rest
+
+    runner.run_for(time_limit_s, stop=finished)
     runner.stop()
     wall = time.perf_counter() - wall0
     tp, sp = truth.true_pose, truth.slam_pose
     err = math.hypot(sp[0] - tp[0], sp[1] - tp[1]) if sp and tp else math.inf
     herr = abs(wrap_angle(sp[2] - tp[2])) if sp and tp else math.inf
-    converged = watch.first_utime is not None
+    converged = driver.sure
     return {
         "world": world.name, "seed": seed, "start": [round(v, 3) for v in start],
         "converged": converged,
-        "time_to_converge_s": round(watch.first_utime / 1e6, 2) if converged else None,
+        "time_to_converge_s": round(driver.sure_utime / 1e6, 2) if converged else None,
         "final_error_m": round(err, 4), "final_heading_error_deg": round(math.degrees(herr), 2),
         "claims_while_wrong": watch.claims_while_wrong,
         "worst_claim_error_m": round(watch.worst_claim_error, 4),

@@ -1,8 +1,11 @@
-"""The global-localization driver: turn in place, then wander carefully until SLAM converges.
+"""The global-localization driver: turn in place, then wander carefully until SLAM is sure.
 
-Subscribes ``LIDAR`` and ``SLAM_STATUS``; publishes ``MBOT_MOTOR_COMMAND``. Phase one turns a
-full turn in place (every direction seen from the unknown start); phase two wanders with
-:func:`botlab.planning.wander.wander_command`; once ``SLAM_STATUS`` says converged it stops.
+Subscribes ``LIDAR``, ``ODOMETRY`` and ``SLAM_STATUS``; publishes ``MBOT_MOTOR_COMMAND``. Phase
+one turns a full turn in place; phase two wanders with
+:func:`botlab.planning.wander.wander_command`. A cloud can collapse onto a place that merely
+looks like the right one (mazes repeat themselves), so the driver is *sure* only once SLAM has
+said converged without a break while the robot drove ``sure_distance`` metres: new views that
+keep agreeing with the map. Then it stops.
 """
 
 from __future__ import annotations
@@ -19,25 +22,44 @@ from botlab.runtime.node import Node
 class WanderNode(Node):
     name = "wander"
 
-    def __init__(self, config: Config, rate_hz: float = 10.0, turn_speed: float = 1.0) -> None:
+    def __init__(self, config: Config, rate_hz: float = 10.0, turn_speed: float = 1.0,
+                 sure_distance: float = 0.5) -> None:
         super().__init__()
         self.params = WanderParams(robot_radius=config.robot.radius)
         self.turn_speed = turn_speed
+        self.sure_distance = sure_distance
         self.turned = 0.0
         self.scan: msgs.lidar_t | None = None
         self.converged = False
-        self.converged_utime: int | None = None
+        self.streak_distance = 0.0   # m driven since SLAM last became converged
+        self.sure_utime: int | None = None
+        self._odom: tuple[float, float] | None = None
         self.period = 1.0 / rate_hz
         self.subscribe(channels.LIDAR, msgs.lidar_t, self.on_lidar)
+        self.subscribe(channels.ODOMETRY, msgs.odometry_t, self.on_odometry)
         self.subscribe(channels.SLAM_STATUS, msgs.slam_status_t, self.on_status)
         self.every(self.period, self.tick)
+
+    @property
+    def sure(self) -> bool:
+        return self.sure_utime is not None
 
     def on_lidar(self, m: msgs.lidar_t) -> None:
         self.scan = m
 
+    def on_odometry(self, m: msgs.odometry_t) -> None:
+        if self._odom is not None and self.converged:
+            self.streak_distance += math.hypot(m.x - self._odom[0], m.y - self._odom[1])
+        self._odom = (m.x, m.y)
+
     def on_status(self, m: msgs.slam_status_t) -> None:
-        if m.converged and not self.converged:
-            self.converged, self.converged_utime = True, m.utime
+        if not m.converged:
+            self.converged, self.streak_distance = False, 0.0
+            return
+        self.converged = True
+        if (self.sure_utime is None and self.turned >= 2 * math.pi
+                and self.streak_distance >= self.sure_distance):
+            self.sure_utime = m.utime
 
     def command(self, utime: int, v: float, w: float) -> None:
         c = msgs.mbot_motor_command_t()
@@ -45,7 +67,7 @@ class WanderNode(Node):
         self.publish(channels.MBOT_MOTOR_COMMAND, c)
 
     def tick(self, utime: int) -> None:
-        if self.converged:
+        if self.sure:
             self.command(utime, 0.0, 0.0)
         elif self.turned < 2 * math.pi:
             self.turned += self.turn_speed * self.period
