@@ -119,6 +119,8 @@ class MotionControllerConfig:
     max_turn_speed: float
     smooth_heading_limit: float
     pose_timeout: float
+    pose_jump_distance: float
+    pose_jump_angle: float
     lookahead: float
 
 
@@ -159,6 +161,9 @@ class SlamConfig:
     alpha_fast: float
     map_publish_period: float
     lost_threshold: float
+    jump_distance: float
+    jump_angle: float
+    lost_hold: float
     resample_threshold: float
     cluster_radius: float
     random_injection: bool
@@ -409,6 +414,10 @@ _RULES.update({
         "gyro_bias_step_rate", "delay", "delay_jitter", "restart_time", "kidnap_time",
         "kidnap_distance")},
     "faults.sector_width": (0.0, 6.283185307179586, True),
+    "slam.jump_distance": (0.0, None, True), "slam.jump_angle": (0.0, None, True),
+    "slam.lost_hold": (0.0, None, False),
+    "motion_controller.pose_jump_distance": (0.0, None, True),
+    "motion_controller.pose_jump_angle": (0.0, None, True),
     "faults.restart_downtime": (0.0, None, True), "faults.recovery_error": (0.0, None, True),
 })
 _CHOICES: dict[str, tuple[str, ...]] = {
