@@ -75,7 +75,7 @@ def _add_robot_args(p: argparse.ArgumentParser, world: str) -> None:
                         "instead of the simulated one")
     p.add_argument("--world", default=world,
                    help=f"simulated world: a built-in name, maze:SEED[:WxH], a map file, or 'open' (an empty "
-                        f"7 m x 6 m room) (default {world})")
+                        f"10 m x 10 m room) (default {world})")
     p.add_argument("--seed", type=int, default=0, help="simulator seed (default 0)")
     add_json(p)
 
@@ -186,7 +186,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     u = sub.add_parser(
         "umbmark", help="Borenstein's UMBmark: CW and CCW squares, corrected wheel base and diameter ratio",
         description="Drive the square --runs times clockwise and counter-clockwise on plain odometry "
-                    "(gyrodometry off), measure each run's return error (TRUE_POSE minus odometry), and "
+                    "(the simulated firmware's gyrodometry off; on a robot, turn its own off), measure each run's return error (TRUE_POSE minus odometry), and "
                     "compute Borenstein's corrections: the wheel base b_actual = E_b b and the wheel-diameter "
                     "ratio E_d = D_R / D_L. Without TRUE_POSE, measure the errors by hand and give them with "
                     "--errors. Exit 1 if a run failed.")
