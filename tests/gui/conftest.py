@@ -5,6 +5,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
@@ -51,3 +52,38 @@ def live_gui() -> Iterator:
     yield start
     for lg in started:
         lg.stop()
+
+
+# ----- the browser: Debian's Chromium driven by Playwright (no browser download) -------------
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+ARTIFACTS = Path(__file__).resolve().parents[2] / "artifacts" / "gui"
+
+
+@pytest.fixture(scope="module")
+def playwright_chromium():
+    """A function launching a headless Chromium; the test skips without Chromium or Playwright."""
+    if not CHROMIUM.exists():
+        pytest.skip("Chromium is not installed (apt-get install chromium)")
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as pw:
+        browsers = []
+
+        def launch():
+            b = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            browsers.append(b)
+            return b
+
+        yield launch
+        for b in browsers:
+            b.close()
+
+
+def screenshot(page, name: str) -> Path:
+    """Save a screenshot of ``page`` as a test artefact (artifacts/gui/NAME.png)."""
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    path = ARTIFACTS / f"{name}.png"
+    page.screenshot(path=str(path))
+    return path

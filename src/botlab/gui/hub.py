@@ -253,6 +253,8 @@ class Hub:
         for data in statuses:
             st = self._decode(channels.EXPLORATION_STATUS, msgs.exploration_status_t, data)
             if st is not None and 0 <= st.state < len(EXPLORATION_STATES):
+                if st.state == 0 and any(k > 0 for k in self.exploration):
+                    self.exploration.clear()  # back to initializing: a new mission's list
                 self.exploration[int(st.state)] = int(st.status)
                 self.exploration_last = {"utime": int(st.utime), "state": int(st.state),
                                          "status": int(st.status)}

@@ -44,7 +44,7 @@ from botlab.gui.hub import EXPLORATION_STATES, TRACE_CHANNELS, ClientView, Hub
 from botlab.gui.protocol import ClientMessage, ProtocolError, parse_client_message
 from botlab.gui.replay import LogIndex, ReplayPlayer
 from botlab.messages import channels, pose_msg
-from botlab.planning.astar import Planner, path_message
+from botlab.planning.astar import Planner, path_message, warm_up
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.realtime import RealtimeRunner
 from botlab.slam.map_files import save_grid
@@ -133,6 +133,7 @@ class GuiServer:
             await self._runner.cleanup()
             raise BotlabError(f"gui: cannot serve on {self.host}:{self.port}: {exc.strerror or exc}") from None
         self.port = site._server.sockets[0].getsockname()[1]  # the real port when 0 was asked
+        self._plan_pool.submit(warm_up)  # compile A* now, not on the first click
         self._ticker = asyncio.create_task(self._tick_loop())
 
     async def stop(self) -> None:

@@ -21,7 +21,7 @@
     command: null, wheels: null, poseError: null, replay: null,
     goal: null,
   };
-  const view = {scale: 40, cx: 0, cy: 0, fitted: false};
+  const view = {scale: 40, cx: 0, cy: 0, touched: false, follow: false};
   const plots = {v: [], w: [], mv: [], mw: [], eSlam: [], eOdom: []};
   const lastSample = {command: null, wheels: null, error: null};
   const frameTimes = [];
@@ -140,7 +140,8 @@
     if ("map" in layers) {
       S.map = layers.map ? {meta: layers.map, cells: copy(blobs["map.cells"], Int8Array)} : null;
       S.mapImage = S.map ? mapImage(S.map) : null;
-      if (S.map && !view.fitted) { fitMap(); view.fitted = true; }
+      // Keep fitting the growing map until the operator zooms or pans.
+      if (S.map && !view.touched) fitMap();
     }
     if ("distance" in layers) {
       S.distance = layers.distance ? {meta: layers.distance, d: copy(blobs["distance.distance"], Uint8Array)} : null;
@@ -228,12 +229,22 @@
   function dpr() { return window.devicePixelRatio || 1; }
 
   function fitMap() {
+    // Fit the known part of the map (a SLAM grid is mostly unknown at first), with a margin.
     if (!S.map) return;
-    const m = S.map.meta;
-    const w = m.width * m.meters_per_cell, h = m.height * m.meters_per_cell;
+    const m = S.map.meta, c = S.map.cells;
+    let x0 = m.width, x1 = -1, y0 = m.height, y1 = -1;
+    for (let y = 0; y < m.height; y++) {
+      const row = y * m.width;
+      for (let x = 0; x < m.width; x++) {
+        if (c[row + x] !== 0) { if (x < x0) x0 = x; if (x > x1) x1 = x; if (y < y0) y0 = y; if (y > y1) y1 = y; }
+      }
+    }
+    if (x1 < 0) { x0 = 0; x1 = m.width - 1; y0 = 0; y1 = m.height - 1; }
+    const mpc = m.meters_per_cell;
+    const w = Math.max(1, (x1 - x0 + 1) * mpc), h = Math.max(1, (y1 - y0 + 1) * mpc);
     const r = canvas.getBoundingClientRect();
-    view.scale = Math.max(1, Math.min(r.width / w, r.height / h) * 0.95);
-    view.cx = m.origin_x + w / 2; view.cy = m.origin_y + h / 2;
+    view.scale = Math.max(2, Math.min(r.width / w, r.height / h) * 0.85);
+    view.cx = m.origin_x + (x0 + x1 + 1) / 2 * mpc; view.cy = m.origin_y + (y0 + y1 + 1) / 2 * mpc;
     dirty = true;
   }
 
@@ -279,8 +290,8 @@
     if (S.frontiers && show("show-frontiers")) drawFrontiers();
     if (S.path && show("show-path")) drawPath();
     drawTraces();
-    if (S.particles && show("show-particles")) drawParticles();
     if (S.rays && show("show-laser")) drawRays();
+    if (S.particles && show("show-particles")) drawParticles();
     drawRobots();
     drawGoal();
     drawScaleBar();
@@ -350,7 +361,7 @@
 
   function drawRays() {
     const r = S.rays;
-    ctx.strokeStyle = "rgba(0,220,0,0.75)"; ctx.lineWidth = 1;
+    ctx.strokeStyle = "rgba(0,200,0,0.5)"; ctx.lineWidth = 1;
     ctx.beginPath();
     for (let i = 0; i < r.length; i += 4) {
       const [x0, y0] = toScreen(r[i], r[i + 1]);
@@ -585,6 +596,7 @@
     if (Math.abs(dx) + Math.abs(dy) > 4) drag.moved = true;
     if (drag.moved) {
       $("follow").checked = view.follow = false;
+      view.touched = true;
       view.cx = drag.cx - dx / view.scale; view.cy = drag.cy + dy / view.scale;
       dirty = true;
     }
@@ -604,6 +616,7 @@
     e.preventDefault();
     const [wx, wy] = toWorld(e.offsetX, e.offsetY);
     view.scale = Math.max(2, Math.min(2000, view.scale * Math.pow(1.0015, -e.deltaY)));
+    view.touched = true;
     // Keep the point under the cursor where it is.
     const [nx, ny] = toWorld(e.offsetX, e.offsetY);
     view.cx += wx - nx; view.cy += wy - ny;
@@ -614,7 +627,7 @@
     $(id).addEventListener("change", () => { dirty = true; });
   }
   $("follow").addEventListener("change", (e) => { view.follow = e.target.checked; if (view.follow) follow(); dirty = true; });
-  $("fit").addEventListener("click", fitMap);
+  $("fit").addEventListener("click", () => { view.touched = false; fitMap(); });
   for (const id of ["speed", "trim"]) {
     const el = $(id), out = $(id + "-out");
     el.addEventListener("input", () => { out.textContent = id === "speed" ? (+el.value).toFixed(2) : el.value; });

@@ -1,0 +1,187 @@
+"""botgui in Chromium against the simulated MBot: map, robot and laser on the page; a click
+drives the robot there, keys drive it, the exploration buttons change EXPLORATION_STATUS, and a
+replayed log's slider moves the robot. Screenshots go to artifacts/gui/."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from botlab.config import default_config
+from botlab.control.motion_controller_node import MotionControllerNode
+from botlab.gui.server import start_in_thread
+from botlab.messages import channels
+from botlab.planning.astar import path_message
+from botlab.planning.exploration_node import ExplorationNode
+from botlab.runtime.lockstep import LockstepRunner
+from botlab.runtime.recorder import LogRecorder
+from botlab.sim.node import SimNode
+from botlab.sim.worlds import load_world
+from botlab.slam.slam_node import SlamNode
+from conftest import screenshot, serve
+
+pytestmark = pytest.mark.browser
+WORLD = "square"  # a 2.5 m room round a central block, the robot at (0, 0) facing +x
+VIEWPORT = {"width": 1280, "height": 860}
+
+
+def wait_for(predicate, timeout: float, what: str, poll: float = 0.1):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def stack():
+    """The simulated MBot, full SLAM, the motion controller and exploration (waiting for the
+    Start button), with the GUI, paced to real time."""
+    config = default_config()
+    nodes = [SimNode(config, world=WORLD), SlamNode(config), MotionControllerNode(config),
+             ExplorationNode(config, autostart=False)]
+    lg = serve(nodes, config)
+    yield lg
+    lg.stop()
+
+
+@pytest.fixture(scope="module")
+def page(stack, playwright_chromium):
+    browser = playwright_chromium()
+    pg = browser.new_page(viewport=VIEWPORT)
+    errors = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto(stack.gui.url)
+    pg.wait_for_function("window.botgui && botgui.ready && botgui.frames > 5", timeout=20_000)
+    yield pg
+    assert not errors, errors
+
+
+def true_pose(stack):
+    return stack.gui.hub.pose(channels.TRUE_POSE)
+
+
+def test_page_shows_map_robot_and_laser(stack, page):
+    page.wait_for_function("botgui.state.map && botgui.state.rays && botgui.state.rays.length > 400 "
+                           "&& botgui.state.poses.TRUE_POSE", timeout=20_000)
+    # Pixels, not just data: laser green, the map's walls dark, the robot's body at its pose.
+    counts = page.evaluate("""() => {
+        const c = document.getElementById('canvas'), g = c.getContext('2d');
+        const d = g.getImageData(0, 0, c.width, c.height).data;
+        let green = 0, dark = 0;
+        for (let i = 0; i < d.length; i += 4) {
+            if (d[i + 1] > 150 && d[i] < 120 && d[i + 2] < 120) green++;
+            if (d[i] < 40 && d[i + 1] < 40 && d[i + 2] < 40) dark++;
+        }
+        const p = botgui.state.poses.SLAM_POSE || botgui.state.poses.TRUE_POSE;
+        const r = c.getBoundingClientRect();
+        const [x, y] = botgui.worldToClient(p[1], p[2]);
+        const k = c.width / r.width;
+        const px = g.getImageData(Math.round((x - r.left) * k), Math.round((y - r.top) * k), 1, 1).data;
+        return {green, dark, robot: Array.from(px.slice(0, 3))};
+    }""")
+    assert counts["green"] > 500 and counts["dark"] > 200, counts
+    assert counts["robot"] != [128, 128, 128] and max(counts["robot"]) - min(counts["robot"]) > 60, counts
+    screenshot(page, "live")
+
+
+def test_click_on_the_map_drives_the_robot_there(stack, page):
+    goal = (1.0, 0.0)
+    start = true_pose(stack)
+    x, y = page.evaluate(f"botgui.worldToClient({goal[0]}, {goal[1]})")
+    page.mouse.click(x, y)
+    reply = wait_for(lambda: next((r for r in page.evaluate("botgui.replies") if r.get("path")), None),
+                     20, "the planner's reply")
+    assert reply["ok"], reply
+    wait_for(lambda: math.dist(true_pose(stack)[:2], goal) < 0.12, 40, "TRUE_POSE to reach the click")
+    assert math.dist(start[:2], goal) > 0.5
+    # SLAM updated its particles as the robot moved: all 1000 are drawn.
+    assert page.evaluate("botgui.state.particles.length / 4") == default_config().slam.num_particles
+    page.wait_for_timeout(300)
+    screenshot(page, "click_to_drive")
+
+
+def test_keys_drive_the_robot(stack, page):
+    page.locator("#canvas").focus()
+    page.keyboard.press("Space")  # stop: the motion controller drops what is left of its path
+    page.wait_for_timeout(400)
+    before = true_pose(stack)
+    page.keyboard.down("ArrowLeft")  # turn left in place (at up to 2.5 rad/s)
+    page.wait_for_timeout(600)
+    page.keyboard.up("ArrowLeft")
+    page.wait_for_timeout(500)
+    turned = true_pose(stack)
+    assert 0.3 < math.remainder(turned[2] - before[2], 2 * math.pi) < 3.0, (before, turned)
+    assert math.dist(turned[:2], before[:2]) < 0.05
+    page.keyboard.down("KeyW")
+    page.wait_for_timeout(700)
+    page.keyboard.up("KeyW")
+    page.keyboard.press("Space")  # the stop key
+    page.wait_for_timeout(500)
+    moved = true_pose(stack)
+    assert math.dist(moved[:2], turned[:2]) > 0.05, (turned, moved)
+    screenshot(page, "keyboard")
+
+
+def test_exploration_buttons_change_exploration_status(stack, page):
+    hub = stack.gui.hub
+    page.click("#explore-start")
+    wait_for(lambda: hub.exploration_last and hub.exploration_last["state"] >= 1, 10,
+             "EXPLORATION_STATUS to leave initializing")
+    page.wait_for_function("document.querySelector('#state-1').className !== ''", timeout=5000)
+    screenshot(page, "exploring")
+    page.click("#explore-stop")
+    page.click("#explore-reset")
+    wait_for(lambda: hub.exploration_last and hub.exploration_last["state"] == 0, 10,
+             "EXPLORATION_STATUS back to initializing")
+    page.wait_for_function("document.querySelector('#state-0').className === 's0' && "
+                           "document.querySelector('#state-1').className === ''", timeout=5000)
+
+
+@pytest.fixture(scope="module")
+def tour_log(tmp_path_factory):
+    """A log of the simulated MBot driving its world's tour (recorded in simulated time)."""
+    config = default_config()
+    world = load_world(WORLD)
+    path = tmp_path_factory.mktemp("gui") / "tour.log"
+    recorder = LogRecorder(path)
+    runner = LockstepRunner([SimNode(config, world=world), MotionControllerNode(config), recorder])
+    runner.run_for(0.5)
+    tour = np.array([(x, y, 0.0) for x, y in world.tour[:3]])
+    runner.bus.publish(channels.CONTROLLER_PATH, path_message(tour))
+    runner.run_for(12.0)
+    runner.stop()
+    return path
+
+
+def test_replay_slider_moves_the_robot(tour_log, playwright_chromium):
+    gui = start_in_thread(default_config(), log_path=tour_log, port=0)
+    try:
+        page = playwright_chromium().new_page(viewport=VIEWPORT)
+        page.goto(gui.url)
+        page.wait_for_function("botgui.ready && botgui.state.replay && botgui.state.poses.TRUE_POSE",
+                               timeout=20_000)
+        assert page.is_visible("#replay")
+        start = page.evaluate("botgui.state.poses.TRUE_POSE")
+
+        def jump(t):
+            page.evaluate(f"""() => {{ const s = document.getElementById('replay-time');
+                s.value = {t}; s.dispatchEvent(new Event('input')); s.dispatchEvent(new Event('change')); }}""")
+            page.wait_for_function(f"Math.abs(botgui.state.replay.t - {t}) < 0.05", timeout=10_000)
+            page.wait_for_timeout(200)
+            return page.evaluate("botgui.state.poses.TRUE_POSE")
+
+        later = jump(8.0)
+        assert math.dist(start[1:3], later[1:3]) > 0.5, (start, later)
+        screenshot(page, "replay")
+        back = jump(0.0)
+        assert math.dist(start[1:3], back[1:3]) < 0.05
+        page.click("#replay-play")
+        page.wait_for_function("botgui.state.replay.playing && botgui.state.replay.t > 0.5", timeout=10_000)
+    finally:
+        gui.stop()
