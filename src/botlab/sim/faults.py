@@ -59,7 +59,7 @@ PRESETS: dict[str, tuple[str, ...]] = {
     "slam_restart": ("faults.restart_node=\"slam\"", "faults.restart_time=60.0", "faults.restart_downtime=2.0"),
     "controller_restart": ("faults.restart_node=\"motion_controller\"", "faults.restart_time=60.0",
                            "faults.restart_downtime=2.0"),
-    "kidnap": ("faults.kidnap_time=60.0", "faults.kidnap_distance=1.0"),
+    "kidnap": ("faults.kidnap_time=30.0", "faults.kidnap_distance=1.0"),
 }
 
 

@@ -90,6 +90,12 @@ class Slam:
         self._field_version = -1
         self._sampler: tuple[int, FreeSpaceSampler] | None = None
         self._last_odometry: np.ndarray | None = None
+        # Relocalization watch (full mode, and localization from a known start): the last
+        # reported pose with the odometry then, and when the estimate last jumped.
+        self._watch_jumps = mode == FULL or (mode == LOCALIZATION_ONLY and not global_localization)
+        self._reported: tuple[tuple[float, float, float], np.ndarray] | None = None
+        self._jump_utime: int | None = None
+        self.jumps = 0
         self.filter: ParticleFilter | None = None
         self.monitor: ConvergenceMonitor | None = None
         if mode != MAPPING_ONLY:
@@ -167,9 +173,28 @@ class Slam:
             self.monitor.update(pf.estimate, step)
         since = relative_pose(self._last_odometry, odom_end[None, :])[0]
         pose = compose(pf.estimate.pose, since)
-        if self.mode in (FULL, ACTION_ONLY):
-            self._map(body.transformed(pose))
-        return SlamResult(scan.end_time, pose, updated, pf.estimate, pf.lost, self.monitor.converged)
+        lost = pf.lost or self._relocalizing(scan.end_time, pose, odom_end)
+        if self.mode == ACTION_ONLY or (self.mode == FULL and not lost):
+            self._map(body.transformed(pose))  # never map from a pose that cannot be trusted
+        return SlamResult(scan.end_time, pose, updated, pf.estimate, lost, self.monitor.converged)
+
+    def _relocalizing(self, utime: int, pose, odom) -> bool:
+        """Whether the estimate jumped within the last ``slam.lost_hold`` s: moved more than
+        ``slam.jump_distance`` (or turned more than ``slam.jump_angle``) beyond what odometry
+        moved since the last scan. Augmented MCL's random particles taking over after a
+        kidnapping do that: until the new estimate has held, SLAM counts as lost."""
+        if not self._watch_jumps:
+            return False
+        s = self.config.slam
+        if self._reported is not None:
+            last, last_odom = self._reported
+            expected = compose(last, relative_pose(last_odom, odom[None, :])[0])
+            if (math.hypot(pose[0] - expected[0], pose[1] - expected[1]) > s.jump_distance
+                    or abs(wrap_angle(pose[2] - expected[2])) > s.jump_angle):
+                self._jump_utime = utime
+                self.jumps += 1
+        self._reported = (pose, odom)
+        return self._jump_utime is not None and utime - self._jump_utime < s.lost_hold * 1e6
 
     def _map(self, world_scan) -> None:
         self.mapping.update(self.grid, world_scan)

@@ -1,0 +1,134 @@
+"""Behaviour under faults: SLAM flags a kidnapping as lost and recovers without mapping from the
+wrong pose; exploration stops the robot while SLAM is lost; the motion controller stops when
+its pose goes stale or jumps; the firmware stops the wheels when commands stop coming."""
+
+from __future__ import annotations
+
+import math
+
+import mbot_lcm_msgs as msgs
+from botlab.config import default_config
+from botlab.control.motion_controller_node import MotionControllerNode
+from botlab.messages import channels, pose_msg
+from botlab.missions.explore import build_mission
+from botlab.runtime.lockstep import LockstepRunner
+from botlab.runtime.node import Node
+from botlab.sim.faults import apply_preset, install_faults
+from botlab.sim.node import SimNode
+from botlab.sim.worlds import load_world
+
+
+class Tap(Node):
+    """Records what the stack said: SLAM's status, the paths, the commands, the true pose."""
+
+    name = "tap"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.status: list[tuple[int, bool]] = []
+        self.paths: list[tuple[int, int]] = []
+        self.commands: list[tuple[int, float, float]] = []
+        self.true: list[tuple[int, float, float]] = []
+        self.subscribe(channels.SLAM_STATUS, msgs.slam_status_t, lambda m: self.status.append((self.now(), m.lost)))
+        self.subscribe(channels.CONTROLLER_PATH, msgs.robot_path_t,
+                       lambda m: self.paths.append((self.now(), m.path_length)))
+        self.subscribe(channels.MBOT_MOTOR_COMMAND, msgs.mbot_motor_command_t,
+                       lambda m: self.commands.append((self.now(), m.trans_v, m.angular_v)))
+        self.subscribe(channels.TRUE_POSE, msgs.pose_xyt_t, lambda m: self.true.append((self.now(), m.x, m.y)))
+
+
+def test_kidnapped_robot_slam_lost_exploration_stops_then_recovers():
+    cfg = apply_preset(default_config(), "kidnap").replace(faults={"kidnap_time": 20.0})
+    m = build_mission(cfg, load_world("maze:5:4x4"), 2, None, record=False)
+    faults = install_faults(m.runner, m.config, 2, m.sim.sim)
+    tap = m.runner.add(Tap())
+    versions = []  # (lost, map version) as each scan's status goes out: after its mapping
+    m.runner.add(_OnStatus(lambda st: versions.append((st.lost, m.slam.slam.map_version))))
+    m.runner.run_for(32.0)
+    k = faults.report()["kidnap"]
+    assert k is not None and k["at_s"] == 20.0
+    lost = [t for t, flag in tap.status if flag]
+    assert lost and 20e6 <= lost[0] <= 21e6  # flagged within a second of the kidnapping
+    assert k["recovered_after_s"] is not None and k["recovered_after_s"] < 10.0
+    assert any(not flag for t, flag in tap.status if t > lost[-1])  # found again
+    # no scan is mapped while SLAM is lost
+    assert sum(flag for flag, _ in versions) >= 3
+    assert all(v1 == v0 for (_, v0), (flag, v1) in zip(versions, versions[1:]) if flag)
+    # exploration stops the robot (a one-pose path) as soon as it hears SLAM is lost
+    stops = [t for t, n in tap.paths if n <= 1 and t >= lost[0]]
+    assert stops and stops[0] - lost[0] <= 0.2e6
+    assert m.sim.sim.collisions == 0
+
+
+class _OnStatus(Node):
+    def __init__(self, fn) -> None:
+        super().__init__()
+        self.subscribe(channels.SLAM_STATUS, msgs.slam_status_t, fn)
+
+
+class _Every(Node):
+    def __init__(self, period: float, fn) -> None:
+        super().__init__()
+        self.every(period, fn)
+
+
+class _PosePublisher(Node):
+    """SLAM_POSE every 50 ms, from ``pose(utime)`` (None: silent)."""
+
+    def __init__(self, pose) -> None:
+        super().__init__()
+        self.pose = pose
+        self.every(0.05, self.tick)
+
+    def tick(self, utime: int) -> None:
+        p = self.pose(utime)
+        if p is not None:
+            self.publish(channels.SLAM_POSE, pose_msg(utime, *p))
+
+
+def _follow(pose_fn, seconds: float = 3.0):
+    cfg = default_config().replace(motion_controller={"pose_source": "SLAM_POSE"})
+    ctl = MotionControllerNode(cfg)
+    tap = Tap()
+    runner = LockstepRunner([_PosePublisher(pose_fn), ctl, tap])
+    path = msgs.robot_path_t()
+    path.path = [pose_msg(0, 0.0, 0.0, 0.0), pose_msg(0, 5.0, 0.0, 0.0)]
+    path.path_length = 2
+    runner.run_for(0.2)
+    runner.bus.publish(channels.CONTROLLER_PATH, path)
+    runner.run_for(seconds)
+    return ctl, tap
+
+
+def test_motion_controller_stops_when_its_pose_goes_stale():
+    ctl, tap = _follow(lambda t: (0.01 * t / 1e6, 0.0, 0.0) if t < 1_500_000 else None)
+    moving = [c for c in tap.commands if c[1] > 0]
+    assert moving and max(t for t, *_ in moving) <= 1_500_000 + 0.5e6 + 0.05e6  # pose_timeout
+    assert tap.commands[-1][1:] == (0.0, 0.0) and not ctl.controller.active
+
+
+def test_motion_controller_stops_when_its_pose_jumps():
+    ctl, tap = _follow(lambda t: (0.01 * t / 1e6 + (1.0 if t >= 1_500_000 else 0.0), 0.0, 0.0))
+    assert ctl.jumps == 1 and not ctl.controller.active
+    after = [c for c in tap.commands if c[0] >= 1_500_000]
+    assert after and after[0][1:] == (0.0, 0.0) and len(after) == 1  # one stop, then silent
+
+
+def test_firmware_stops_the_wheels_when_commands_stop_coming():
+    cfg = default_config()
+    sim = SimNode(cfg, load_world("square"), seed=0)
+    speeds = []
+
+    class Once(Node):
+        def start(self, utime):
+            cmd = msgs.mbot_motor_command_t()
+            cmd.utime, cmd.trans_v, cmd.angular_v = utime, 0.2, 0.0
+            self.publish(channels.MBOT_MOTOR_COMMAND, cmd)
+
+    runner = LockstepRunner([sim, Once(), _Every(0.1, lambda t: speeds.append((t, sum(sim.reading.wheel_speeds) / 2)))])
+    runner.run_for(3.0)
+    timeout = cfg.velocity_controller.command_timeout
+    during = [v for t, v in speeds if 0.5e6 <= t <= timeout * 1e6]
+    after = [v for t, v in speeds if t >= (timeout + 0.5) * 1e6]
+    assert min(during) > 0.1 and max(abs(v) for v in after) < 0.01
+    assert math.isfinite(sim.sim.pose[0])
