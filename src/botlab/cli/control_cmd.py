@@ -69,13 +69,13 @@ def _numbers(text: str) -> list[float]:
     return [_number(p) for p in text.split(",") if p.strip()]
 
 
-def _add_robot_args(p: argparse.ArgumentParser, world: str) -> None:
+def _add_robot_args(p: argparse.ArgumentParser, world: str | None, default_help: str = "") -> None:
     p.add_argument("--url", default=None,
                    help="drive a live robot over LCM at this URL (e.g. udpm://239.255.76.67:7667?ttl=1) "
                         "instead of the simulated one")
     p.add_argument("--world", default=world,
                    help=f"simulated world: a built-in name, maze:SEED[:WxH], a map file, or 'open' (an empty "
-                        f"10 m x 10 m room) (default {world})")
+                        f"10 m x 10 m room) (default {default_help or world})")
     p.add_argument("--seed", type=int, default=0, help="simulator seed (default 0)")
     add_json(p)
 
@@ -169,7 +169,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Drive a square (the lab used 0.2 m/s with pi/4 rad/s and 0.8 m/s with pi rad/s) with "
                     "the motion controller and report the final true pose's distance from the start, and the "
                     "odometry's error against the truth with and without gyrodometry. Exit 1 if the final "
-                    "true pose misses --tolerance / --heading-tolerance (needs TRUE_POSE).")
+                    "true pose misses --tolerance / --heading-tolerance (needs TRUE_POSE) or the robot collided.")
     d.add_argument("--speed", type=_number, default=0.2, help="top forward speed m/s (default 0.2)")
     d.add_argument("--turn-speed", type=_number, default=math.pi / 4, help="top turn speed rad/s (default pi/4)")
     d.add_argument("--laps", type=int, default=4, help="laps (default 4)")
@@ -180,7 +180,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--tolerance", type=float, default=0.05, help="final position tolerance m (default 0.05)")
     d.add_argument("--heading-tolerance", type=float, default=5.0, help="final heading tolerance deg (default 5)")
     d.add_argument("--plot", default=None, metavar="PNG", help="draw the driven paths")
-    _add_robot_args(d, "square")
+    _add_robot_args(d, None, "square, whose course turns left; open with --clockwise")
     d.set_defaults(func=drive_square)
 
     u = sub.add_parser(
@@ -357,6 +357,8 @@ def drive_square(args: argparse.Namespace) -> int:
     if args.laps < 1 or args.side <= 0:
         raise BotlabError("--laps must be >= 1 and --side > 0")
     config = _path_config(config, args.speed, args.turn_speed, final_heading=True, pose_source="ODOMETRY")
+    if args.world is None:
+        args.world = "open" if args.clockwise else "square"
     paths = [lambda start: square_path(start, args.side, args.clockwise, args.laps)]
     robot, node = _drive(args, config, paths, "drive-square",
                          _square_seconds(args.side, args.laps, args.speed, args.turn_speed))
@@ -377,6 +379,7 @@ def drive_square(args: argparse.Namespace) -> int:
         result["final_odometry_error"] = _error(run.end["odometry"], run.start["odometry"])
     if robot.simulated:
         result["collisions"] = robot.sim_node.sim.collisions
+        ok &= result["collisions"] == 0
     result["ok"] = ok
     if args.plot:
         traces = {"odometry": np.array([p[1][:2] for p in node.trace])}
