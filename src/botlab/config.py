@@ -199,6 +199,7 @@ class ExplorationConfig:
     min_frontier_length: float
     planning_clearance: float
     home_tolerance: float
+    home_arrival_distance: float
     rate_hz: float
     replan_period: float
     goal_reached_distance: float
@@ -493,6 +494,10 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: no such config file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not UTF-8 text (TOML files are UTF-8)") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a folder, not a config file") from None
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:

@@ -12,7 +12,8 @@ latest SLAM map and pose and answers what to do:
   is still there once the robot stands on it, goes on the blacklist instead of failing the mission.
   When no reachable frontier is left, the robot goes home.
 - **returning home**: plan to the start pose; completed once the robot has come to rest within
-  ``home_tolerance`` of it (a rest farther away re-plans the last stretch).
+  ``home_arrival_distance`` of it by the SLAM pose (a rest farther away re-plans the last
+  stretch), leaving the rest of ``home_tolerance`` to SLAM's own error.
 - while SLAM says it is **lost**, the robot is stopped and the mission pauses; it resumes when
   SLAM is found again.
 """
@@ -80,6 +81,8 @@ class Exploration:
     def __init__(self, config: Config) -> None:
         self.config = config
         self.cfg = config.exploration
+        # Resting closer than the motion controller's waypoint tolerance cannot be asked for.
+        self.arrival = max(self.cfg.home_arrival_distance, config.motion_controller.goal_tolerance)
         self.planner = Planner.from_config(config, robot_radius=config.exploration.planning_clearance)
         self.reset()
 
@@ -319,13 +322,13 @@ class Exploration:
         hx, hy, hth = self.home
         d = math.hypot(pose[0] - hx, pose[1] - hy)
         at_rest = self._at_rest(pose, utime)
-        if d <= self.cfg.home_tolerance and (at_rest or self.path is None or self.path.path_length <= 1):
+        if d <= self.arrival and (at_rest or self.path is None or self.path.path_length <= 1):
             # Done once the robot has come to rest at the end of the path home.
             self.state = State.COMPLETED_EXPLORATION
             return self._decision(self._send(stop_path(pose, utime), utime),
                                   f"home, {d:.3f} m from the start")
         stale = self.path is None or self.path.path_length <= 1 or changed and self.planner.path_blocked(self.path)
-        stopped_short = at_rest and d > self.cfg.home_tolerance
+        stopped_short = at_rest and d > self.arrival
         if not (stale or stopped_short or reason):
             return self._decision()
         plan = self._plan(pose, (hx, hy, hth), utime)
