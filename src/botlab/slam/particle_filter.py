@@ -34,7 +34,7 @@ from botlab.slam.action_model import ActionModel, Motion, sample_motion
 from botlab.slam.sensor_model import Rays, SensorModel, pose_log_likelihood
 
 # Below this many particles one thread is faster than starting the pool.
-PARALLEL_MIN_PARTICLES = 4000
+PARALLEL_MIN_PARTICLES = 500
 
 
 @dataclass(frozen=True)

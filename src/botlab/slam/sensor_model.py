@@ -9,7 +9,10 @@ capped at ``max_likelihood_distance``) gives the ray the probability::
     p = z_hit * N(d; 0, sigma_hit) + z_rand / max_range
 
 and a pose the sum of ``log p`` over its rays. ``log p`` is tabulated once per map (float32),
-so scoring a ray is a rigid transform of its body-frame end point and one table read.
+so scoring a ray is a rigid transform of its body-frame end point and one table read. The table
+is ``likelihood_upsample`` times finer than the map, filled by bilinear interpolation between
+the cell centres: a nearest-cell field is flat across each 5 cm cell, which costs the
+estimate centimetres and degrees; the finer table gives nearly bilinear accuracy for one read.
 
 ``endpoint`` (the lab's simple scoring): a ray whose end cell is occupied scores that cell's
 log-odds; otherwise it scores half the larger positive log-odds of the cells just before and
@@ -107,6 +110,26 @@ def _cell(px, py, fw, fh, width, outside):
     return outside
 
 
+@njit(cache=True)
+def _upsample(coarse, k, out):
+    """Bilinear interpolation of ``coarse`` (values at cell centres) at the centres of a grid
+    ``k`` times finer; beyond the outer centres the edge values hold."""
+    h, w = coarse.shape
+    for fy in range(h * k):
+        v = (fy + 0.5) / k - 0.5
+        y0 = min(max(int(np.floor(v)), 0), h - 1)
+        y1 = min(y0 + 1, h - 1)
+        ty = min(max(v - y0, 0.0), 1.0)
+        for fx in range(w * k):
+            u = (fx + 0.5) / k - 0.5
+            x0 = min(max(int(np.floor(u)), 0), w - 1)
+            x1 = min(x0 + 1, w - 1)
+            tx = min(max(u - x0, 0.0), 1.0)
+            top = coarse[y0, x0] * (1 - tx) + coarse[y0, x1] * tx
+            bottom = coarse[y1, x0] * (1 - tx) + coarse[y1, x1] * tx
+            out[fy * w * k + fx] = top * (1 - ty) + bottom * ty
+
+
 def _score_impl(kind, x, y, theta, ex, ey, dx, dy, table, width, height, ox, oy, cpm, out):
     for i in prange(x.size):
         gx = np.float32((x[i] - ox) * cpm)
@@ -123,8 +146,8 @@ class SensorModel:
     """Scores poses against a map with the ``[slam]`` sensor-model parameters."""
 
     def __init__(self, kind: str = "likelihood-field", sigma_hit: float = 0.05, z_hit: float = 0.9,
-                 z_rand: float = 0.1, ray_stride: int = 1, max_likelihood_distance: float = 1.0,
-                 min_range: float = 0.15, max_range: float = 5.0) -> None:
+                 z_rand: float = 0.1, ray_stride: int = 1, max_likelihood_distance: float = 0.5,
+                 min_range: float = 0.15, max_range: float = 5.0, upsample: int = 1) -> None:
         if kind not in KINDS:
             raise ValueError(f"unknown sensor model {kind!r}")
         self.kind = kind
@@ -133,12 +156,16 @@ class SensorModel:
         self.ray_stride = max(1, int(ray_stride))
         self.max_likelihood_distance = float(max_likelihood_distance)
         self.min_range, self.max_range = float(min_range), float(max_range)
+        self.upsample = max(1, int(upsample))
         self.field: Field | None = None
+        self._occupied: np.ndarray | None = None
+        self._geometry: tuple | None = None
 
     @classmethod
     def from_config(cls, slam) -> "SensorModel":
         return cls(slam.sensor_model, slam.sigma_hit, slam.z_hit, slam.z_rand, slam.ray_stride,
-                   slam.max_likelihood_distance, slam.min_laser_distance, slam.max_laser_distance)
+                   slam.max_likelihood_distance, slam.min_laser_distance, slam.max_laser_distance,
+                   slam.likelihood_upsample)
 
     def ray_log_likelihood(self, distance) -> np.ndarray:
         """``log p`` of rays ending ``distance`` (m) from the nearest obstacle (likelihood field)."""
@@ -147,23 +174,41 @@ class SensorModel:
         return np.log(self.z_hit * gauss + self.z_rand / self.max_range)
 
     def set_map(self, grid: OccupancyGrid) -> Field:
-        """Build the table the rays read from ``grid`` (once per map change)."""
+        """Build the table the rays read from ``grid``. The likelihood field depends only on
+        which cells are occupied, so it is rebuilt only when that set changed."""
+        geometry = (grid.width, grid.height, grid.origin_x, grid.origin_y, grid.meters_per_cell)
         if self.kind_id == LIKELIHOOD_FIELD:
             occupied = grid.cells > 0
-            if occupied.any():
-                dist = distance_transform_edt(~occupied) * grid.meters_per_cell
+            if (self.field is not None and self._geometry == geometry
+                    and np.array_equal(occupied, self._occupied)):
+                return self.field
+            self._occupied, self._geometry = occupied, geometry
+            far = float(self.ray_log_likelihood(self.max_likelihood_distance))
+            coarse = np.full(grid.cells.shape, far)
+            rows, cols = np.flatnonzero(occupied.any(axis=1)), np.flatnonzero(occupied.any(axis=0))
+            if rows.size:
+                # Only cells within max_likelihood_distance of an obstacle differ from ``far``,
+                # and they all lie in the obstacles' bounding box grown by that distance: the
+                # distance transform of that window is exact for them.
+                pad = int(math.ceil(self.max_likelihood_distance / grid.meters_per_cell)) + 1
+                y0, y1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, grid.height)
+                x0, x1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, grid.width)
+                dist = distance_transform_edt(~occupied[y0:y1, x0:x1]) * grid.meters_per_cell
+                coarse[y0:y1, x0:x1] = self.ray_log_likelihood(dist)
+            k = self.upsample
+            table = np.empty(grid.cells.size * k * k + 1, dtype=np.float32)
+            if k == 1:
+                table[:-1] = coarse.ravel()
             else:
-                dist = np.full(grid.cells.shape, self.max_likelihood_distance)
-            values = self.ray_log_likelihood(dist).ravel()
-            far = self.ray_log_likelihood(self.max_likelihood_distance)
+                _upsample(coarse, k, table)
+            table[-1] = far
         else:
-            values = grid.cells.ravel()
-            far = 0.0
-        table = np.empty(values.size + 1, dtype=np.float32)
-        table[:-1] = values
-        table[-1] = far
-        self.field = Field(table, grid.width, grid.height, float(grid.origin_x),
-                           float(grid.origin_y), float(grid.cells_per_meter))
+            k = 1
+            table = np.empty(grid.cells.size + 1, dtype=np.float32)
+            table[:-1] = grid.cells.ravel()
+            table[-1] = 0.0
+        self.field = Field(table, grid.width * k, grid.height * k, float(grid.origin_x),
+                           float(grid.origin_y), float(grid.cells_per_meter) * k)
         return self.field
 
     def rays(self, body_scan: MovingLaserScan) -> Rays:
