@@ -78,13 +78,23 @@ def _figure():
 
 def pose_error(args: argparse.Namespace) -> int:
     poses, _ = read_log(args.log, _remap(args.remap))
-    truth = poses[channels.TRUE_POSE]
-    if len(truth) < 2:
+    if len(poses[channels.TRUE_POSE]) < 2:
         raise BotlabError(f"{args.log}: needs {channels.TRUE_POSE} to plot errors against")
+    result = {"log": args.log, **plot_pose_error(poses, _out(args, "pose_error"),
+                                                 f"pose error against {channels.TRUE_POSE}: {Path(args.log).name}")}
+    emit(args, result, lambda r: f"wrote {r['png']}")
+    return 0
+
+
+def plot_pose_error(poses: dict[str, np.ndarray], out: Path, title: str) -> dict:
+    """Position and heading error of ODOMETRY and SLAM_POSE against TRUE_POSE over time (``poses``
+    as :func:`read_log` gives them, with at least two true poses), drawn to the PNG ``out``;
+    returns each channel's RMS errors and the picture's path."""
+    truth = poses[channels.TRUE_POSE]
     tt, tp = truth[:, 0], truth[:, 1:]
     plt = _figure()
     fig, (ax_xy, ax_th) = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
-    result = {"log": args.log}
+    result = {}
     t0 = tt[0]
     for ch in (channels.ODOMETRY, channels.SLAM_POSE):
         p = poses[ch]
@@ -103,10 +113,9 @@ def pose_error(args: argparse.Namespace) -> int:
     for ax in (ax_xy, ax_th):
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper left")
-    ax_xy.set_title(f"pose error against {channels.TRUE_POSE}: {Path(args.log).name}")
-    result["png"] = str(_save(fig, plt, _out(args, "pose_error")))
-    emit(args, result, lambda r: f"wrote {r['png']}")
-    return 0
+    ax_xy.set_title(title)
+    result["png"] = str(_save(fig, plt, Path(out)))
+    return result
 
 
 def map_paths(args: argparse.Namespace) -> int:
@@ -114,6 +123,17 @@ def map_paths(args: argparse.Namespace) -> int:
     grid = load_grid(args.map) if args.map else logged_map
     if grid is None:
         raise BotlabError(f"{args.log}: no {channels.SLAM_MAP} in the log; give the map with --map FILE")
+    if not any(len(poses[ch]) for ch in POSE_CHANNELS):
+        raise BotlabError(f"{args.log}: no poses on {', '.join(POSE_CHANNELS)}")
+    drawn = plot_map_paths(grid, poses, _out(args, "map_paths"), Path(args.log).name)
+    emit(args, {"log": args.log, **drawn}, lambda r: f"wrote {r['png']}")
+    return 0
+
+
+def plot_map_paths(grid: OccupancyGrid, poses: dict[str, np.ndarray], out: Path, title: str) -> dict:
+    """The map with the true, odometry (put in the true frame at its first pose) and SLAM paths
+    over it (``poses`` as :func:`read_log` gives them, at least one channel with poses), drawn
+    to the PNG ``out``; returns the picture's path and the poses drawn per channel."""
     plt = _figure()
     fig, ax = plt.subplots(figsize=(8, 8))
     l = grid.cells.astype(np.float32)
@@ -132,8 +152,6 @@ def map_paths(args: argparse.Namespace) -> int:
             xy = align_to(p[:, 0], p[:, 1:], truth[:, 0], truth[:, 1:])
         ax.plot(xy[:, 0], xy[:, 1], color=COLOURS[ch], lw=1.2, label=ch)
         drawn[ch] = int(len(p))
-    if not drawn:
-        raise BotlabError(f"{args.log}: no poses on {', '.join(POSE_CHANNELS)}")
     pts = np.vstack([poses[c][:, 1:3] for c in drawn])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     occ = np.argwhere(grid.cells > 0)
@@ -148,10 +166,9 @@ def map_paths(args: argparse.Namespace) -> int:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(loc="upper right")
-    ax.set_title(Path(args.log).name)
-    png = _save(fig, plt, _out(args, "map_paths"))
-    emit(args, {"log": args.log, "png": str(png), "paths": drawn}, lambda r: f"wrote {r['png']}")
-    return 0
+    ax.set_title(title)
+    png = _save(fig, plt, Path(out))
+    return {"png": str(png), "paths": drawn}
 
 
 def _save(fig, plt, path: Path) -> Path:

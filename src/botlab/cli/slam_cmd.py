@@ -23,6 +23,7 @@ import numpy as np
 import mbot_lcm_msgs as msgs
 from botlab.cli.common import add_json, config_from_args, emit, progress
 from botlab.cli.log_cmd import _remap
+from botlab.config import Config
 from botlab.control.odometry import odometry_step
 from botlab.errors import BotlabError
 from botlab.messages import channels, pose_msg
@@ -31,6 +32,7 @@ from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder, LogReplay
 from botlab.slam.map_files import load_grid, save_grid
+from botlab.slam.occupancy_grid import OccupancyGrid
 from botlab.slam.pose_error import align_to, pose_errors, rms
 from botlab.slam.slam import MAPPING_ONLY, MODES
 from botlab.slam.slam_node import SlamNode
@@ -112,13 +114,34 @@ def _scan_log(path: Path, remap: dict[str, str]) -> tuple[dict[str, int], str | 
 
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
-    mode = args.mode or config.slam.mode
     if args.particles is not None and args.particles < 1:
         raise BotlabError(f"--particles must be positive, got {args.particles}")
-    if args.map and mode != "localization-only":
+    if args.map and (args.mode or config.slam.mode) != "localization-only":
         raise BotlabError("--map is for --mode localization-only")
-    remap = _remap(args.remap)
     path = Path(args.log)
+    result = slam_on_log(config, path, mode=args.mode, grid=load_grid(args.map) if args.map else None,
+                         num_particles=args.particles,
+                         global_localization=args.global_localization or None,
+                         out_map=Path(args.out_map or f"{path.stem}_slam.map"),
+                         out_log=Path(args.out_log or f"{path.stem}_slam.log"),
+                         remap=_remap(args.remap), log_particles=args.log_particles)
+    emit(args, result, _text)
+    return 0
+
+
+def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: str | None = None,
+                grid: OccupancyGrid | None = None, num_particles: int | None = None,
+                global_localization: bool | None = None, remap: dict[str, str] | None = None,
+                log_particles: bool = False) -> dict:
+    """Replay the log at ``path`` into the SLAM node as fast as possible (a progress bar on
+    stderr); write the final map to ``out_map`` and the outputs (SLAM_POSE, SLAM_MAP,
+    SLAM_STATUS, with ``log_particles`` SLAM_PARTICLES, and ODOMETRY and TRUE_POSE) to
+    ``out_log``. Returns the summary ``botlab slam --json`` prints: scans, wall seconds, speed
+    against real time and, with TRUE_POSE in the log, the RMS errors of SLAM_POSE and ODOMETRY."""
+    mode = mode or config.slam.mode
+    remap = remap or {}
+    if grid is not None and mode != "localization-only":
+        raise BotlabError("--map is for --mode localization-only")
     counts, problem = _scan_log(path, remap)
     if channels.LIDAR not in counts:
         raise BotlabError(f"{path}: no {channels.LIDAR} channel (have {', '.join(sorted(counts)) or 'none'}); "
@@ -133,15 +156,12 @@ def run(args: argparse.Namespace) -> int:
         if channels.MAEBOT_ENCODERS not in counts:
             raise BotlabError(f"{path}: mode {mode} needs {channels.ODOMETRY} (or {channels.MAEBOT_ENCODERS})")
         nodes.append(MaebotOdometry())
-    grid = load_grid(args.map) if args.map else None
     keep = [c for c in counts if c not in OUTPUTS
             or (mode == MAPPING_ONLY and c == pose_channel)]
     replay = LogReplay(path, remap=remap, channels=keep)
-    slam = SlamNode(config, mode=mode, map=grid, num_particles=args.particles,
-                    global_localization=args.global_localization or None)
-    out_map = Path(args.out_map or f"{path.stem}_slam.map")
-    out_log = Path(args.out_log or f"{path.stem}_slam.log")
-    recorded = [c for c in OUTPUTS if c != channels.SLAM_PARTICLES or args.log_particles]
+    slam = SlamNode(config, mode=mode, map=grid, num_particles=num_particles,
+                    global_localization=global_localization)
+    recorded = [c for c in OUTPUTS if c != channels.SLAM_PARTICLES or log_particles]
     recorder = LogRecorder(out_log, recorded + [channels.ODOMETRY, channels.TRUE_POSE])
     collector = _PoseCollector((channels.SLAM_POSE, channels.ODOMETRY, channels.TRUE_POSE))
     nodes += [slam, collector, recorder]
@@ -185,8 +205,7 @@ def run(args: argparse.Namespace) -> int:
             _, o_xy, o_th = pose_errors(ot, align_to(ot, op, tt, tp), tt, tp)
             result["odometry_rms_position_m"] = rms(o_xy)
             result["odometry_rms_heading_deg"] = math.degrees(rms(o_th)) if o_th.size else None
-    emit(args, result, _text)
-    return 0
+    return result
 
 
 def _text(r: dict) -> str:
