@@ -145,12 +145,14 @@ def test_exploration_buttons_change_exploration_status(stack, page):
 
 @pytest.fixture(scope="module")
 def tour_log(tmp_path_factory):
-    """A log of the simulated MBot driving its world's tour (recorded in simulated time)."""
+    """A log of the simulated MBot driving part of its world's tour with SLAM (recorded in
+    simulated time)."""
     config = default_config()
     world = load_world(WORLD)
     path = tmp_path_factory.mktemp("gui") / "tour.log"
     recorder = LogRecorder(path)
-    runner = LockstepRunner([SimNode(config, world=world), MotionControllerNode(config), recorder])
+    runner = LockstepRunner([SimNode(config, world=world), SlamNode(config), MotionControllerNode(config),
+                             recorder])
     runner.run_for(0.5)
     tour = np.array([(x, y, 0.0) for x, y in world.tour[:3]])
     runner.bus.publish(channels.CONTROLLER_PATH, path_message(tour))

@@ -161,10 +161,12 @@ class GuiServer:
                 log.exception("gui: update failed")
             for c in self.clients:
                 c.wake.set()
+            # Keep the average rate through short stalls (a busy CPU), catching up with what
+            # arrived meanwhile; after a long one (half a second) skip the missed ticks.
             due += period
-            if due < now:  # late (a busy CPU): skip the missed ticks rather than burst
-                due = now + period
-            await asyncio.sleep(due - loop.time())
+            if due < now - 5 * period:
+                due = now
+            await asyncio.sleep(max(0.0, due - loop.time()))
 
     # ----- HTTP ----------------------------------------------------------------------------
 

@@ -30,6 +30,7 @@
   // For tests and tools: counters and coordinate helpers.
   const api = window.botgui = {
     frames: 0, replies: [], state: S, view: view,
+    frameMs: 0, renderMs: 0,  // smoothed time the page spends per frame and per drawing
     fps: () => rate(),
     worldToClient: (x, y) => {
       const r = canvas.getBoundingClientRect();
@@ -96,6 +97,7 @@
   const TYPED = {f4: Float32Array, i1: Int8Array, u1: Uint8Array, i4: Int32Array};
 
   function onFrame(buf) {
+    const t0 = performance.now();
     const dv = new DataView(buf);
     if (buf.byteLength < 8 || dv.getUint32(0) !== 0x424c4731) return;  // "BLG1"
     const n = dv.getUint32(4, true);
@@ -114,11 +116,14 @@
     updateExplorationList();
     updateStatusPoses();
     api.frames++;
+    api.seq = header.seq;
     const now = performance.now();
     frameTimes.push(now);
     while (frameTimes.length && frameTimes[0] < now - 2000) frameTimes.shift();
-    if (view.follow) follow();
+    // Without a map to fit, keep the robot in view until the operator moves the view.
+    if (view.follow || (!S.map && !view.touched)) follow();
     dirty = true;
+    api.frameMs = 0.9 * api.frameMs + 0.1 * (performance.now() - t0);
   }
 
   function rate() {
@@ -268,7 +273,12 @@
 
   // ----- drawing -------------------------------------------------------------------------
   function draw() {
-    if (dirty) { dirty = false; render(); }
+    if (dirty) {
+      dirty = false;
+      const t0 = performance.now();
+      render();
+      api.renderMs = 0.9 * api.renderMs + 0.1 * (performance.now() - t0);
+    }
     requestAnimationFrame(draw);
   }
 
