@@ -61,7 +61,8 @@ def _open_image(path: Path) -> np.ndarray:
             return np.asarray(im.convert("L"), dtype=np.uint8)
     except FileNotFoundError:
         raise MapFileError(f"{path}: no such file") from None
-    except (UnidentifiedImageError, OSError) as exc:
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError, Image.DecompressionBombError) as exc:
+        # Pillow reports a malformed header or short pixel data as ValueError or SyntaxError
         raise MapFileError(f"{path}: not a readable image ({exc})") from None
 
 
@@ -99,6 +100,8 @@ def _load_ros(path: Path) -> OccupancyGrid:
         meta = yaml.safe_load(path.read_text())
     except FileNotFoundError:
         raise MapFileError(f"{path}: no such file") from None
+    except UnicodeDecodeError:
+        raise MapFileError(f"{path}:1: not UTF-8 text (is this a map_server YAML file?)") from None
     except yaml.YAMLError as exc:
         line = getattr(getattr(exc, "problem_mark", None), "line", None)
         where = f":{line + 1}" if line is not None else ""
