@@ -90,7 +90,7 @@ class _Robot:
             from botlab.sim.node import SimNode
             from botlab.sim.worlds import load_world
             if world is None:
-                world = _open_world() if args.world == "open" else load_world(args.world)
+                world = open_world() if args.world == "open" else load_world(args.world)
             self.sim_node = SimNode(config, world, seed=args.seed)
 
     @property
@@ -120,7 +120,7 @@ class _Robot:
             return time.monotonic() - start
 
 
-def _open_world():
+def open_world():
     """``--world open``: an empty 10 m x 10 m room with the robot in its middle, room for squares
     either way that wander off by dead reckoning, and for 4 m of straight driving."""
     from botlab.sim.world import polygon_world
@@ -260,6 +260,15 @@ def calibrate(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- step-test
 
+def step_config(config: Config, forward: bool, value: float) -> Config:
+    """The simulated robot's configuration for a step of ``value`` (m/s forward, else rad/s):
+    the velocity controller's limits raised to the step's size."""
+    vc = config.velocity_controller
+    return config.replace(velocity_controller={
+        "max_forward_speed": max(vc.max_forward_speed, abs(value) if forward else 0.0),
+        "max_turn_speed": max(vc.max_turn_speed, 0.0 if forward else abs(value))})
+
+
 def step_test(args: argparse.Namespace) -> int:
     from botlab.control import plots
 
@@ -273,13 +282,8 @@ def step_test(args: argparse.Namespace) -> int:
     results = []
     ok = True
     for kind, value in steps:
-        cfg = config
         forward = kind == "forward"
-        if not args.url:
-            vc = config.velocity_controller
-            cfg = config.replace(velocity_controller={
-                "max_forward_speed": max(vc.max_forward_speed, abs(value) if forward else 0.0),
-                "max_turn_speed": max(vc.max_turn_speed, 0.0 if forward else abs(value))})
+        cfg = config if args.url else step_config(config, forward, value)
         robot = _Robot(args, cfg)
         node = StepTestNode(cfg, value if forward else 0.0, 0.0 if forward else value, hold_s=args.hold)
         robot.run([node], lambda node=node: node.done, node.duration_s, node.duration_s + 10, f"step {kind} {value:g}")

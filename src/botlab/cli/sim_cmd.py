@@ -94,7 +94,7 @@ def _through(start: Pose, points: list[tuple[float, float]]) -> list[Pose]:
             for i, (x, y) in enumerate(seq)]
 
 
-def _waypoint_path(world_start: Pose, points: list[tuple[float, float]], laps: int):
+def waypoint_path(world_start: Pose, points: list[tuple[float, float]], laps: int):
     """A path maker for :class:`PathRunNode`: world-frame ``points`` (``laps`` times) carried into
     the odometry frame, which starts where the robot starts."""
     def make(odo_start: Pose) -> list[Pose]:
@@ -141,10 +141,10 @@ def run(args: argparse.Namespace) -> int:
     elif drive == "tour":
         if not world.tour:
             raise BotlabError(f"world {world.name} has no tour: use --drive path:FILE")
-        make_path = _waypoint_path(world.start, list(world.tour), args.laps)
+        make_path = waypoint_path(world.start, list(world.tour), args.laps)
     elif drive.startswith("path:"):
         from botlab.cli.control_cmd import _read_waypoints
-        make_path = _waypoint_path(world.start, _read_waypoints(drive[5:]), 1)
+        make_path = waypoint_path(world.start, _read_waypoints(drive[5:]), 1)
 
     mc = config.motion_controller
     if make_path is not None:

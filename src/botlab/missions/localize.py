@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -58,8 +59,9 @@ class ClaimWatch(Node):
 
 
 def run_localization(config: Config, world: World, seed: int, time_limit_s: float = 60.0,
-                     grid: OccupancyGrid | None = None) -> dict:
-    """One global localization run from a seeded random pose; the summary as a dict."""
+                     grid: OccupancyGrid | None = None, observers: Iterable[Node] = ()) -> dict:
+    """One global localization run from a seeded random pose; the summary as a dict.
+    ``observers`` are extra nodes run beside the mission (to record what it publishes)."""
     rng = np.random.default_rng(seed)
     start = random_start(world, config.robot.radius, rng)
     world = world.with_start(*start)
@@ -70,7 +72,7 @@ def run_localization(config: Config, world: World, seed: int, time_limit_s: floa
     driver = WanderNode(config)
     truth = TruthMonitor()
     watch = ClaimWatch(truth, driver)
-    runner = LockstepRunner([sim, slam, driver, truth, watch])
+    runner = LockstepRunner([sim, slam, driver, truth, watch, *observers])
     wall0 = time.perf_counter()
     done_at: list[int] = []
 

@@ -66,6 +66,11 @@ class Node:
     def timers(self) -> list[Timer]:
         return self._timers
 
+    @property
+    def subscribed_channels(self) -> list[str]:
+        """The channels the node subscribed to with :meth:`subscribe`, in order."""
+        return [channel for channel, _, _ in self._subscriptions]
+
     def attach(self, bus: Bus, clock: Callable[[], int],
                call_at: Callable[[int, Callable[[int], None]], None] | None = None) -> None:
         """Bind to a bus, a clock and a one-shot scheduler (called by a runner)."""

@@ -39,6 +39,14 @@ def encode_particles(utime: int, x, y, theta, parent_x, parent_y, parent_theta, 
     return fingerprint(msgs.particles_t) + struct.pack(">qi", utime, n) + rec.tobytes()
 
 
+def decode_particles(data: bytes) -> tuple[int, np.ndarray]:
+    """A ``particles_t`` as (utime, structured array with fields x, y, theta, px, py, ptheta,
+    weight), read straight from the bytes (the inverse of :func:`encode_particles`)."""
+    head = len(fingerprint(msgs.particles_t))
+    utime, n = struct.unpack_from(">qi", data, head)
+    return utime, np.frombuffer(data, dtype=_PARTICLE, count=n, offset=head + 12)
+
+
 def encode_grid(utime: int, grid: OccupancyGrid) -> bytes:
     """An ``occupancy_grid_t`` encoded straight from the cell array."""
     head = struct.pack(">qfffiii", utime, grid.origin_x, grid.origin_y, grid.meters_per_cell,
