@@ -39,13 +39,13 @@ def wait_for(predicate, timeout: float, what: str, poll: float = 0.1):
 
 
 @pytest.fixture(scope="module")
-def stack():
+def stack(tmp_path_factory):
     """The simulated MBot, full SLAM, the motion controller and exploration (waiting for the
     Start button), with the GUI, paced to real time."""
     config = default_config()
     nodes = [SimNode(config, world=WORLD), SlamNode(config), MotionControllerNode(config),
              ExplorationNode(config, autostart=False)]
-    lg = serve(nodes, config)
+    lg = serve(nodes, config, save_dir=tmp_path_factory.mktemp("maps"))
     yield lg
     lg.stop()
 
@@ -88,6 +88,17 @@ def test_page_shows_map_robot_and_laser(stack, page):
     assert counts["green"] > 500 and counts["dark"] > 200, counts
     assert counts["robot"] != [128, 128, 128] and max(counts["robot"]) - min(counts["robot"]) > 60, counts
     screenshot(page, "live")
+    # The obstacle-distance layer: red where the robot's centre cannot go.
+    page.check("#show-distances")
+    page.wait_for_timeout(300)
+    red = page.evaluate("""() => {
+        const c = document.getElementById('canvas'), d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+        let n = 0;
+        for (let i = 0; i < d.length; i += 4) if (d[i] > 150 && d[i + 1] < 110 && d[i + 2] < 110) n++;
+        return n; }""")
+    screenshot(page, "distances")
+    page.uncheck("#show-distances")
+    assert red > 500, red
 
 
 def test_click_on_the_map_drives_the_robot_there(stack, page):
@@ -126,6 +137,18 @@ def test_keys_drive_the_robot(stack, page):
     moved = true_pose(stack)
     assert math.dist(moved[:2], turned[:2]) > 0.05, (turned, moved)
     screenshot(page, "keyboard")
+    # Clear traces empties them on the page (they grow again from here).
+    page.click("#clear-traces")
+    assert page.evaluate("Object.values(botgui.state.traces).every(t => t.n < 5)")
+    # Shift-click: a two-pose path in the odometry frame, no planning.
+    x, y = page.evaluate(f"botgui.worldToClient({moved[0] - 0.2}, {moved[1]})")
+    page.keyboard.down("Shift")
+    page.mouse.click(x, y)
+    page.keyboard.up("Shift")
+    reply = wait_for(lambda: next((r for r in page.evaluate("botgui.replies")
+                                   if r["message"].startswith("odometry-frame")), None), 10, "the reply")
+    assert reply["ok"] and len(reply["path"]) == 2
+    page.keyboard.press("Space")
 
 
 def test_exploration_buttons_change_exploration_status(stack, page):
@@ -141,6 +164,15 @@ def test_exploration_buttons_change_exploration_status(stack, page):
              "EXPLORATION_STATUS back to initializing")
     page.wait_for_function("document.querySelector('#state-0').className === 's0' && "
                            "document.querySelector('#state-1').className === ''", timeout=5000)
+
+
+def test_save_map_button(stack, page):
+    page.fill("#map-name", "square_room.map")
+    page.click("#save-map")
+    page.wait_for_function("botgui.replies.some(r => r.message.startsWith('saved'))", timeout=10_000)
+    saved = stack.gui.server.save_dir / "square_room.map"
+    assert saved.is_file() and saved.read_text().split()[2:4] == [str(stack.gui.hub.grid.width),
+                                                                 str(stack.gui.hub.grid.height)]
 
 
 @pytest.fixture(scope="module")

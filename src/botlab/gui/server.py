@@ -249,7 +249,9 @@ class GuiServer:
                 if frame is not None:
                     await asyncio.wait_for(ws.send_bytes(frame), SEND_TIMEOUT_S)
                     client.frames += 1
-        except (ConnectionError, asyncio.TimeoutError, RuntimeError) as exc:
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:  # a closed or stuck connection: this browser only
             log.info("gui: dropping browser %s (%s)", client.peer, type(exc).__name__)
             with contextlib.suppress(Exception):
                 await ws.close()
@@ -273,6 +275,9 @@ class GuiServer:
             await self._dispatch(client, msg)
         except BotlabError as exc:
             self._refuse(client, msg.id, str(exc))
+        except Exception:  # a bug must cost one request, not the server
+            log.exception("gui: request %s failed", msg.type)
+            client.reply(msg.id, False, f"internal error handling {msg.type} (see the server log)")
 
     def _publish(self, channel: str, message: Any) -> None:
         if self.bridge is None:
@@ -313,7 +318,10 @@ class GuiServer:
                 raise BotlabError("no SLAM_MAP received yet: nothing to save")
             path = commands.map_save_path(self.save_dir, msg["name"])
             path.parent.mkdir(parents=True, exist_ok=True)
-            written = save_grid(grid.copy(), path)
+            try:
+                written = save_grid(grid.copy(), path)
+            except OSError as exc:
+                raise BotlabError(f"cannot save the map to {path}: {exc.strerror or exc}") from None
             log.info("gui: saved the map to %s", ", ".join(map(str, written)))
             client.reply(msg.id, True, f"saved {', '.join(p.name for p in written)}",
                          files=[str(p) for p in written])
@@ -400,12 +408,6 @@ class GuiHandle:
 
     def client_count(self) -> int:
         return len(self.server.clients)
-
-    def call(self, fn, *args):
-        """Run ``fn(*args)`` in the server's loop and return its result (tests, tools)."""
-        async def run():
-            return fn(*args)
-        return asyncio.run_coroutine_threadsafe(run(), self._loop).result(10)
 
     def stop(self) -> None:
         if self._live is not None:

@@ -82,7 +82,6 @@
     } else if (msg.type === "reply") {
       api.replies.push(msg);
       if (api.replies.length > 50) api.replies.shift();
-      if (msg.path) { S.plannedReply = msg.path; }
       if (!msg.ok || msg.message) showMessage(msg.message, !msg.ok);
     }
   }
