@@ -24,6 +24,19 @@ from botlab.runtime.node import Node
 PERIOD_S = 0.05
 
 
+def speeds_from_poses(pose: np.ndarray) -> np.ndarray:
+    """Rows (t s, v m/s, w rad/s) from pose rows (t s, x, y, theta): each interval's mean
+    forward speed in the robot frame and turn rate, placed at the interval's middle."""
+    if len(pose) < 3:
+        return np.zeros((0, 3))
+    dt = np.diff(pose[:, 0])
+    dx, dy = np.diff(pose[:, 1]), np.diff(pose[:, 2])
+    th = pose[:-1, 3]
+    v = (dx * np.cos(th) + dy * np.sin(th)) / dt
+    w = wrap_angle(np.diff(pose[:, 3])) / dt
+    return np.column_stack([pose[1:, 0] - 0.5 * dt, v, w])
+
+
 class StepTestNode(Node):
     name = "step_test"
 
@@ -96,15 +109,7 @@ class StepTestNode(Node):
                 return np.zeros((0, 3))
             t = speed[:, 0] - 0.5 * np.diff(speed[:, 0], prepend=2 * speed[0, 0] - speed[1, 0])
             return np.column_stack([t, speed[:, 1], speed[:, 2]])
-        pose = a["true_pose"]
-        if len(pose) < 3:
-            return np.zeros((0, 3))
-        dt = np.diff(pose[:, 0])
-        dx, dy = np.diff(pose[:, 1]), np.diff(pose[:, 2])
-        th = pose[:-1, 3]
-        v = (dx * np.cos(th) + dy * np.sin(th)) / dt
-        w = wrap_angle(np.diff(pose[:, 3])) / dt
-        return np.column_stack([pose[1:, 0] - 0.5 * dt, v, w])
+        return speeds_from_poses(a["true_pose"])
 
     def response(self, source: str = "encoders", smooth: int = 3) -> StepResponse:
         """Figures of the measured forward speed (a forward step) or turn rate (a turn step).

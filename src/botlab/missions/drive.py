@@ -1,0 +1,64 @@
+"""Drive the simulated MBot along paths with the motion controller, in simulated time.
+
+The stack of ``botlab sim --drive square|tour|path:FILE`` and of the acting tools: the simulator,
+the motion controller and a :class:`~botlab.control.path_run_node.PathRunNode` that hands it
+each path (built from the odometry pose when the run starts) in one lockstep runner, with an
+optional log recorder and any extra nodes (SLAM, observers). Deterministic for a seed.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from botlab.config import Config
+from botlab.control.motion_controller_node import MotionControllerNode
+from botlab.control.path_run_node import PathRunNode
+from botlab.messages import channels
+from botlab.runtime.lockstep import LockstepRunner
+from botlab.runtime.node import Node
+from botlab.runtime.recorder import LogRecorder
+from botlab.sim.node import SimNode
+from botlab.sim.world import World
+
+Pose = tuple[float, float, float]
+
+
+@dataclass
+class DriveRun:
+    """What a drive left: the sim node (its ``sim`` and ``firmware``), the path runs, and the
+    simulated and wall seconds it took."""
+
+    sim: SimNode
+    runs: PathRunNode
+    sim_s: float
+    wall_s: float
+
+    @property
+    def finished(self) -> bool:
+        """Every path was driven to its end in time."""
+        return self.runs.done and all(r.end and not r.timed_out for r in self.runs.runs)
+
+
+def drive_in_sim(config: Config, world: World, make_paths: list[Callable[[Pose], list[Pose]]],
+                 seed: int = 0, limit_s: float = 600.0, log: str | Path | None = None,
+                 log_channels: Iterable[str] = channels.LAB_LOG_CHANNELS, nodes: Iterable[Node] = (),
+                 on_progress: Callable[[float], None] | None = None, **path_run: float) -> DriveRun:
+    """Drive each of ``make_paths`` in turn (``PathRunNode`` keyword arguments in ``path_run``)
+    until all are done or ``limit_s`` simulated seconds pass; record ``log_channels`` to
+    ``log`` when given. ``on_progress(simulated seconds)`` is called every half second."""
+    sim = SimNode(config, world, seed=seed)
+    runs = PathRunNode(config, make_paths, **path_run)
+    stack: list[Node] = [sim, MotionControllerNode(config), runs, *nodes]
+    if log is not None:
+        stack.append(LogRecorder(log, log_channels))
+    runner = LockstepRunner(stack)
+    t0, wall0 = runner.utime, time.perf_counter()
+    while not runs.done and runner.utime - t0 < limit_s * 1e6:
+        runner.run_until(min(runner.utime + 500_000, t0 + round(limit_s * 1e6)), stop=lambda: runs.done)
+        if on_progress:
+            on_progress((runner.utime - t0) * 1e-6)
+    runner.stop()
+    return DriveRun(sim, runs, (runner.utime - t0) * 1e-6, time.perf_counter() - wall0)
