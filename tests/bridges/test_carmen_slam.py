@@ -20,6 +20,10 @@ WORN = ["--set", "sim.wheel_diameter_scale_left=1.03", "--set", "sim.wheel_base_
         "--set", "odometry.use_gyrodometry=false"]
 
 
+# The classic datasets are mapped on 5 cm cells (botlab's own default is the 2025 lab's 2.5 cm).
+CELLS_5CM = ["--set", "slam.meters_per_cell=0.05", "--set", "slam.map_width=200", "--set", "slam.map_height=200"]
+
+
 def _run(capsys, *argv) -> dict:
     assert main([*argv, "--json"]) == 0, argv
     return json.loads(capsys.readouterr().out)
@@ -35,7 +39,7 @@ def dataset(tmp_path_factory):
         assert main([*argv, "--json"]) == 0
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        assert main(["slam", str(d / "office.log"), "--mode", "mapping-only", "--out-map", str(d / "mo.map"),
+        assert main([*CELLS_5CM, "slam", str(d / "office.log"), "--mode", "mapping-only", "--out-map", str(d / "mo.map"),
                      "--out-log", str(d / "mo.log"), "--json"]) == 0
     return d, json.loads(out.getvalue())
 
@@ -58,7 +62,7 @@ def test_mapping_only_from_corrected_poses_gives_one_cell_walls(dataset):
 
 def test_full_slam_against_the_corrected_poses(dataset, capsys):
     d, _ = dataset
-    _run(capsys, "--set", "slam.start_x=-2.4", "--set", "slam.start_y=-1.5", "slam", str(d / "office.log"),
+    _run(capsys, *CELLS_5CM, "--set", "slam.start_x=-2.4", "--set", "slam.start_y=-1.5", "slam", str(d / "office.log"),
          "--mode", "full", "--particles", "300", "--out-map", str(d / "full.map"), "--out-log", str(d / "full.log"))
     slam = _run(capsys, "compare", "trajectory", str(d / "full.log"))
     odom = _run(capsys, "compare", "trajectory", str(d / "full.log"), "--estimate", "ODOMETRY")
