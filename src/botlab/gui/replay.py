@@ -28,8 +28,9 @@ class LogIndex:
         datas: dict[str, list[bytes]] = {}
         first = last = None
         for ev in reader:
-            first = ev.timestamp if first is None else first
-            last = ev.timestamp
+            # A log is in reception order; its span is from its earliest to its latest stamp.
+            first = ev.timestamp if first is None else min(first, ev.timestamp)
+            last = ev.timestamp if last is None else max(last, ev.timestamp)
             ch = remap.get(ev.channel, ev.channel)
             if ch in SUBSCRIBED:
                 times.setdefault(ch, []).append(ev.timestamp)
