@@ -137,6 +137,10 @@ def test_bad_messages_are_counted_not_fatal():
     hub.ingest(channels.SLAM_MAP, b"\x00" * 30)
     hub.ingest(channels.LIDAR, b"garbage")
     hub.ingest(channels.TRUE_POSE, b"short")
+    parts = msgs.particles_t()
+    parts.num_particles = 2
+    parts.particles = [msgs.particle_t(), msgs.particle_t()]
+    hub.ingest(channels.SLAM_PARTICLES, parts.encode()[:-5])  # truncated
     bad = grid_msg()
     bad.num_cells = 10
     bad.cells = [0] * 10
@@ -145,7 +149,7 @@ def test_bad_messages_are_counted_not_fatal():
     hub.ingest(channels.SLAM_MAP, bad.encode())
     hub.update()
     assert hub.decode_errors[channels.SLAM_MAP] == 2
-    assert hub.decode_errors[channels.LIDAR] == 1
+    assert hub.decode_errors[channels.LIDAR] == 1 and hub.decode_errors[channels.SLAM_PARTICLES] == 1
     assert hub.decode_errors[channels.TRUE_POSE] == 1 and hub.decode_errors[channels.SLAM_POSE] == 1
     assert hub.grid is None and frame(hub, ClientView()) is not None
 
