@@ -110,7 +110,6 @@ class GuiServer:
         self._plan_pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="gui-plan")
         self._runner: web.AppRunner | None = None
         self._ticker: asyncio.Task | None = None
-        self._tasks: set[asyncio.Task] = set()
 
     # ----- life cycle ----------------------------------------------------------------------
 
@@ -132,7 +131,7 @@ class GuiServer:
         except OSError as exc:
             await self._runner.cleanup()
             raise BotlabError(f"gui: cannot serve on {self.host}:{self.port}: {exc.strerror or exc}") from None
-        self.port = site._server.sockets[0].getsockname()[1]  # the real port when 0 was asked
+        self.port = self._runner.addresses[0][1]  # the real port when 0 was asked
         self._plan_pool.submit(warm_up)  # compile A* now, not on the first click
         self._ticker = asyncio.create_task(self._tick_loop())
 
