@@ -22,7 +22,7 @@ PUBLISHER = textwrap.dedent("""
             self.n += 1
             self.publish("BOTLAB_TEST_POSE", messages.pose_msg(utime, self.n, 0, 0))
 
-    RealtimeRunner([Pub()], url="udpm://239.255.76.67:7667?ttl=0").run(4.0)
+    RealtimeRunner([Pub()], url="udpm://239.255.76.67:7667?ttl=0").run(60.0)
 """)
 
 
@@ -32,8 +32,10 @@ def test_publisher_and_recorder_in_separate_processes(tmp_path):
         [sys.executable, "-m", "botlab", "log", "record", str(out), "--channels", "BOTLAB_TEST_POSE",
          "--duration", "3.0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     publisher = subprocess.Popen([sys.executable, "-c", PUBLISHER], stderr=subprocess.PIPE)
+    # The publisher runs until stopped, so the recording window lies wholly inside its run
+    # however long either process takes to start on a loaded machine.
     try:
-        assert recorder.wait(timeout=30) == 0, recorder.stderr.read().decode()
+        assert recorder.wait(timeout=60) == 0, recorder.stderr.read().decode()
     finally:
         publisher.terminate()
         publisher.wait(timeout=10)
