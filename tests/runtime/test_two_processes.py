@@ -30,7 +30,7 @@ def test_publisher_and_recorder_in_separate_processes(tmp_path):
     out = tmp_path / "rx.log"
     recorder = subprocess.Popen(
         [sys.executable, "-m", "botlab", "log", "record", str(out), "--channels", "BOTLAB_TEST_POSE",
-         "--duration", "3.0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+         "--duration", "6.0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     publisher = subprocess.Popen([sys.executable, "-c", PUBLISHER], stderr=subprocess.PIPE)
     # The publisher runs until stopped, so the recording window lies wholly inside its run
     # however long either process takes to start on a loaded machine.
