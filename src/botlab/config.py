@@ -131,6 +131,7 @@ class SlamConfig:
     num_particles: int
     hit_odds: int
     miss_odds: int
+    hit_gap: int
     max_laser_distance: float
     min_laser_distance: float
     map_width: int
@@ -383,7 +384,7 @@ _RULES: dict[str, tuple[float | None, float | None, bool]] = {
     )
 }
 _RULES.update({
-    "slam.hit_odds": (0, 127, False), "slam.miss_odds": (0, 127, False),
+    "slam.hit_odds": (0, 127, False), "slam.miss_odds": (0, 127, False), "slam.hit_gap": (0, None, False),
     "slam.z_hit": (0.0, 1.0, False), "slam.z_rand": (0.0, 1.0, False),
     "slam.resample_threshold": (0.0, 1.0, False), "slam.cluster_radius": (0.0, None, True),
     "slam.global_particles": (0, None, True), "slam.converged_weight": (0.0, 1.0, False),

@@ -20,8 +20,9 @@ def lap(n: int = 120, radius: float = 0.8, centre=(0.2, 0.25)) -> np.ndarray:
 
 def drive(grid: OccupancyGrid, truth: np.ndarray, seed: int = 1, drift: float = 0.02,
           range_noise: float = 0.005, period_us: int = 150_000):
-    """Scans taken at each true pose and odometry that drifts: each step's translation and
-    rotation scaled by (1 + drift * normal). Yields (utime, odometry pose, true pose, lidar_t)."""
+    """Scans taken at each true pose (all rays at the scan's time: the robot stands while its
+    lidar turns, then moves on) and odometry that drifts: each step's translation and rotation
+    scaled by (1 + drift * normal). Yields (utime, odometry pose, true pose, lidar_t)."""
     rng = np.random.default_rng(seed)
     odom = np.array(truth[0], dtype=float)
     prev = truth[0]
@@ -37,6 +38,5 @@ def drive(grid: OccupancyGrid, truth: np.ndarray, seed: int = 1, drift: float = 
             odom = odom + [co * fwd - so * side, so * fwd + co * side, dth]
             prev = pose
         utime = 1_000_000 + k * period_us
-        msg = scan_msg(grid, pose, utime=utime - period_us + 1, period_us=period_us - 1,
-                       noise=range_noise, rng=rng)
+        msg = scan_msg(grid, pose, utime=utime, period_us=0, noise=range_noise, rng=rng)
         yield utime, odom.copy(), np.asarray(pose), msg

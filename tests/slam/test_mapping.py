@@ -31,13 +31,14 @@ def reference_line(x0: int, y0: int, x1: int, y1: int) -> list[tuple[int, int]]:
     return out
 
 
-def one_ray(grid, x0, y0, x1, y1, hit=0, miss=1, max_range=1e9):
+def one_ray(grid, x0, y0, x1, y1, hit=0, miss=1, max_range=1e9, hit_gap=0):
     """Integrate the ray from the centre of cell (x0, y0) to the centre of cell (x1, y1)."""
     mpc = grid.meters_per_cell
     ox, oy = grid.origin_x + (x0 + 0.5) * mpc, grid.origin_y + (y0 + 0.5) * mpc
     ex, ey = grid.origin_x + (x1 + 0.5) * mpc, grid.origin_y + (y1 + 0.5) * mpc
     r = math.hypot(ex - ox, ey - oy)
-    integrate_rays(grid, [ox], [oy], [math.atan2(ey - oy, ex - ox)], [r], hit, miss, 0.0, max_range)
+    integrate_rays(grid, [ox], [oy], [math.atan2(ey - oy, ex - ox)], [r], hit, miss, 0.0, max_range,
+                   hit_gap)
 
 
 @settings(max_examples=300, deadline=None)
@@ -61,6 +62,17 @@ def test_rays_leaving_the_grid_touch_only_cells_inside(x0, y0, x1, y1):
     inside = {(x, y) for x, y in line[:-1] if 0 <= x < 60 and 0 <= y < 60}
     missed = {(int(x), int(y)) for y, x in zip(*np.nonzero(grid.cells == -1))}
     assert missed == inside
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 39), st.integers(0, 39), st.integers(0, 39), st.integers(0, 39), st.integers(1, 3))
+def test_hit_gap_leaves_the_cells_before_a_hit_unmarked(x0, y0, x1, y1, gap):
+    grid = OccupancyGrid.empty(40, 40, 0.05, 0.0, 0.0)
+    one_ray(grid, x0, y0, x1, y1, hit=5, miss=1, hit_gap=gap)
+    line = reference_line(x0, y0, x1, y1)
+    missed = {(int(x), int(y)) for y, x in zip(*np.nonzero(grid.cells == -1))}
+    assert missed == set(line[:max(0, len(line) - 1 - gap)])
+    assert grid.cells[y1, x1] == 5
 
 
 def test_log_odds_saturate_at_127_and_minus_127():

@@ -6,6 +6,11 @@ ray crosses, found by Bresenham's line algorithm from the origin cell to the end
 than ``min_range`` are dropped (they hit the robot or are invalid zeros); rays longer than
 ``max_range`` mark free space only up to ``max_range`` and mark no hit.
 
+``hit_gap`` (``[slam] hit_gap``; 0 is the lab's rule) leaves the cells just before a hit
+unmarked: with range noise the hits on a surface fall on both sides of a cell edge, and a ray
+that lands in the farther cell would otherwise mark the nearer one free, which thins walls
+seen at a grazing angle and moves them away from the robot.
+
 World -> cell uses ``floor`` here: it is the lab's truncation for every point inside the grid,
 and it keeps a ray end just outside the grid from being folded onto the border cell.
 """
@@ -26,7 +31,7 @@ LOG_ODDS_MIN = -127
 
 @njit(cache=True)
 def _integrate(cells, origin_x, origin_y, cells_per_meter, rx, ry, rtheta, ranges,
-               hit_odds, miss_odds, min_range, max_range):
+               hit_odds, miss_odds, min_range, max_range, hit_gap):
     height, width = cells.shape
     flat = cells.reshape(-1)
     for k in range(ranges.size):
@@ -42,7 +47,8 @@ def _integrate(cells, origin_x, origin_y, cells_per_meter, rx, ry, rtheta, range
         y0 = int(math.floor(fy0))
         x1 = int(math.floor(fx0 + r * math.cos(rtheta[k]) * cells_per_meter))
         y1 = int(math.floor(fy0 + r * math.sin(rtheta[k]) * cells_per_meter))
-        # Bresenham along the major axis: ``major`` cells from the origin, the end cell excluded.
+        # Bresenham along the major axis: ``major`` cells from the origin, the end cell excluded
+        # (and, for a hit, the ``hit_gap`` cells before it).
         adx = abs(x1 - x0)
         ady = abs(y1 - y0)
         sx = 1 if x1 >= x0 else -1
@@ -54,10 +60,11 @@ def _integrate(cells, origin_x, origin_y, cells_per_meter, rx, ry, rtheta, range
             major, minor, step_major, step_minor = ady, adx, sy * width, sx
             mx, my, nx, ny = 0, sy, sx, 0
         err = 2 * minor - major
+        free = major - min(hit_gap, major) if is_hit else major
         inside = (0 <= x0 < width and 0 <= y0 < height and 0 <= x1 < width and 0 <= y1 < height)
         if inside:  # the line stays in the endpoints' bounding box: no per-cell checks
             idx = y0 * width + x0
-            for _ in range(major):
+            for _ in range(free):
                 v = np.int16(flat[idx]) - miss_odds
                 flat[idx] = max(v, LOG_ODDS_MIN)
                 up = np.int64(err > 0)
@@ -65,7 +72,7 @@ def _integrate(cells, origin_x, origin_y, cells_per_meter, rx, ry, rtheta, range
                 err += 2 * minor - up * (2 * major)
         else:
             x, y = x0, y0
-            for _ in range(major):
+            for _ in range(free):
                 if 0 <= x < width and 0 <= y < height:
                     v = np.int16(cells[y, x]) - miss_odds
                     cells[y, x] = max(v, LOG_ODDS_MIN)
@@ -82,13 +89,14 @@ def _integrate(cells, origin_x, origin_y, cells_per_meter, rx, ry, rtheta, range
 
 
 def integrate_rays(grid: OccupancyGrid, x, y, theta, ranges, hit_odds: int, miss_odds: int,
-                   min_range: float, max_range: float) -> None:
-    """Integrate rays given by origin (m), heading (rad) and range (m), map frame, in place."""
+                   min_range: float, max_range: float, hit_gap: int = 0) -> None:
+    """Integrate rays given by origin (m), heading (rad) and range (m), map frame, in place;
+    the ``hit_gap`` cells just before a hit are not marked free."""
     f64 = np.float64
     _integrate(grid.cells, f64(grid.origin_x), f64(grid.origin_y), f64(grid.cells_per_meter),
                np.ascontiguousarray(x, f64), np.ascontiguousarray(y, f64),
                np.ascontiguousarray(theta, f64), np.ascontiguousarray(ranges, f64),
-               int(hit_odds), int(miss_odds), f64(min_range), f64(max_range))
+               int(hit_odds), int(miss_odds), f64(min_range), f64(max_range), int(hit_gap))
 
 
 class Mapping:
@@ -96,7 +104,8 @@ class Mapping:
     min_laser_distance, max_laser_distance)."""
 
     def __init__(self, hit_odds: int = 3, miss_odds: int = 1, min_range: float = 0.15,
-                 max_range: float = 5.0) -> None:
+                 max_range: float = 5.0, hit_gap: int = 0) -> None:
+        self.hit_gap = int(hit_gap)
         self.hit_odds = int(hit_odds)
         self.miss_odds = int(miss_odds)
         self.min_range = float(min_range)
@@ -104,9 +113,10 @@ class Mapping:
 
     @classmethod
     def from_config(cls, slam) -> "Mapping":
-        return cls(slam.hit_odds, slam.miss_odds, slam.min_laser_distance, slam.max_laser_distance)
+        return cls(slam.hit_odds, slam.miss_odds, slam.min_laser_distance, slam.max_laser_distance,
+                   slam.hit_gap)
 
     def update(self, grid: OccupancyGrid, scan: MovingLaserScan) -> None:
         """Integrate a map-frame moving laser scan into ``grid`` (in place)."""
         integrate_rays(grid, scan.x, scan.y, scan.theta, scan.ranges, self.hit_odds,
-                       self.miss_odds, self.min_range, self.max_range)
+                       self.miss_odds, self.min_range, self.max_range, self.hit_gap)
