@@ -75,3 +75,21 @@ def test_replay_feeds_nodes_on_the_log_clock(tmp_path):
     runner.run_until(10**9)
     assert replay.done and replay.count == 150
     assert echo.times[:2] == [20_000, 40_000]
+
+
+def test_recorder_keeps_exactly_the_channels_named(tmp_path):
+    from botlab.runtime.lcmlog import read_events
+
+    class Chatter(Node):
+        def __init__(self) -> None:
+            super().__init__()
+            self.every(0.1, self.tick)
+
+        def tick(self, utime: int) -> None:
+            for ch in ("A", "B", "AX", "XB", "C"):
+                self.publish(ch, messages.pose_msg(utime, 0, 0, 0))
+
+    runner = LockstepRunner([Chatter(), LogRecorder(tmp_path / "r.log", ["A", "B"])])
+    runner.run_for(0.5)
+    runner.stop()
+    assert {e.channel for e in read_events(tmp_path / "r.log")} == {"A", "B"}

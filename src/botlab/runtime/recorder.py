@@ -21,7 +21,9 @@ class LogRecorder(Node):
         super().__init__()
         self.writer = LogWriter(path)
         chans = list(channels)
-        self._pattern = "|".join(re.escape(c) for c in chans) if chans else ".*"
+        # LCM anchors the whole pattern, so the alternatives must be grouped: "A|B" would
+        # match "AX" and "XB" too.
+        self._pattern = "(" + "|".join(re.escape(c) for c in chans) + ")" if chans else ".*"
 
     def attach(self, bus: Bus, clock, call_at=None) -> None:
         super().attach(bus, clock, call_at)
