@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 
 from botlab.cli.common import add_json, config_from_args, emit, progress
@@ -67,6 +68,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--realtime", action="store_true",
                    help="run on the wall clock over LCM (--url) so that a GUI can watch or drive")
     p.add_argument("--url", default=UDPM, help=f"LCM URL with --realtime (default {UDPM})")
+    p.add_argument("--gui", action="store_true",
+                   help="watch and drive it in the browser (adds SLAM and the motion controller; paced to real time)")
     add_json(p)
     p.set_defaults(func=run)
 
@@ -174,6 +177,19 @@ def run(args: argparse.Namespace) -> int:
                 return done()
 
             runner.run(limit, stop=stop)
+            published = runner.bus.published
+        elif args.gui:
+            from botlab.gui.server import start_in_thread
+            from botlab.runtime.pacing import PacedRunner
+            from botlab.slam.slam_node import SlamNode
+
+            if runner_node is None:
+                nodes.append(MotionControllerNode(config))
+            runner = LockstepRunner([*nodes, SlamNode(config, mode="full")])
+            with start_in_thread(config, runner=runner) as gui:
+                print(f"botlab: GUI at {gui.url}", file=sys.stderr, flush=True)
+                PacedRunner(runner).run(args.duration, stop=done)
+            runner.stop()
             published = runner.bus.published
         else:
             runner = LockstepRunner(nodes)
