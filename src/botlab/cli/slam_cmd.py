@@ -168,7 +168,7 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
     first = replay.first_timestamp()
     runner = LockstepRunner([replay, *nodes], start_utime=first or 0)
     total = sum(counts[c] for c in keep)
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     with progress(total=total, desc="slam", unit="msg") as bar:
         seen = 0
         while not replay.done and runner.step():
@@ -180,7 +180,7 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
     slam.publish_map(runner.utime)  # the final map, into the output log
     runner.bus.handle_pending()
     runner.stop()
-    wall = time.perf_counter() - wall0
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     save_grid(slam.slam.grid, out_map)
     pf = slam.slam.filter
     result = {
@@ -188,6 +188,8 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
         "scans": slam.slam.scans, "dropped_scans": slam.slam.dropped_scans,
         "log_duration_s": log_span, "wall_s": wall,
         "speed_x_realtime": log_span / wall if wall > 0 else None,
+        # CPU seconds of this process: what the run costs on a machine shared with others
+        "cpu_s": cpu, "speed_x_realtime_cpu": log_span / cpu if cpu > 0 else None,
         "map": str(out_map), "out_log": str(out_log),
         "occupied_cells": int(slam.slam.grid.occupied().sum()),
         "log_problem": problem,
@@ -210,7 +212,8 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
 
 def _text(r: dict) -> str:
     lines = [f"{r['log']}: {r['mode']}, {r['scans']} scans in {r['wall_s']:.2f} s "
-             f"({r['speed_x_realtime']:.1f}x real time), {r['particles']} particles",
+             f"({r['speed_x_realtime']:.1f}x real time; CPU {r['cpu_s']:.2f} s, "
+             f"{r['speed_x_realtime_cpu']:.1f}x), {r['particles']} particles",
              f"  map {r['map']} ({r['occupied_cells']} occupied cells), outputs {r['out_log']}"]
     if "slam_rms_position_m" in r and r["slam_rms_position_m"] is not None:
         lines.append(f"  SLAM_POSE vs TRUE_POSE: RMS {r['slam_rms_position_m']:.4f} m, "

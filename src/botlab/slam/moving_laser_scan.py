@@ -12,9 +12,11 @@ the last ray), which is what the particle filter scores for every particle.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from botlab.messages import lidar_ccw_angles, wrap_angle
 
@@ -81,25 +83,42 @@ class MovingLaserScan:
                                wrap_angle(self.theta + pt), self.ranges, self.times)
 
 
+@njit(cache=True)
+def _wrap(a: float) -> float:
+    return math.pi - ((math.pi - a) % (2.0 * math.pi))
+
+
+@njit(cache=True)
+def _interpolate(q, t, p, out) -> None:
+    n = t.size
+    j = 1
+    for k in range(q.size):
+        if q[k] <= t[0]:
+            out[k, 0], out[k, 1], out[k, 2] = p[0, 0], p[0, 1], p[0, 2]
+            continue
+        if q[k] >= t[n - 1]:
+            out[k, 0], out[k, 1], out[k, 2] = p[n - 1, 0], p[n - 1, 1], p[n - 1, 2]
+            continue
+        if q[k] < t[j - 1]:  # queries out of order: search again from the start
+            j = 1
+        while t[j] <= q[k]:
+            j += 1
+        f = (q[k] - t[j - 1]) / (t[j] - t[j - 1])
+        out[k, 0] = p[j - 1, 0] + f * (p[j, 0] - p[j - 1, 0])
+        out[k, 1] = p[j - 1, 1] + f * (p[j, 1] - p[j - 1, 1])
+        out[k, 2] = _wrap(p[j - 1, 2] + f * _wrap(p[j, 2] - p[j - 1, 2]))
+
+
 def interpolate_poses(query_times, pose_times, poses) -> np.ndarray:
     """Poses (n, 3) at ``query_times`` from a time-sorted pose history, linear in x and y and
     along the shortest arc in theta; times outside the history get its first or last pose."""
-    q = np.asarray(query_times, dtype=np.float64)
-    t = np.asarray(pose_times, dtype=np.float64)
-    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    q = np.ascontiguousarray(query_times, dtype=np.float64).reshape(-1)
+    t = np.ascontiguousarray(pose_times, dtype=np.float64).reshape(-1)
+    p = np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3)
     if t.size == 0:
         raise ValueError("interpolate_poses needs at least one pose")
-    if t.size == 1:
-        return np.repeat(p, q.size, axis=0)
-    i = np.clip(np.searchsorted(t, q, side="right"), 1, t.size - 1)
-    t0, t1 = t[i - 1], t[i]
-    span = t1 - t0
-    f = np.clip(np.divide(q - t0, span, out=np.zeros_like(q), where=span > 0), 0.0, 1.0)
-    a, b = p[i - 1], p[i]
     out = np.empty((q.size, 3))
-    out[:, 0] = a[:, 0] + f * (b[:, 0] - a[:, 0])
-    out[:, 1] = a[:, 1] + f * (b[:, 1] - a[:, 1])
-    out[:, 2] = wrap_angle(a[:, 2] + f * wrap_angle(b[:, 2] - a[:, 2]))
+    _interpolate(q, t, p, out)
     return out
 
 

@@ -33,8 +33,9 @@ from numba import njit, prange
 from botlab.slam.action_model import ActionModel, Motion, sample_motion
 from botlab.slam.sensor_model import Rays, SensorModel, pose_log_likelihood
 
-# Below this many particles one thread is faster than starting the pool.
-PARALLEL_MIN_PARTICLES = 500
+# Below this many particles one thread: on a shared 2-core machine a parallel update of a small
+# cloud waits on whichever thread lost its core, and costs more than it saves.
+PARALLEL_MIN_PARTICLES = 20000
 
 
 @dataclass(frozen=True)

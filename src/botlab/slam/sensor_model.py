@@ -184,7 +184,12 @@ class SensorModel:
                 return self.field
             self._occupied, self._geometry = occupied, geometry
             far = float(self.ray_log_likelihood(self.max_likelihood_distance))
-            coarse = np.full(grid.cells.shape, far)
+            k = self.upsample
+            table = np.empty(grid.cells.size * k * k + 1, dtype=np.float32)
+            table[-1] = far
+            # the coarse field is the table itself unless a finer table is interpolated from it
+            coarse = table[:-1].reshape(grid.cells.shape) if k == 1 else np.empty(grid.cells.shape)
+            coarse.fill(far)
             rows, cols = np.flatnonzero(occupied.any(axis=1)), np.flatnonzero(occupied.any(axis=0))
             if rows.size:
                 # Only cells within max_likelihood_distance of an obstacle differ from ``far``,
@@ -195,13 +200,8 @@ class SensorModel:
                 x0, x1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, grid.width)
                 dist = distance_transform_edt(~occupied[y0:y1, x0:x1]) * grid.meters_per_cell
                 coarse[y0:y1, x0:x1] = self.ray_log_likelihood(dist)
-            k = self.upsample
-            table = np.empty(grid.cells.size * k * k + 1, dtype=np.float32)
-            if k == 1:
-                table[:-1] = coarse.ravel()
-            else:
+            if k > 1:
                 _upsample(coarse, k, table)
-            table[-1] = far
         else:
             k = 1
             table = np.empty(grid.cells.size + 1, dtype=np.float32)
