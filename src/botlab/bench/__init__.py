@@ -7,7 +7,9 @@ a list of figures made with :func:`botlab.bench.common.figure`. Register it in :
 BENCHES: dict[str, str] = {
     "astar": "botlab.bench.astar",
     "carmen_slam": "botlab.bench.carmen_slam",
+    "explore": "botlab.bench.explore",
     "mapping": "botlab.bench.mapping",
     "pf": "botlab.bench.pf",
     "sim": "botlab.bench.sim",
+    "slam": "botlab.bench.slam",
 }

@@ -18,7 +18,7 @@ import numpy as np
 
 
 def machine() -> dict[str, Any]:
-    """Cores, CPU model and Python of this machine."""
+    """Cores, CPU model, Python and the current load average of this machine."""
     model = platform.processor() or ""
     try:
         with open("/proc/cpuinfo") as fh:
@@ -28,8 +28,9 @@ def machine() -> dict[str, Any]:
                     break
     except OSError:
         pass
+    # the load when the run began: the machine is shared, and its load moves every timing
     return {"cores": os.cpu_count(), "cpu": model, "python": platform.python_version(),
-            "platform": platform.platform()}
+            "platform": platform.platform(), "load_average_1min": round(os.getloadavg()[0], 2)}
 
 
 def timings(fn: Callable[[], Any], repeats: int, warmup: int = 1, setup: Callable[[], Any] | None = None) -> np.ndarray:

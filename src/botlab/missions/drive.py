@@ -62,3 +62,17 @@ def drive_in_sim(config: Config, world: World, make_paths: list[Callable[[Pose],
             on_progress((runner.utime - t0) * 1e-6)
     runner.stop()
     return DriveRun(sim, runs, (runner.utime - t0) * 1e-6, time.perf_counter() - wall0)
+
+
+def record_tour(config: Config, world: World, laps: int, log: str | Path, seed: int = 0) -> DriveRun:
+    """``laps`` of the world's tour (``botlab sim --drive tour --laps N --log LOG``), recording
+    the lab's log channels to ``log``; raises RuntimeError if the drive did not finish."""
+    from botlab.cli.sim_cmd import waypoint_path
+
+    if not world.tour:
+        raise ValueError(f"world {world.name} has no tour")
+    drive = drive_in_sim(config, world, [waypoint_path(world.start, list(world.tour), laps)], seed=seed,
+                         limit_s=400.0 * laps, log=log, run_timeout_s=400.0 * laps)
+    if not drive.finished:
+        raise RuntimeError(f"the {world.name} tour did not finish in {drive.sim_s:.0f} s")
+    return drive

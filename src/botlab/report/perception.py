@@ -15,13 +15,11 @@ import numpy as np
 from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
 import mbot_lcm_msgs as msgs
-
 from botlab.cli.plot_cmd import plot_map_paths, plot_pose_error, read_log
-from botlab.cli.sim_cmd import waypoint_path
 from botlab.cli.slam_cmd import slam_on_log
 from botlab.control.umbmark import square_path
 from botlab.messages import channels, wrap_angle
-from botlab.missions.drive import drive_in_sim
+from botlab.missions.drive import drive_in_sim, record_tour
 from botlab.missions.explore import build_mission
 from botlab.report.common import Context, Figure, Item, Table, new_figure, save
 from botlab.runtime.lcmlog import read_events
@@ -33,26 +31,15 @@ PF_COUNTS = (100, 300, 500, 1000)   # the lab report's table
 SQUARE_PARTICLES = 300
 
 
-def record_tour(ctx: Context, world_name: str, laps: int) -> tuple[str, float]:
-    """Drive ``laps`` of the world's tour with the motion controller and record the lab's log
-    channels; returns (the log's path, simulated seconds)."""
-    world = load_world(world_name)
-    log = ctx.data / f"{world_name}.log"
-    drive = drive_in_sim(ctx.config, world, [waypoint_path(world.start, list(world.tour), laps)],
-                         seed=ctx.seed, limit_s=400.0 * laps, log=log, run_timeout_s=400.0 * laps)
-    if not drive.finished:
-        raise RuntimeError(f"the {world_name} tour did not finish in {drive.sim_s:.0f} s")
-    return str(log), drive.sim_s
-
-
 def arena_slam(ctx: Context) -> list[Item]:
     """Full SLAM on a recording of the obstacle arena: the map with the paths, the pose error
     against time, and the RMS errors."""
     laps = 1 if ctx.quick else 2
     particles = ctx.config.slam.num_particles
-    log, sim_s = record_tour(ctx, "obstacle_arena", laps)
+    log = ctx.data / "obstacle_arena.log"
+    sim_s = record_tour(ctx.config, load_world("obstacle_arena"), laps, log, seed=ctx.seed).sim_s
     out_log, out_map = ctx.data / "obstacle_arena_slam.log", ctx.data / "obstacle_arena_slam.map"
-    r = slam_on_log(ctx.config, ctx.data / "obstacle_arena.log", out_map=out_map, out_log=out_log, mode="full")
+    r = slam_on_log(ctx.config, log, out_map=out_map, out_log=out_log, mode="full")
     ctx.shared["arena_slam"] = r
     poses, grid = read_log(str(out_log), {})
     rec = f"botlab sim --world obstacle_arena --drive tour --laps {laps} --seed {ctx.seed} --log {ctx.rel(log)}"
@@ -238,7 +225,7 @@ def _arrow(ax, a, b, colour="k", rad=0.0, lw=1.2):
 
 
 def _label(ax, x, y, text, colour, ha="center"):
-    ax.text(x, y, text, ha=ha, va="center", fontsize=8, color=colour, bbox=dict(fc="white", ec="none", pad=0.5))
+    ax.text(x, y, text, ha=ha, va="center", fontsize=8, color=colour, bbox={"fc": "white", "ec": "none", "pad": 0.5})
 
 
 def block_diagram(ctx: Context) -> list[Item]:
