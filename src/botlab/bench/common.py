@@ -65,3 +65,41 @@ def figure(name: str, samples, unit: str, params: dict | None = None,
 
 def result(bench: str, figures: list[dict]) -> dict[str, Any]:
     return {"bench": bench, "machine": machine(), "figures": figures}
+
+
+def _fmt(v: float) -> str:
+    return f"{v:,.0f}" if abs(v) >= 1e4 else f"{v:.4g}"
+
+
+def rows(res: dict[str, Any]) -> list[list[str]]:
+    """One row per figure of a result: name, median, unit, p25-p75, n, and each peer's median
+    with ours as a fraction of it (for times: how many times faster we are)."""
+    out = []
+    for f in res["figures"]:
+        peers = []
+        for name, p in f["peers"].items():
+            text = f"{name}: {_fmt(p['median'])} {p['unit']}"
+            if p["unit"] == f["unit"] and f["unit"] in ("ms", "s", "us") and f["median"] > 0:
+                text += f" ({p['median'] / f['median']:.3g}x ours)"
+            peers.append(text)
+        s = f["spread"]
+        out.append([f["name"], _fmt(f["median"]), f["unit"], f"{_fmt(s['p25'])}-{_fmt(s['p75'])}", str(f["n"]),
+                    "; ".join(peers)])
+    return out
+
+
+ROW_HEADER = ["figure", "median", "unit", "p25-p75", "n", "peers (same run)"]
+
+
+def to_markdown(res: dict[str, Any]) -> str:
+    """A result (one bench, or ``{"bench": "all", "results": [...]}``) as Markdown tables."""
+    out = []
+    for r in res.get("results", [res]):
+        m = r["machine"]
+        out += [f"### {r['bench']}", "",
+                f"{m['cpu']}, {m['cores']} cores, Python {m['python']}, load average {m.get('load_average_1min', '?')} "
+                "at the start", "",
+                "| " + " | ".join(ROW_HEADER) + " |", "|" + "---|" * len(ROW_HEADER)]
+        out += ["| " + " | ".join(c.replace("|", "/") for c in row) + " |" for row in rows(r)]
+        out.append("")
+    return "\n".join(out)

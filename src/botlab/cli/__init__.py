@@ -33,6 +33,7 @@ COMMAND_MODULES = (
     "botlab.cli.evaluate_cmd",
     "botlab.cli.explore_cmd",
     "botlab.cli.localize_cmd",
+    "botlab.cli.report_cmd",
 )
 
 

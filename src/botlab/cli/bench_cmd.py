@@ -6,7 +6,7 @@ import argparse
 import importlib
 
 from botlab.bench import BENCHES
-from botlab.bench.common import result
+from botlab.bench.common import result, to_markdown
 from botlab.cli.common import add_json, config_from_args, emit
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_open
@@ -18,6 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("name", nargs="?", default="all", metavar="NAME")
     p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
     p.add_argument("--out", metavar="FILE", help="also write the JSON result to FILE")
+    p.add_argument("--markdown", metavar="FILE", help="also write the result as Markdown tables to FILE")
     add_json(p)
     p.set_defaults(func=run)
 
@@ -48,5 +49,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         with atomic_open(args.out, "w") as fh:
             json.dump(out, fh, indent=2)
+    if args.markdown:
+        with atomic_open(args.markdown, "w") as fh:
+            fh.write(to_markdown(out))
     emit(args, out, lambda r: _text(r if "results" in r else {"results": [r]}))
     return 0
