@@ -111,3 +111,5 @@ def test_global_localization_never_trusts_a_wrong_estimate(arena):
     assert not converged[0]
     assert np.all(errors[converged, 0] < 0.3)
     assert converged[-10:].all() and errors[-10:, 0].max() < 0.05
+    # once found, the cloud is cut down to the tracking count
+    assert slam.filter.n == cfg.slam.num_particles

@@ -55,15 +55,17 @@ class Estimate:
 
 
 @njit(cache=True)
-def low_variance_indices(weights: np.ndarray, u: float) -> np.ndarray:
-    """Low-variance (systematic) resampling: indices of the particles drawn at the pointers
-    ``(u + m) / N``, ``u`` uniform in [0, 1); ``weights`` normalised."""
+def low_variance_indices(weights: np.ndarray, u: float, count: int = 0) -> np.ndarray:
+    """Low-variance (systematic) resampling: indices of the ``count`` (default: as many as
+    there are weights) particles drawn at the pointers ``(u + m) / count``, ``u`` uniform in
+    [0, 1); ``weights`` normalised."""
     n = weights.size
-    out = np.empty(n, dtype=np.int64)
+    k = count if count > 0 else n
+    out = np.empty(k, dtype=np.int64)
     c = weights[0]
     i = 0
-    step = 1.0 / n
-    for m in range(n):
+    step = 1.0 / k
+    for m in range(k):
         target = (u + m) * step
         while target > c and i < n - 1:
             i += 1
@@ -233,6 +235,17 @@ class ParticleFilter:
         self.parent_x, self.parent_y, self.parent_theta = self.x.copy(), self.y.copy(), self.theta.copy()
         self.weights = np.full(self.n, 1.0 / self.n)
         self.w_slow = self.w_fast = 0.0
+        self.estimate = self._estimate()
+
+    def resize(self, num_particles: int) -> None:
+        """Draw ``num_particles`` from the current cloud by low-variance resampling (a global
+        localization's large cloud, once converged, down to the tracking count)."""
+        idx = low_variance_indices(self.weights, self.rng.random(), int(num_particles))
+        self.n = int(num_particles)
+        self.x, self.y, self.theta = self.x[idx], self.y[idx], self.theta[idx]
+        self.parent_x, self.parent_y, self.parent_theta = self.x.copy(), self.y.copy(), self.theta.copy()
+        self.weights = np.full(self.n, 1.0 / self.n)
+        self._buf = [np.empty(self.n) for _ in range(4)]
         self.estimate = self._estimate()
 
     # ----- the update -----------------------------------------------------------------------

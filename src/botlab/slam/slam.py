@@ -72,6 +72,7 @@ class Slam:
         s = config.slam
         self.config = config
         self.mode = mode
+        self.global_localization = global_localization
         if mode == LOCALIZATION_ONLY and grid is None:
             raise BotlabError("localization-only mode needs a map (--map FILE or slam.map_file)")
         if global_localization and mode != LOCALIZATION_ONLY:
@@ -170,7 +171,8 @@ class Slam:
             step = math.hypot(odom_end[0] - self._last_odometry[0], odom_end[1] - self._last_odometry[1])
             self._last_odometry = odom_end
             updated = True
-            self.monitor.update(pf.estimate, step)
+            if self.monitor.update(pf.estimate, step) and self.global_localization and pf.n > self.config.slam.num_particles:
+                pf.resize(self.config.slam.num_particles)  # found: track with the usual count
         since = relative_pose(self._last_odometry, odom_end[None, :])[0]
         pose = compose(pf.estimate.pose, since)
         lost = pf.lost or self._relocalizing(scan.end_time, pose, odom_end)
