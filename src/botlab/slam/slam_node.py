@@ -8,7 +8,10 @@ SLAM poses) the node does not publish SLAM_POSE, which it reads.
 
 from __future__ import annotations
 
+import logging
+import math
 import struct
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +28,43 @@ from botlab.slam.slam import MAPPING_ONLY, Slam, SlamResult
 _PARTICLE = np.dtype([("utime", ">i8"), ("x", ">f4"), ("y", ">f4"), ("theta", ">f4"),
                       ("putime", ">i8"), ("px", ">f4"), ("py", ">f4"), ("ptheta", ">f4"),
                       ("weight", ">f8")])
+
+
+log = logging.getLogger("botlab.slam")
+
+# Ray times further than this (us) from the scan's utime are not a lidar turn.
+MAX_RAY_TIME_OFFSET = 1_000_000
+
+
+def lidar_problem(m: msgs.lidar_t) -> str | None:
+    """Why a ``lidar_t`` cannot be used, or None: array lengths that disagree with ``num_ranges``,
+    ranges that are not finite or negative (0 is the lidar's "no return"), angles that are not
+    finite or beyond +-4 pi, ray times more than a second from ``utime``."""
+    n = m.num_ranges
+    lengths = (len(m.ranges), len(m.thetas), len(m.times), len(m.intensities))
+    if n < 0 or any(k != n for k in lengths):
+        return f"num_ranges is {n} but the arrays hold {', '.join(map(str, lengths))} (ranges, thetas, times, intensities)"
+    r = np.asarray(m.ranges, dtype=np.float64)
+    if not np.isfinite(r).all():
+        return "a range is not finite (NaN or infinite)"
+    if (r < 0).any():
+        return "a range is negative"
+    th = np.asarray(m.thetas, dtype=np.float64)
+    if not np.isfinite(th).all() or (np.abs(th) > 4 * math.pi).any():
+        return "an angle is not finite or beyond +-4 pi"
+    t = np.asarray(m.times, dtype=np.int64)
+    if n and t.min() != t.max() and (np.abs(t - np.int64(m.utime)) > MAX_RAY_TIME_OFFSET).any():
+        return "a ray time is more than 1 s from the scan's utime"
+    return None
+
+
+def pose_problem(m) -> str | None:
+    """Why a pose message (``odometry_t`` / ``pose_xyt_t``) cannot be used, or None."""
+    if not all(math.isfinite(v) for v in (m.x, m.y, m.theta)):
+        return "x, y or theta is not finite"
+    if abs(m.x) > 1e6 or abs(m.y) > 1e6:
+        return "x or y is beyond 1000 km"
+    return None
 
 
 def encode_particles(utime: int, x, y, theta, parent_x, parent_y, parent_theta, weights) -> bytes:
@@ -74,6 +114,7 @@ class SlamNode(Node):
                          s.global_localization if global_localization is None else global_localization)
         self.publish_pose = not (mode == MAPPING_ONLY and s.mapping_pose_channel == channels.SLAM_POSE)
         self.results: int = 0
+        self.rejected: Counter[str] = Counter()  # messages dropped, per channel
         self._published_map_version = -1
         self.subscribe(channels.LIDAR, msgs.lidar_t, self._on_lidar)
         if mode == MAPPING_ONLY:
@@ -82,13 +123,27 @@ class SlamNode(Node):
             self.subscribe(channels.ODOMETRY, msgs.odometry_t, self._on_odometry)
         self.every(s.map_publish_period, self.publish_map, "slam_map")
 
+    def _usable(self, channel: str, problem: str | None) -> bool:
+        """Drop a bad message: one warning per channel, every one counted in ``rejected``."""
+        if problem is None:
+            return True
+        self.rejected[channel] += 1
+        if self.rejected[channel] == 1:
+            log.warning("SLAM: dropped a message on %s: %s; further bad messages there are counted "
+                        "silently", channel, problem)
+        return False
+
     def _on_lidar(self, msg) -> None:
-        self._publish(self.slam.add_scan(LidarScan.from_msg(msg)))
+        if self._usable(channels.LIDAR, lidar_problem(msg)):
+            self._publish(self.slam.add_scan(LidarScan.from_msg(msg)))
 
     def _on_odometry(self, msg) -> None:
-        self._publish(self.slam.add_odometry(msg.utime, (msg.x, msg.y, msg.theta)))
+        if self._usable(channels.ODOMETRY, pose_problem(msg)):
+            self._publish(self.slam.add_odometry(msg.utime, (msg.x, msg.y, msg.theta)))
 
     def _on_pose(self, msg) -> None:
+        if not self._usable(self.slam.config.slam.mapping_pose_channel, pose_problem(msg)):
+            return
         self._publish(self.slam.add_pose(msg.utime, (msg.x, msg.y, msg.theta)))
 
     def _publish(self, results: list[SlamResult]) -> None:
