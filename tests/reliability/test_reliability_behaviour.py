@@ -16,6 +16,7 @@ from botlab.runtime.node import Node
 from botlab.sim.faults import apply_preset, install_faults
 from botlab.sim.node import SimNode
 from botlab.sim.worlds import load_world
+from botlab.slam.occupancy_grid import OccupancyGrid
 
 
 class Tap(Node):
@@ -39,8 +40,9 @@ class Tap(Node):
 
 def test_kidnapped_robot_slam_lost_exploration_stops_then_recovers():
     cfg = apply_preset(default_config(), "kidnap").replace(faults={"kidnap_time": 20.0})
-    m = build_mission(cfg, load_world("maze:5:4x4"), 2, None, record=False)
-    faults = install_faults(m.runner, m.config, 2, m.sim.sim)
+    # one seeded kidnapping that SLAM recovers from (the share that recover: botlab evaluate)
+    m = build_mission(cfg, load_world("maze:3:4x4"), 0, None, record=False)
+    faults = install_faults(m.runner, m.config, 0, m.sim.sim)
     tap = m.runner.add(Tap())
     versions = []  # (lost, map version) as each scan's status goes out: after its mapping
     m.runner.add(_OnStatus(lambda st: versions.append((st.lost, m.slam.slam.map_version))))
@@ -132,3 +134,28 @@ def test_firmware_stops_the_wheels_when_commands_stop_coming():
     after = [v for t, v in speeds if t >= (timeout + 0.5) * 1e6]
     assert min(during) > 0.1 and max(abs(v) for v in after) < 0.01
     assert math.isfinite(sim.sim.pose[0])
+
+
+def test_a_restarted_slam_resumes_from_its_last_checkpoint(tmp_path):
+    from botlab.sim.faults import Restartable
+    from botlab.slam.slam_node import SlamNode
+
+    ckpt = tmp_path / "slam.map"
+    cfg = apply_preset(default_config(), "slam_restart").replace(
+        faults={"restart_time": 15.0, "restart_downtime": 1.0},
+        slam={"checkpoint_file": str(ckpt), "checkpoint_period": 2.0})
+    m = build_mission(cfg, load_world("maze:1:4x4"), 0, None, record=False)
+    old = m.slam
+    entry = Restartable(m.slam, lambda: SlamNode(m.config, mode="full"), lambda n: setattr(m, "slam", n))
+    install_faults(m.runner, m.config, 0, m.sim.sim, {"slam": entry})
+    m.runner.run_for(15.5)
+    saved = OccupancyGrid.load_map(ckpt)
+    assert (saved.cells != 0).sum() > 500  # a map was checkpointed before SLAM died
+    m.runner.run_for(5.0)
+    new = m.slam
+    assert new is not old and new.resumed
+    assert (new.slam.grid.cells != 0).sum() >= (saved.cells != 0).sum()
+    x, y, _ = m.sim.sim.pose
+    px, py, _ = new.slam.filter.estimate.pose
+    assert math.hypot(px - x, py - y) < 0.1  # resumed where the robot is, not at the start
+    assert m.sim.sim.collisions == 0

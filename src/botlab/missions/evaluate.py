@@ -20,6 +20,7 @@ import hashlib
 import json
 import math
 import re
+import tempfile
 import traceback
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -155,14 +156,23 @@ def run_job(job_dict: dict, config_dict: dict, time_limit_s: float) -> dict:
 
 
 def _explore(job: Job, config: Config, time_limit_s: float) -> dict:
+    from botlab.sim.worlds import load_world
+
+    world = load_world(job.world)
+    with tempfile.TemporaryDirectory(prefix="botlab-eval-") as tmp:
+        if config.faults.restart_node == "slam":
+            # SLAM checkpoints its map and pose, and a restarted SLAM resumes from them
+            config = config.replace(slam={"checkpoint_file": str(Path(tmp) / "slam_checkpoint.map")})
+        return _run_explore(job, config, world, time_limit_s)
+
+
+def _run_explore(job: Job, config: Config, world, time_limit_s: float) -> dict:
     from botlab.control.motion_controller_node import MotionControllerNode
     from botlab.missions.explore import build_mission, mission_succeeded, run_mission
     from botlab.planning.exploration_node import ExplorationNode
     from botlab.sim.faults import Restartable, install_faults
-    from botlab.sim.worlds import load_world
     from botlab.slam.slam_node import SlamNode
 
-    world = load_world(job.world)
     m = build_mission(config, world, job.seed, None, record=False)
     cfg = m.config
 

@@ -4,10 +4,17 @@ scan, SLAM_PARTICLES for every filter update and SLAM_MAP every ``map_publish_pe
 
 In mapping-only mode with ``slam.mapping_pose_channel = "SLAM_POSE"`` (mapping from a log's own
 SLAM poses) the node does not publish SLAM_POSE, which it reads.
+
+With ``slam.checkpoint_file`` set (full mode), the node saves its map there (``.map``) and its pose
+with the odometry pose of that moment beside it (``.json``), atomically, every
+``slam.checkpoint_period`` s; a node started while a checkpoint exists resumes from it: the saved
+map, and the saved pose moved on by the odometry since (the firmware's odometry runs on while
+SLAM is down), so a restarted SLAM goes on where it died.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import struct
@@ -18,12 +25,13 @@ import numpy as np
 
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
+from botlab.fileio import atomic_open
 from botlab.messages import channels, fingerprint, pose_msg
 from botlab.runtime.node import Node
 from botlab.slam.map_files import load_grid
-from botlab.slam.moving_laser_scan import LidarScan
-from botlab.slam.occupancy_grid import OccupancyGrid
-from botlab.slam.slam import MAPPING_ONLY, Slam, SlamResult
+from botlab.slam.moving_laser_scan import LidarScan, relative_pose
+from botlab.slam.occupancy_grid import MapFileError, OccupancyGrid
+from botlab.slam.slam import MAPPING_ONLY, Slam, SlamResult, compose
 
 _PARTICLE = np.dtype([("utime", ">i8"), ("x", ">f4"), ("y", ">f4"), ("theta", ">f4"),
                       ("putime", ">i8"), ("px", ">f4"), ("py", ">f4"), ("ptheta", ">f4"),
@@ -65,6 +73,29 @@ def pose_problem(m) -> str | None:
     if abs(m.x) > 1e6 or abs(m.y) > 1e6:
         return "x or y is beyond 1000 km"
     return None
+
+
+def save_checkpoint(path: Path, grid: OccupancyGrid, utime: int, pose, odometry) -> None:
+    """The map at ``path`` and, beside it (``.json``), the pose and odometry pose at ``utime``."""
+    grid.save_map(path)
+    with atomic_open(path.with_suffix(".json"), "w") as fh:
+        json.dump({"utime": int(utime), "pose": [float(v) for v in pose],
+                   "odometry": [float(v) for v in odometry]}, fh)
+
+
+def load_checkpoint(path: Path) -> tuple[OccupancyGrid, tuple, tuple] | None:
+    """(map, pose, odometry pose) of a checkpoint, or None when there is none."""
+    meta = path.with_suffix(".json")
+    if not (path.is_file() and meta.is_file()):
+        return None
+    try:
+        data = json.loads(meta.read_text())
+        pose, odom = tuple(map(float, data["pose"])), tuple(map(float, data["odometry"]))
+    except (ValueError, KeyError, TypeError):
+        raise MapFileError(f"{meta}: not a SLAM checkpoint (pose and odometry)") from None
+    if len(pose) != 3 or len(odom) != 3 or not all(map(math.isfinite, pose + odom)):
+        raise MapFileError(f"{meta}: not a SLAM checkpoint (pose and odometry)")
+    return OccupancyGrid.load_map(path), pose, odom
 
 
 def encode_particles(utime: int, x, y, theta, parent_x, parent_y, parent_theta, weights) -> bytes:
@@ -110,11 +141,17 @@ class SlamNode(Node):
             map = s.map_file
         if isinstance(map, (str, Path)):
             map = load_grid(map)
+        self.checkpoint = Path(s.checkpoint_file) if s.checkpoint_file and mode == "full" else None
+        self._resume = load_checkpoint(self.checkpoint) if self.checkpoint else None
+        if self._resume is not None:
+            map = self._resume[0]
+        self.resumed = self._resume is not None
         self.slam = Slam(config, mode, map, num_particles,
                          s.global_localization if global_localization is None else global_localization)
         self.publish_pose = not (mode == MAPPING_ONLY and s.mapping_pose_channel == channels.SLAM_POSE)
         self.results: int = 0
         self.rejected: Counter[str] = Counter()  # messages dropped, per channel
+        self._last_result: tuple[SlamResult, tuple] | None = None
         self._published_map_version = -1
         self.subscribe(channels.LIDAR, msgs.lidar_t, self._on_lidar)
         if mode == MAPPING_ONLY:
@@ -122,6 +159,8 @@ class SlamNode(Node):
         else:
             self.subscribe(channels.ODOMETRY, msgs.odometry_t, self._on_odometry)
         self.every(s.map_publish_period, self.publish_map, "slam_map")
+        if self.checkpoint is not None:
+            self.every(s.checkpoint_period, self._save_checkpoint, "slam_checkpoint")
 
     def _usable(self, channel: str, problem: str | None) -> bool:
         """Drop a bad message: one warning per channel, every one counted in ``rejected``."""
@@ -138,8 +177,21 @@ class SlamNode(Node):
             self._publish(self.slam.add_scan(LidarScan.from_msg(msg)))
 
     def _on_odometry(self, msg) -> None:
-        if self._usable(channels.ODOMETRY, pose_problem(msg)):
-            self._publish(self.slam.add_odometry(msg.utime, (msg.x, msg.y, msg.theta)))
+        if not self._usable(channels.ODOMETRY, pose_problem(msg)):
+            return
+        odom = (msg.x, msg.y, msg.theta)
+        if self._resume is not None:
+            # resume where the checkpoint was, moved on by the odometry since
+            _, pose, then = self._resume
+            self._resume = None
+            self.slam.filter.initialize(compose(pose, relative_pose(then, np.array([odom]))[0]))
+        self._publish(self.slam.add_odometry(msg.utime, odom))
+
+    def _save_checkpoint(self, utime: int) -> None:
+        if self.slam.scans == 0 or self._last_result is None:
+            return
+        r, odom = self._last_result
+        save_checkpoint(self.checkpoint, self.slam.grid, r.utime, r.pose, odom)
 
     def _on_pose(self, msg) -> None:
         if not self._usable(self.slam.config.slam.mapping_pose_channel, pose_problem(msg)):
@@ -149,6 +201,8 @@ class SlamNode(Node):
     def _publish(self, results: list[SlamResult]) -> None:
         for r in results:
             self.results += 1
+            if self.checkpoint is not None and not r.lost:
+                self._last_result = (r, tuple(self.slam.odometry.at(r.utime)))
             if self.publish_pose:
                 self.publish(channels.SLAM_POSE, pose_msg(r.utime, *r.pose))
             pf = self.slam.filter
