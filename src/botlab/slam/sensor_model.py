@@ -16,9 +16,10 @@ estimate centimetres and degrees; the finer table gives nearly bilinear accuracy
 
 ``endpoint`` (the lab's simple scoring): a ray whose end cell is occupied scores that cell's
 log-odds; otherwise it scores half the larger positive log-odds of the cells just before and
-just after its end along the ray. A pose's weight is proportional to its summed score (the
-log-likelihood returned is ``log(1 + score)``, so that a pose without any hit keeps a small
-weight).
+just after its end along the ray. The summed score is the pose's log-likelihood in units of a
+saturated cell (score / 127). (Weights proportional to the score itself, as the lab's template
+has them, barely tell poses apart: one 5 cm off keeps about half the weight of the true one,
+and the estimate wanders along walls.)
 
 Rays shorter than ``min_laser_distance`` or longer than ``max_laser_distance`` are not scored;
 ``ray_stride`` keeps every n-th ray.
@@ -30,7 +31,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from scipy.ndimage import distance_transform_edt
 
 from botlab.slam.moving_laser_scan import MovingLaserScan
@@ -100,7 +101,7 @@ def pose_log_likelihood(kind, gx, gy, c, s, ex, ey, dx, dy, table, width, height
             before = table[_cell(px - ux, py - uy, fw, fh, width, outside)]
             after = table[_cell(px + ux, py + uy, fw, fh, width, outside)]
             score += _NEIGHBOUR_FRACTION * max(max(before, after), np.float32(0.0))
-    return math.log1p(score)
+    return score / np.float32(127.0)
 
 
 @njit(cache=True, inline="always")
@@ -130,16 +131,15 @@ def _upsample(coarse, k, out):
             out[fy * w * k + fx] = top * (1 - ty) + bottom * ty
 
 
-def _score_impl(kind, x, y, theta, ex, ey, dx, dy, table, width, height, ox, oy, cpm, out):
-    for i in prange(x.size):
+@njit(cache=True, fastmath=True)
+def _score(kind, x, y, theta, ex, ey, dx, dy, table, width, height, ox, oy, cpm, out):
+    for i in range(x.size):
         gx = np.float32((x[i] - ox) * cpm)
         gy = np.float32((y[i] - oy) * cpm)
         c = np.float32(math.cos(theta[i]))
         s = np.float32(math.sin(theta[i]))
         out[i] = pose_log_likelihood(kind, gx, gy, c, s, ex, ey, dx, dy, table, width, height)
 
-
-_score = njit(cache=True, fastmath=True)(_score_impl)
 
 
 class SensorModel:
@@ -238,9 +238,7 @@ class SensorModel:
 
     def fit(self, log_mean_likelihood: float, num_rays: int) -> float:
         """A per-ray measure of how well the cloud fits (for augmented MCL's w_slow / w_fast):
-        the geometric-mean ray likelihood, or the mean score per ray for the endpoint model."""
+        the geometric mean over rays of the cloud's mean likelihood."""
         if num_rays == 0:
             return 1.0
-        if self.kind_id == LIKELIHOOD_FIELD:
-            return math.exp(log_mean_likelihood / num_rays)
-        return math.expm1(log_mean_likelihood) / num_rays
+        return math.exp(log_mean_likelihood / num_rays)
