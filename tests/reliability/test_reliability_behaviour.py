@@ -59,6 +59,7 @@ def test_kidnapped_robot_slam_lost_exploration_stops_then_recovers():
     # exploration stops the robot (a one-pose path) as soon as it hears SLAM is lost
     stops = [t for t, n in tap.paths if n <= 1 and t >= lost[0]]
     assert stops and stops[0] - lost[0] <= 0.2e6
+    assert any(n > 1 for t, n in tap.paths if t > lost[-1])  # and plans again once SLAM is found
     assert m.sim.sim.collisions == 0
 
 
