@@ -35,6 +35,9 @@ from botlab.slam.slam_node import SlamNode
 CORPUS = Path(__file__).resolve().parents[1] / "fuzz_corpus"
 EXAMPLES = int(os.environ.get("BOTLAB_FUZZ_EXAMPLES", "120"))
 REPORT = os.environ.get("BOTLAB_FUZZ_REPORT")
+# Long runs draw inputs in batches of this many per hypothesis example (its per-example
+# bookkeeping costs more than most of these parsers).
+BATCH = 1 if EXAMPLES <= 1000 else 50
 
 # Numbers that break parsers: non-finite, huge, negative, off-by-one around type limits.
 HOSTILE = ["nan", "NaN", "inf", "-inf", "1e309", "-1", "0", "-0", "1e-320", "2147483648", "-2147483649",
@@ -80,16 +83,18 @@ def mutated(seeds: list[bytes]) -> st.SearchStrategy[bytes]:
 
 
 def fuzz(name: str, strategy: st.SearchStrategy, target) -> None:
-    """Run ``target`` on ``EXAMPLES`` inputs drawn from ``strategy``; record how many ran."""
+    """Run ``target`` on ``EXAMPLES`` inputs drawn from ``strategy`` (in batches of ``BATCH``);
+    record how many ran."""
     count = 0
 
-    @settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=EXAMPLES <= 1000,
-              suppress_health_check=list(HealthCheck))
-    @given(strategy)
-    def run(data):
+    @settings(max_examples=max(1, EXAMPLES // BATCH), deadline=None, database=None,
+              derandomize=EXAMPLES <= 1000, suppress_health_check=list(HealthCheck))
+    @given(st.lists(strategy, min_size=BATCH, max_size=BATCH))
+    def run(batch):
         nonlocal count
-        count += 1
-        target(data)
+        for data in batch:
+            count += 1
+            target(data)
 
     run()
     if REPORT:
