@@ -34,9 +34,9 @@ def run(config: Config, quick: bool = False) -> list[dict]:
                  params={"rays_per_call": n, "cells_per_ray": 100, "grid": "400x400 @ 0.05 m"})
 
     arena = arena_grid()
-    scan = LidarScan.from_msg(scan_msg(arena, (0.1, 0.2, 0.3), num_rays=290))
+    scan = LidarScan.from_msg(scan_msg(arena, (-0.2, 0.0, 0.3), num_rays=290))
     pose_t = [scan.start_time, scan.end_time]
-    poses = [(0.08, 0.2, 0.28), (0.1, 0.2, 0.3)]
+    poses = [(-0.22, 0.0, 0.28), (-0.2, 0.0, 0.3)]
     mapping = Mapping.from_config(s)
     work = arena.copy()
 

@@ -24,7 +24,7 @@ FREE = -100
 
 def arena_grid(width: int = 200, height: int = 200, meters_per_cell: float = 0.05,
                origin=(-5.0, -5.0), walls=(-2.0, -1.5, 2.5, 2.0),
-               boxes=((0.5, 0.4, 0.9, 0.8), (-1.2, -0.9, -0.8, -0.3), (1.5, -1.2, 1.7, -0.2),
+               boxes=((0.15, 0.35, 0.45, 0.65), (-1.2, -0.9, -0.8, -0.3), (1.5, -1.2, 1.7, -0.2),
                       (-1.6, 1.0, -0.6, 1.2))) -> OccupancyGrid:
     """A rectangular arena ``walls`` (x0, y0, x1, y1, m) one cell thick, free inside, with box
     obstacles (x0, y0, x1, y1); outside the arena unknown. Asymmetric by default, so that a
