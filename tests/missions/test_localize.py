@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from botlab.cli import main
-from botlab.planning.wander import WanderParams, wander_command
+from botlab.planning.wander import WanderParams, WanderState, wander_step
 
 
 def test_global_localization_converges_and_is_right(capsys):
@@ -22,10 +22,14 @@ def test_global_localization_converges_and_is_right(capsys):
 def test_wander_drives_into_open_space_and_turns_away_from_walls():
     p = WanderParams(robot_radius=0.1)
     angles = np.linspace(-np.pi, np.pi, 360, endpoint=False)
-    open_ahead = np.full(360, 3.0)
-    v, w = wander_command(open_ahead, angles, p)
-    assert v > 0
+    state = WanderState()
+    open_ahead = np.where(np.abs(angles) < 0.5, 3.0, 0.6)
+    wander_step(state, open_ahead, angles, 0.0, p)           # chooses the open heading
+    assert abs(state.heading) < 0.5
+    v, w = wander_step(state, open_ahead, angles, state.heading, p)
+    assert v == p.forward_speed and state.driving
     wall_ahead = np.where(np.abs(angles) < 0.8, 0.2, 3.0)
-    v, w = wander_command(wall_ahead, angles, p)
-    assert v == 0 and w != 0
-    assert wander_command(np.zeros(0), np.zeros(0), p) == (0.0, 0.0)
+    v, w = wander_step(state, wall_ahead, angles, 0.0, p)
+    assert v == 0 and w != 0 and not state.driving
+    assert abs(state.heading) > 0.8  # a new heading, away from the wall
+    assert wander_step(WanderState(), np.zeros(0), np.zeros(0), 0.0, p) == (0.0, 0.0)

@@ -24,8 +24,9 @@ from botlab.slam.slam_node import SlamNode
 
 
 def known_map(world: World) -> OccupancyGrid:
-    """The map the robot is given: the world's ground truth (free -127, walls +127)."""
-    return world.to_occupancy_grid(visible_only=False)
+    """The map the robot is given: the world as a robot that drove all of it would have mapped
+    it (the free space reachable from the start, free -127, and the walls around it, +127)."""
+    return world.to_occupancy_grid(visible_only=True)
 
 
 def random_start(world: World, radius: float, rng: np.random.Generator, margin: float = 0.05) -> tuple[float, float, float]:

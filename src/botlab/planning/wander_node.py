@@ -2,7 +2,7 @@
 
 Subscribes ``LIDAR``, ``ODOMETRY`` and ``SLAM_STATUS``; publishes ``MBOT_MOTOR_COMMAND``. Phase
 one turns a full turn in place; phase two wanders with
-:func:`botlab.planning.wander.wander_command`. A cloud can collapse onto a place that merely
+:func:`botlab.planning.wander.wander_step`. A cloud can collapse onto a place that merely
 looks like the right one (mazes repeat themselves), so the driver is *sure* only once SLAM has
 said converged without a break while the robot drove ``sure_distance`` metres: new views that
 keep agreeing with the map. Then it stops.
@@ -15,7 +15,7 @@ import math
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.messages import channels, lidar_ccw_angles
-from botlab.planning.wander import WanderParams, wander_command
+from botlab.planning.wander import WanderParams, WanderState, wander_step
 from botlab.runtime.node import Node
 
 
@@ -23,7 +23,7 @@ class WanderNode(Node):
     name = "wander"
 
     def __init__(self, config: Config, rate_hz: float = 10.0, turn_speed: float = 1.0,
-                 sure_distance: float = 0.5) -> None:
+                 sure_distance: float = 1.5) -> None:
         super().__init__()
         self.params = WanderParams(robot_radius=config.robot.radius)
         self.turn_speed = turn_speed
@@ -33,7 +33,8 @@ class WanderNode(Node):
         self.converged = False
         self.streak_distance = 0.0   # m driven since SLAM last became converged
         self.sure_utime: int | None = None
-        self._odom: tuple[float, float] | None = None
+        self._odom: tuple[float, float, float] | None = None
+        self.state = WanderState()
         self.period = 1.0 / rate_hz
         self.subscribe(channels.LIDAR, msgs.lidar_t, self.on_lidar)
         self.subscribe(channels.ODOMETRY, msgs.odometry_t, self.on_odometry)
@@ -50,7 +51,7 @@ class WanderNode(Node):
     def on_odometry(self, m: msgs.odometry_t) -> None:
         if self._odom is not None and self.converged:
             self.streak_distance += math.hypot(m.x - self._odom[0], m.y - self._odom[1])
-        self._odom = (m.x, m.y)
+        self._odom = (m.x, m.y, m.theta)
 
     def on_status(self, m: msgs.slam_status_t) -> None:
         if not m.converged:
@@ -72,6 +73,7 @@ class WanderNode(Node):
         elif self.turned < 2 * math.pi:
             self.turned += self.turn_speed * self.period
             self.command(utime, 0.0, self.turn_speed)
-        elif self.scan is not None and self.scan.num_ranges > 0:
-            v, w = wander_command(self.scan.ranges, lidar_ccw_angles(self.scan.thetas), self.params)
+        elif self.scan is not None and self.scan.num_ranges > 0 and self._odom is not None:
+            v, w = wander_step(self.state, self.scan.ranges, lidar_ccw_angles(self.scan.thetas),
+                               self._odom[2], self.params)
             self.command(utime, v, w)
