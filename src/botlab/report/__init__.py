@@ -60,7 +60,7 @@ def build_report(config: Config, out: Path, quick: bool = False, seed: int = 0, 
                 made = fn(ctx)
                 items += made
                 entry["items"] = [i.png if isinstance(i, Figure) else i.title for i in made]
-            except Exception as exc:  # one failed step must not lose the rest of the report
+            except Exception as exc:  # noqa: BLE001 - one failed step must not lose the rest of the report
                 errors.append(f"step '{name}' failed: {type(exc).__name__}: {exc}")
                 entry["error"] = traceback.format_exc()
             entry["wall_s"] = round(time.perf_counter() - t0, 2)
@@ -72,8 +72,8 @@ def build_report(config: Config, out: Path, quick: bool = False, seed: int = 0, 
     m = machine()
     meta = [("command", command), ("mode", "quick (shorter drives, fewer repeats)" if quick else "full"),
             ("seed", str(seed)), ("botlab", __version__), ("made", started.strftime("%Y-%m-%d %H:%M %Z")),
-            ("took", f"{wall:.0f} s"), ("machine", f"{m['cpu']}, {m['cores']} cores, Python {m['python']}, "
-                                                  f"load average {m['load_average_1min']} at the end"),
+            ("took", f"{wall:.0f} s"), ("machine", (f"{m['cpu']}, {m['cores']} cores, Python {m['python']}, "
+                                                   f"load average {m['load_average_1min']} at the end")),
             ("data", "every figure is drawn from data made in this run; logs and maps in data/")]
     index = write_page(out / "index.html", "botlab report", meta, page)
     figures = [i.png for _, items, _ in page for i in items if isinstance(i, Figure)]

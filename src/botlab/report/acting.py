@@ -22,7 +22,16 @@ from botlab.control.step_test_node import StepTestNode, speeds_from_poses
 from botlab.control.umbmark import square_path
 from botlab.messages import channels, wrap_angle
 from botlab.missions.drive import drive_in_sim
-from botlab.report.common import Collector, Context, Figure, Item, Table, new_figure, run_lockstep, save
+from botlab.report.common import (
+    Collector,
+    Context,
+    Figure,
+    Item,
+    Table,
+    new_figure,
+    run_lockstep,
+    save,
+)
 from botlab.sim.node import SimNode
 from botlab.sim.worlds import load_world
 
@@ -108,6 +117,8 @@ def step_tests(ctx: Context) -> list[Item]:
             rows.append([_label(forward, value), f"{hold:g}", f"{r.rise_time:.3f}", f"{r.overshoot_percent:.1f}",
                          f"{r.steady_state_error:+.4f}", f"{t.rise_time:.3f}", f"{t.overshoot_percent:.1f}",
                          f"{t.steady_state_error:+.4f}"])
+            if ctx.quick:   # the lab's plot_step of each step only in a full report
+                continue
             name = f"step_{'forward' if forward else 'turn'}_{value:.3f}".replace(".", "p")
             unit = "m/s" if forward else "rad/s"
             step_pngs.append(plots.plot_step(

@@ -1,6 +1,10 @@
 """The benchmark tables of the report: ``botlab bench NAME`` run inside the report, each a table
-of its figures (median, spread, peers measured in the same run). All benchmarks in a full
-report; in a quick one the cheap ones (the particle filter's is shared with its figure)."""
+of its figures (median, spread, peers measured in the same run).
+
+A full report runs every benchmark: the particle filter's in full (its figures are the lab
+report's, shared with the perception section), the others in their quick mode, so that the
+report stays within its ten minutes (``botlab bench all`` runs them all in full: BENCHMARKS.md).
+A quick report runs only the cheap ones, quick."""
 
 from __future__ import annotations
 
@@ -14,17 +18,24 @@ from botlab.fileio import atomic_open
 from botlab.report.common import Context, Item, Table
 
 QUICK_BENCHES = ("pf", "mapping")
+FULL_IN_FULL_REPORT = ("pf",)
 
 
 def names(quick: bool) -> list[str]:
     return [n for n in sorted(BENCHES) if not quick or n in QUICK_BENCHES]
 
 
+def bench_quick(name: str, quick_report: bool) -> bool:
+    """Whether the report runs benchmark ``name`` in its quick mode."""
+    return quick_report or name not in FULL_IN_FULL_REPORT
+
+
 def bench_step(name: str) -> Callable[[Context], list[Item]]:
     def step(ctx: Context) -> list[Item]:
+        quick = bench_quick(name, ctx.quick)
         figures = ctx.shared.get(f"bench:{name}")
         if figures is None:
-            figures = ctx.shared[f"bench:{name}"] = importlib.import_module(BENCHES[name]).run(ctx.config, ctx.quick)
+            figures = ctx.shared[f"bench:{name}"] = importlib.import_module(BENCHES[name]).run(ctx.config, quick)
         res = result(name, figures)
         ctx.shared.setdefault("bench_results", []).append(res)
         with atomic_open(ctx.out / "benchmarks.json", "w") as fh:
@@ -33,7 +44,7 @@ def bench_step(name: str) -> Callable[[Context], list[Item]]:
         return [Table(f"Benchmark: {name}", ROW_HEADER, rows(res),
                       f"{m['cpu']}, {m['cores']} cores, load average {m['load_average_1min']} when the table was "
                       "made; all results of this run in benchmarks.json.",
-                      f"botlab bench {name}" + (" --quick" if ctx.quick else "") + " --json")]
+                      f"botlab bench {name}" + (" --quick" if quick else "") + " --json")]
     return step
 
 

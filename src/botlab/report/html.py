@@ -44,12 +44,12 @@ def _item(item: Item) -> str:
 def write_page(path: Path, title: str, meta: list[tuple[str, str]],
                sections: list[tuple[str, list[Item], list[str]]]) -> Path:
     """Write the page: ``meta`` rows at the top, then per section its items and any errors."""
-    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{_e(title)}</title>"
-             f"<style>{STYLE}</style></head><body><h1>{_e(title)}</h1>",
-             '<table class="meta">' + "".join(f"<tr><td><b>{_e(k)}</b></td><td>{_e(v)}</td></tr>" for k, v in meta)
-             + "</table>",
-             "<ul>" + "".join(f'<li><a href="#s{i}">{_e(name)}</a></li>' for i, (name, _, _) in enumerate(sections))
-             + "</ul>"]
+    parts = [(f"<!doctype html><html><head><meta charset='utf-8'><title>{_e(title)}</title>"
+              f"<style>{STYLE}</style></head><body><h1>{_e(title)}</h1>"),
+             ('<table class="meta">' + "".join(f"<tr><td><b>{_e(k)}</b></td><td>{_e(v)}</td></tr>" for k, v in meta)
+              + "</table>"),
+             ("<ul>" + "".join(f'<li><a href="#s{i}">{_e(name)}</a></li>' for i, (name, _, _) in enumerate(sections))
+              + "</ul>")]
     for i, (name, items, errors) in enumerate(sections):
         parts.append(f'<h2 id="s{i}">{_e(name)}</h2>')
         parts += [f'<div class="error">{_e(e)}</div>' for e in errors]

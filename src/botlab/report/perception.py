@@ -35,15 +35,17 @@ def arena_slam(ctx: Context) -> list[Item]:
     """Full SLAM on a recording of the obstacle arena: the map with the paths, the pose error
     against time, and the RMS errors."""
     laps = 1 if ctx.quick else 2
-    particles = ctx.config.slam.num_particles
+    # quick: fewer particles (a quick report is a smoke run; the full one uses slam.num_particles)
+    particles = 300 if ctx.quick else ctx.config.slam.num_particles
     log = ctx.data / "obstacle_arena.log"
     sim_s = record_tour(ctx.config, load_world("obstacle_arena"), laps, log, seed=ctx.seed).sim_s
     out_log, out_map = ctx.data / "obstacle_arena_slam.log", ctx.data / "obstacle_arena_slam.map"
-    r = slam_on_log(ctx.config, log, out_map=out_map, out_log=out_log, mode="full")
+    r = slam_on_log(ctx.config, log, out_map=out_map, out_log=out_log, mode="full", num_particles=particles)
     ctx.shared["arena_slam"] = r
     poses, grid = read_log(str(out_log), {})
     rec = f"botlab sim --world obstacle_arena --drive tour --laps {laps} --seed {ctx.seed} --log {ctx.rel(log)}"
-    slam = f"botlab slam {ctx.rel(log)} --mode full --out-log {ctx.rel(out_log)} --out-map {ctx.rel(out_map)}"
+    slam = (f"botlab slam {ctx.rel(log)} --mode full --particles {particles} --out-log {ctx.rel(out_log)} "
+            f"--out-map {ctx.rel(out_map)}")
     map_png = plot_map_paths(grid, poses, ctx.out / "arena_map.png",
                              f"obstacle arena: full SLAM, {particles} particles")["png"]
     err = plot_pose_error(poses, ctx.out / "arena_pose_error.png",
@@ -96,21 +98,40 @@ def pf_timing(ctx: Context) -> list[Item]:
     for f in updates:
         peer = next(iter(f["peers"].values()), None)
         rows.append([f["params"]["particles"], f"{f['median']:.3f}", f"{f['spread']['p25']:.3f}-{f['spread']['p75']:.3f}",
-                     f"{peer['median']:.2f}" if peer else "", f"{f['speedup_vs_peer']:.0f}x" if peer else ""])
+                     f"{f['single_thread_median_ms']:.3f}", f"{peer['median']:.2f}" if peer else "",
+                     f"{f['speedup_vs_peer']:.0f}x" if peer else "",
+                     f"{f['speedup_vs_peer_single_thread']:.0f}x" if peer else ""])
     peer_most = next(iter(most["peers"].values()), None)
-    rows.append(["most within 100 ms", f"{most['median']:.0f}", "",
-                 f"{peer_most['median']:.0f}" if peer_most else "", ""])
+    rows.append(["most within 100 ms", f"{most['median']:.0f}", "", "",
+                 f"{peer_most['median']:.0f}" if peer_most else "", "", ""])
     command = "botlab bench pf" + (" --quick" if ctx.quick else "")
     caption = ("Resampling + action model + sensor model + estimate on one scan, per particle count; the peer "
-               "on the same map, scan and particle count in the same run.")
-    lab = [r for r in rows if r[0] in PF_COUNTS]
-    return [
+               "on the same map, scan (all its beams) and particle count in the same run; botlab also on one "
+               "thread (the peer's core is single-threaded).")
+    header = ["particles", "botlab median (ms)", "botlab p25-p75 (ms)", "botlab 1 thread (ms)", "amcl median (ms)",
+              "amcl / botlab", "amcl / botlab 1 thread"]
+    items: list[Item] = [
         Figure("Particle-filter update time against particle count", save(fig, ctx, "pf_update_times.png"),
                caption, command),
-        Table("Particle-filter update times (the lab's counts) and the most particles at 10 Hz",
-              ["particles", "botlab median (ms)", "botlab p25-p75 (ms)", "amcl median (ms)", "botlab faster by"],
-              lab + [rows[-1]], caption, command),
+        Table("Particle-filter update times (the lab's counts) and the most particles at 10 Hz", header,
+              [r for r in rows if r[0] in PF_COUNTS] + [rows[-1]], caption, command),
+        Table("Particle-filter update times from 1000 particles up, beside the peer", header,
+              [r for r in rows[:-1] if r[0] >= 1000], caption, command),
     ]
+    loc = [f for f in figures if f["name"].startswith("pf localization")]
+    if loc:
+        lrows = []
+        for f in loc:
+            lrows.append([f["name"].split(": ", 1)[1], "botlab", f"{f['median']:.4f} {f['unit']}",
+                          "yes" if f["no_worse_than_peers"] else "NO"])
+            lrows += [[f["name"].split(": ", 1)[1], name, f"{p['median']:.4f} {p['unit']}", ""]
+                      for name, p in f["peers"].items()]
+        items.append(Table(f"Localization error on a recorded drive, {loc[0]['params']['particles']} particles",
+                           ["error", "filter", "value", "botlab no worse"], lrows,
+                           "The obstacle arena's tour recorded, replayed in localization-only mode on the known map "
+                           "from the known start; the peer gets the same scans, map, odometry and particle count "
+                           "(nav2's default beam model).", command))
+    return items
 
 
 def _particle_snapshots(out_log: str, targets: list[tuple[str, float, float, float | None]]):
