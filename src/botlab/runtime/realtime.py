@@ -67,7 +67,15 @@ class RealtimeRunner:
             wait_us = (self._queue[0][0] - wall_utime()) if self._queue else 100_000
             if deadline is not None:
                 wait_us = min(wait_us, deadline - wall_utime())
-            self.bus.handle(max(0.0, min(wait_us, 100_000)) / 1e6)
+            try:
+                self.bus.handle(max(0.0, min(wait_us, 100_000)) / 1e6)
+            except OSError:
+                # A signal interrupts LCM's wait with an error before Python runs the signal's
+                # handler; give the handler its turn, then stop cleanly if that was SIGTERM / SIGINT.
+                time.sleep(0.001)
+                if self._stop:
+                    break
+                raise
             self.bus.handle_pending()
         for node in self.nodes:
             node.stop(wall_utime())
