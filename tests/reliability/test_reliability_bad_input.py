@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -201,7 +202,7 @@ def _slam_fed(bad: Callable[[int], msgs.lidar_t] | None, caplog) -> SlamNode:
     cfg = default_config().replace(slam={"num_particles": 100})
     node = SlamNode(cfg, mode="full")
     runner = LockstepRunner([node])
-    good = lambda t: _scan(t, np.full(50, 1.5))  # noqa: E731
+    good = lambda t: _scan(t, np.full(50, 1.5))
     with caplog.at_level(logging.WARNING, logger="botlab.slam"):
         for k in range(10):
             t = 1_000_000 + k * 150_000
@@ -254,7 +255,7 @@ def test_array_lengths_that_disagree_are_dropped_by_the_bus(caplog):
     assert runner.bus.decode_errors[channels.LIDAR] == 2
     (warning,) = [r.getMessage() for r in caplog.records]
     assert warning.startswith("channel LIDAR: message could not be decoded as lidar_t")
-    with pytest.raises(Exception):  # the sender cannot even encode such a message
+    with pytest.raises(struct.error):  # the sender cannot even encode such a message
         bad = _scan(1000, [1.0] * 10)
         bad.num_ranges = 500
         bad.encode()

@@ -12,12 +12,18 @@ import mbot_lcm_msgs as msgs
 from botlab.config import ConfigError, default_config
 from botlab.errors import BotlabError
 from botlab.messages import channels, pose_msg
-from botlab.runtime.message_faults import MessageFaults
 from botlab.runtime.bus import Bus
 from botlab.runtime.lockstep import LockstepRunner
+from botlab.runtime.message_faults import MessageFaults
 from botlab.runtime.node import Node
-from botlab.sim.faults import (PRESETS, FaultInjector, LidarFaults, Restartable, apply_preset,
-                               install_faults)
+from botlab.sim.faults import (
+    PRESETS,
+    FaultInjector,
+    LidarFaults,
+    Restartable,
+    apply_preset,
+    install_faults,
+)
 from botlab.sim.sim import Sim
 from botlab.sim.worlds import load_world
 

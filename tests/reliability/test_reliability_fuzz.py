@@ -23,7 +23,12 @@ from hypothesis import strategies as st
 from botlab.bridges.carmen import CarmenError, read_carmen
 from botlab.config import ConfigError, load_config
 from botlab.control.motion_controller_node import MotionControllerNode
-from botlab.gui.protocol import SCHEMAS, ClientMessage, ProtocolError, parse_client_message
+from botlab.gui.protocol import (
+    SCHEMAS,
+    ClientMessage,
+    ProtocolError,
+    parse_client_message,
+)
 from botlab.messages import CHANNEL_TYPES
 from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lcmlog import LogError, log_info, read_events

@@ -327,7 +327,7 @@ def _median(records: list[dict], get: Callable[[dict], float | None]) -> dict:
 def summarize_group(records: list[dict]) -> dict:
     """The table row of one group of results."""
     mission = records[0]["job"]["mission"]
-    s = lambda r: r["summary"]  # noqa: E731
+    s = lambda r: r["summary"]
     row = {"runs": len(records), "errors": sum(1 for r in records if r.get("status") == "error"),
            "success": _share(records, lambda r: bool(r.get("success")))}
     if mission == "explore":

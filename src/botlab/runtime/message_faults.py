@@ -49,7 +49,7 @@ class MessageFaults:
         self.delayed: Counter[str] = Counter()
 
     @classmethod
-    def install(cls, runner, seed: int | None = 0) -> "MessageFaults":
+    def install(cls, runner, seed: int | None = 0) -> MessageFaults:
         """Intercept everything published on ``runner``'s bus, delaying with its clock."""
         faults = cls(runner.bus, seed, runner.clock, runner.call_at)
         runner.bus.interceptor = faults

@@ -32,8 +32,8 @@ import mbot_lcm_msgs as msgs
 from botlab.config import Config, ConfigError, parse_override
 from botlab.errors import BotlabError
 from botlab.messages import channels
-from botlab.runtime.message_faults import MessageFaults
 from botlab.runtime.lockstep import LockstepRunner
+from botlab.runtime.message_faults import MessageFaults
 from botlab.runtime.node import Node
 from botlab.sim.sim import Sim
 
@@ -52,8 +52,8 @@ PRESETS: dict[str, tuple[str, ...]] = {
     "lidar_sector": ("faults.sector_dropout_probability=0.5", "faults.sector_width=1.0"),
     "range_outliers": ("faults.outlier_probability=0.02",),
     "gyro_bias": ("faults.gyro_bias_step_rate=0.05", "faults.gyro_bias_step=0.02"),
-    "message_loss": ("faults.lose_channels=\"LIDAR,ODOMETRY,SLAM_POSE,SLAM_MAP,CONTROLLER_PATH,"
-                     "MBOT_MOTOR_COMMAND\"", "faults.lose_probability=0.1"),
+    "message_loss": (("faults.lose_channels=\"LIDAR,ODOMETRY,SLAM_POSE,SLAM_MAP,CONTROLLER_PATH,"
+                      "MBOT_MOTOR_COMMAND\""), "faults.lose_probability=0.1"),
     "message_delay": ("faults.delay_channels=\"LIDAR,ODOMETRY,SLAM_POSE,MBOT_MOTOR_COMMAND\"",
                       "faults.delay=0.05", "faults.delay_jitter=0.05"),
     "slam_restart": ("faults.restart_node=\"slam\"", "faults.restart_time=60.0", "faults.restart_downtime=2.0"),
@@ -270,7 +270,8 @@ class FaultInjector(Node):
         return out
 
 
-def _message_faults(runner: LockstepRunner, config: Config, seed: int) -> tuple[MessageFaults | None, LidarFaults | None]:
+def _message_faults(runner: LockstepRunner, config: Config,
+                    seed: int) -> tuple[MessageFaults | None, LidarFaults | None]:
     f = config.faults
     rng = np.random.default_rng([seed, 0xB05])
     lidar = LidarFaults(config, np.random.default_rng(rng.integers(2**63)))
