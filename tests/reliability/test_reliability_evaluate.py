@@ -140,3 +140,12 @@ def test_evaluate_command_bad_input_exits_2(capsys):
     assert main(["evaluate", "--worlds", "maze:1:4x4", "--seeds", "x"]) == 2
     assert "--seeds 'x'" in capsys.readouterr().err
     assert main(["evaluate", "--worlds", "maze:1:4x4", "--workers", "0"]) == 2
+
+
+def test_a_localization_job_gives_its_table_row(tmp_path):
+    cfg = default_config().replace(slam={"global_particles": 3000})
+    jobs = [ev.Job("localize", "hexagon", 0, "slip")]
+    got = ev.run_jobs(jobs, cfg, 2.0, tmp_path)
+    (row,) = ev.summarize(got)
+    assert row["mission"] == "localize" and row["errors"] == 0 and row["converged"]["n"] == 1
+    assert "| slip | 1 |" in ev.table_markdown([row])
