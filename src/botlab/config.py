@@ -170,6 +170,7 @@ class SlamConfig:
     resample_threshold: float
     cluster_radius: float
     random_injection: bool
+    parallel_min_particles: int
     seed: int
     mapping_pose_channel: str
     global_particles: int
@@ -387,6 +388,7 @@ _RULES: dict[str, tuple[float | None, float | None, bool]] = {
 }
 _RULES.update({
     "slam.hit_odds": (0, 127, False), "slam.miss_odds": (0, 127, False), "slam.hit_gap": (0, None, False),
+    "slam.parallel_min_particles": (0, None, False),
     "slam.z_hit": (0.0, 1.0, False), "slam.z_rand": (0.0, 1.0, False),
     "slam.resample_threshold": (0.0, 1.0, False), "slam.cluster_radius": (0.0, None, True),
     "slam.global_particles": (0, None, True), "slam.converged_weight": (0.0, 1.0, False),

@@ -42,7 +42,7 @@ from botlab.slam.moving_laser_scan import (
     moving_laser_scan,
 )
 from botlab.slam.occupancy_grid import OccupancyGrid
-from botlab.slam.particle_filter import PARALLEL_MIN_PARTICLES, ParticleFilter
+from botlab.slam.particle_filter import ParticleFilter
 from botlab.slam.pose_error import pose_errors, rms
 from botlab.slam.synthetic import arena_grid, scan_msg
 
@@ -155,7 +155,8 @@ def run(config: Config, quick: bool = False) -> list[dict]:
         repeats = _repeats(fn, quick)
         samples = timings(fn, repeats)
         times[n] = float(np.median(samples))
-        single = _single_thread(fn, repeats) if n >= PARALLEL_MIN_PARTICLES else samples
+        threaded = 0 < config.slam.parallel_min_particles <= n
+        single = _single_thread(fn, repeats) if threaded else samples
         peers = {}
         peer_fn = _amcl_update(config, n, grid, scan) if not quick or n <= PEER_MAX_QUICK else None
         if peer_fn is not None:
@@ -166,7 +167,7 @@ def run(config: Config, quick: bool = False) -> list[dict]:
                                  params={"particles": n, "beams": int(scan.ranges.size)})
         fig = figure(f"pf update, {n} particles", samples, "ms", scale=1e3, peers=peers,
                      params={"particles": n, "rays": int(scan.ranges.size), "map": "200x200 @ 0.05 m",
-                             "threads": numba.get_num_threads() if n >= PARALLEL_MIN_PARTICLES else 1},
+                             "threads": numba.get_num_threads() if threaded else 1},
                      single_thread_median_ms=float(np.median(single)) * 1e3)
         if n in peer_times:
             fig["speedup_vs_peer"] = peer_times[n] / times[n]

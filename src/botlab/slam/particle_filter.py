@@ -33,9 +33,6 @@ from numba import njit, prange
 from botlab.slam.action_model import ActionModel, Motion, sample_motion
 from botlab.slam.sensor_model import Rays, SensorModel, pose_log_likelihood
 
-# Below this many particles one thread: on a shared 2-core machine a parallel update of a small
-# cloud waits on whichever thread lost its core, and costs more than it saves.
-PARALLEL_MIN_PARTICLES = 20000
 
 
 @dataclass(frozen=True)
@@ -185,7 +182,8 @@ class ParticleFilter:
     def __init__(self, num_particles: int, action: ActionModel, sensor: SensorModel,
                  alpha_slow: float = 0.001, alpha_fast: float = 0.1, lost_threshold: float = 0.2,
                  resample_threshold: float = 1.0, cluster_radius: float = 0.2,
-                 random_injection: bool = True, seed: int = 0) -> None:
+                 random_injection: bool = True, seed: int = 0,
+                 parallel_min_particles: int = 20000) -> None:
         if num_particles < 1:
             raise ValueError("num_particles must be positive")
         self.n = int(num_particles)
@@ -195,6 +193,9 @@ class ParticleFilter:
         self.resample_threshold = float(resample_threshold)
         self.cluster_radius = float(cluster_radius)
         self.random_injection = bool(random_injection)
+        # Clouds this large run on all of numba's threads (0: never). Smaller ones stay on one:
+        # on a busy 2-core machine a threaded update waits on whichever thread lost its core.
+        self.parallel_min_particles = int(parallel_min_particles)
         self.rng = np.random.default_rng(seed)
         self.x = np.zeros(self.n)
         self.y = np.zeros(self.n)
@@ -213,7 +214,8 @@ class ParticleFilter:
         return cls(num_particles or slam.num_particles, ActionModel.from_config(slam),
                    SensorModel.from_config(slam), slam.alpha_slow, slam.alpha_fast,
                    slam.lost_threshold, slam.resample_threshold, slam.cluster_radius,
-                   slam.random_injection, slam.seed if seed is None else seed)
+                   slam.random_injection, slam.seed if seed is None else seed,
+                   slam.parallel_min_particles)
 
     # ----- initialisation -------------------------------------------------------------------
 
@@ -251,6 +253,11 @@ class ParticleFilter:
     # ----- the update -----------------------------------------------------------------------
 
     @property
+    def threaded(self) -> bool:
+        """Whether updates run on all of numba's threads."""
+        return 0 < self.parallel_min_particles <= self.n
+
+    @property
     def lost(self) -> bool:
         return self.w_slow > 0 and self.w_fast / self.w_slow < self.lost_threshold
 
@@ -281,7 +288,7 @@ class ParticleFilter:
             width = height = 1
             ox = oy = 0.0
             cpm = 1.0
-        kernel = _update_parallel if n >= PARALLEL_MIN_PARTICLES else _update_serial
+        kernel = _update_parallel if self.threaded else _update_serial
         m = (float(motion.rot1), float(motion.trans), float(motion.rot2), float(motion.std_rot1),
              float(motion.std_trans), float(motion.std_rot2))
         kernel(parents, prior_logw, self.x, self.y, self.theta, noise, m, use_sensor,
