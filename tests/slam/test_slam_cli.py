@@ -80,3 +80,17 @@ def test_real_maebot_log_maps_and_localizes_from_its_own_encoders(data_dir, tmp_
                              "--out-map", str(tmp_path / "f.map"), "--out-log", str(tmp_path / "f.log")])
     assert full["slam_rms_position_m"] < 0.05  # the issue's bound is 0.1 m
     assert full["odometry_rms_position_m"] > 0.1  # the encoders alone drift
+
+
+def test_full_slam_on_the_simulated_obstacle_arena(tmp_path, capsys):
+    """botlab's own recording: one tour of the obstacle arena (about a minute of driving)."""
+    from botlab.config import default_config
+    from botlab.missions.drive import record_tour
+    from botlab.sim.worlds import load_world
+
+    log = tmp_path / "arena.log"
+    record_tour(default_config(), load_world("obstacle_arena"), 1, log)
+    r = run_json(capsys, ["slam", str(log), "--mode", "full", "--out-map", str(tmp_path / "a.map"),
+                          "--out-log", str(tmp_path / "a.log")])
+    assert r["particles"] == 1000 and r["scans"] > 300
+    assert r["slam_rms_position_m"] < 0.02 and r["slam_rms_heading_deg"] < 2.0
