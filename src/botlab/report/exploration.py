@@ -13,7 +13,15 @@ from botlab.messages import channels
 from botlab.missions.explore import build_mission, run_mission
 from botlab.missions.localize import known_map, run_localization
 from botlab.planning.exploration import State
-from botlab.report.common import Collector, Context, Figure, Item, Table, new_figure, save
+from botlab.report.common import (
+    Collector,
+    Context,
+    Figure,
+    Item,
+    Table,
+    new_figure,
+    save,
+)
 from botlab.runtime.node import Node
 from botlab.sim.worlds import load_world
 from botlab.slam.slam_node import decode_particles
@@ -44,14 +52,19 @@ def explore(ctx: Context) -> list[Item]:
     fig, ax = new_figure(size=(8, 4))
     hist = s["coverage_over_time"]
     ax.plot([h["sim_s"] for h in hist], [h["coverage"] for h in hist], "o-", label="coverage")
-    changes = []
+    changes: list[tuple[float, list[str]]] = []   # (s, states entered then), changes within 3 s merged
+    state = None
     for _, m in status.messages[channels.EXPLORATION_STATUS]:
-        if not changes or changes[-1][1] != m.state:
-            changes.append((m.utime * 1e-6, m.state))
-    for t, state in changes:
+        if m.state == state:
+            continue
+        state, t, name = m.state, m.utime * 1e-6, State(m.state).name.lower().replace("_", " ")
+        if changes and t - changes[-1][0] < 3.0:
+            changes[-1][1].append(name)
+        else:
+            changes.append((t, [name]))
+    for t, names in changes:
         ax.axvline(t, color="tab:gray", lw=0.8, ls=":")
-        ax.text(t, 0.02, " " + State(state).name.lower().replace("_", " "), rotation=90, fontsize=7,
-                va="bottom", color="tab:gray")
+        ax.text(t, 0.02, " " + " > ".join(names), rotation=90, fontsize=7, va="bottom", color="tab:gray")
     ax.set_ylim(0, 1.05)
     ax.set_xlabel("simulated time (s)")
     ax.set_ylabel("share of reachable free space known free")
