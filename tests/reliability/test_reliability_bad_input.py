@@ -100,6 +100,8 @@ CASES = [
     Case("map_missing_rows", BotlabError, 'DIR/m.map:3: wrong size: expected 2 rows of cells, found 1', _load("m.map", "0 0 3 2 0.05\n1 2 3\n")),
     Case("map_not_integer", BotlabError, "DIR/m.map:3: not an integer: 'x'", _load("m.map", "0 0 3 2 0.05\n1 2 3\n4 x 6\n")),
     Case("map_value_out_of_int8", BotlabError, 'DIR/m.map:3: value out of int8 range [-128, 127]: 200', _load("m.map", "0 0 3 2 0.05\n1 2 3\n4 200 6\n")),
+    Case("map_value_beyond_int64", BotlabError, "DIR/m.map:2: value out of int8 range [-128, 127]",
+         _load("m.map", "0 0 2 1 0.05\n9223372036854775808 1\n")),
     Case("map_binary", BotlabError, 'DIR/m.map:1: not a text .map file', _load("m.map", b"\x89PNG\r\n\x1a\n\x00\xff")),
     Case("map_nan_origin", BotlabError, "DIR/m.map:1: bad header: width, height and meters_per_cell must be positive and the origin finite, got 'nan 0 1 1 0.05'", _load("m.map", "nan 0 1 1 0.05\n0\n")),
     Case("png_not_an_image", BotlabError, "DIR/m.png: not a readable image (cannot identify image file 'DIR/m.png')", _load("m.png", b"not a png")),

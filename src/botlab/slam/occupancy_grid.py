@@ -139,22 +139,25 @@ class OccupancyGrid:
         if len(body) != height:
             raise MapFileError(f"{name}:{len(body) + 2 if len(body) < height else height + 2}: "
                                f"wrong size: expected {height} rows of cells, found {len(body)}")
-        cells = np.empty((height, width), dtype=np.int64)
+        rows = []  # parsed row by row, so a header claiming a huge map allocates nothing
         for y, line in enumerate(body):
             tokens = line.split()
             if len(tokens) != width:
                 raise MapFileError(f"{name}:{y + 2}: {'short' if len(tokens) < width else 'long'} "
                                    f"row: expected {width} values, found {len(tokens)}")
             try:
-                cells[y] = np.array(tokens, dtype=np.int64)
+                row = np.array(tokens, dtype=np.int64)
             except ValueError:
-                bad = next(t for t in tokens if not t.lstrip("+-").isdigit())
+                bad = next((t for t in tokens if not t.lstrip("+-").isdigit()), tokens[0])
                 raise MapFileError(f"{name}:{y + 2}: not an integer: {bad[:20]!r}") from None
-            lo, hi = cells[y].min(), cells[y].max()
+            except OverflowError:  # beyond int64
+                raise MapFileError(f"{name}:{y + 2}: value out of int8 range [-128, 127]") from None
+            lo, hi = row.min(), row.max()
             if lo < -128 or hi > 127:
                 raise MapFileError(f"{name}:{y + 2}: value out of int8 range [-128, 127]: "
                                    f"{lo if lo < -128 else hi}")
-        grid = cls(ox, oy, mpc, cells.astype(np.int8))
+            rows.append(row.astype(np.int8))
+        grid = cls(ox, oy, mpc, np.stack(rows))
         grid._source = (grid._content_key(), text)
         return grid
 
