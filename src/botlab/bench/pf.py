@@ -15,7 +15,7 @@ median over ours, from this run.
 Localization error: the simulated MBot drives the obstacle arena's tour (``botlab sim --world
 obstacle_arena --drive tour``), recorded; botlab replays it in localization-only mode on the
 world's known map from the known start (``botlab slam LOG --mode localization-only --map MAP``,
-1000 particles, 300 quick), and the peer gets the same scans, map, odometry, start and particle
+1000 particles, 100 quick), and the peer gets the same scans, map, odometry, start and particle
 count with nav2's default beam-model parameters (60 beams). Both are scored by the RMS position
 and heading error against TRUE_POSE, each pose at its scan's last ray.
 """
@@ -204,14 +204,13 @@ def _read_drive(log: Path):
     return np.array(odo, dtype=float), np.array(true, dtype=float), scans
 
 
-def _amcl_track(config: Config, log: Path, grid: OccupancyGrid, n: int, beams: int):
-    """The peer on the recorded drive: each scan's valid rays (longer than slam.min_laser_distance,
+def _amcl_track(config: Config, odo: np.ndarray, scans: list[LidarScan], grid: OccupancyGrid, n: int, beams: int):
+    """The peer on the recorded drive (its odometry rows and scans): each scan's valid rays (longer than slam.min_laser_distance,
     shorter than the lidar's maximum) with the odometry at the scan's last ray, nav2's default
     beam model and motion noise, ``beams`` beams (no more than the fewest any scan has).
     Returns (scan times us, estimated poses, wall seconds, beams used)."""
     import amcl
 
-    odo, _, scans = _read_drive(log)
     lo, hi = config.slam.min_laser_distance, config.lidar.max_range
     rays = [(s.end_time, s.ranges[(s.ranges > lo) & (s.ranges < hi)], s.angles[(s.ranges > lo) & (s.ranges < hi)])
             for s in scans]
@@ -243,7 +242,7 @@ def localization_error(config: Config, quick: bool) -> list[dict]:
     from botlab.missions.localize import known_map
     from botlab.sim.worlds import load_world
 
-    n = 300 if quick else 1000
+    n = 100 if quick else 1000
     world = load_world("obstacle_arena")
     grid = known_map(world)
     with tempfile.TemporaryDirectory() as tmp:
@@ -251,7 +250,7 @@ def localization_error(config: Config, quick: bool) -> list[dict]:
         record_tour(config, world, 1, log, seed=config.sim.seed)
         ours = slam_on_log(config, log, out_map=Path(tmp) / "loc.map", out_log=Path(tmp) / "loc.log",
                            mode="localization-only", grid=grid, num_particles=n)
-        _, true, _ = _read_drive(log)
+        odo, true, scans = _read_drive(log)
         peers_xy, peers_th = {}, {}
         try:
             import amcl  # noqa: F401
@@ -259,7 +258,7 @@ def localization_error(config: Config, quick: bool) -> list[dict]:
         except ImportError:
             peer_beams = []
         for beams in peer_beams:
-            t, est, wall, used = _amcl_track(config, log, grid, n, beams)
+            t, est, wall, used = _amcl_track(config, odo, scans, grid, n, beams)
             _, e_xy, e_th = pose_errors(t, est, true[:, 0], true[:, 1:])
             name = f"{PEER}, {used} beams (nav2 default)"
             params = {"particles": n, "beams": used, "scans": len(t), "wall_s": round(wall, 2)}
