@@ -15,7 +15,14 @@ from botlab.fileio import atomic_open
 from botlab.missions.drive import drive_in_sim
 from botlab.missions.localize import known_map
 from botlab.planning.astar import Planner, warm_up
-from botlab.planning.astar_test import LAB_TESTS, builtin_suite, load_folder, planner_for, run_grid_test, timing_stats
+from botlab.planning.astar_test import (
+    LAB_TESTS,
+    builtin_suite,
+    load_folder,
+    planner_for,
+    run_grid_test,
+    timing_stats,
+)
 from botlab.report.common import Context, Figure, Item, Table, new_figure, save
 from botlab.sim.worlds import load_world
 
