@@ -3,6 +3,7 @@ frames) for 60 s each keep at least 9 updates a second."""
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -18,7 +19,11 @@ from botlab.sim.worlds import load_world
 from botlab.slam.slam_node import SlamNode
 from conftest import screenshot, serve
 
-pytestmark = [pytest.mark.browser, pytest.mark.slow]
+# Five browsers and a simulation for a minute measure the machine as much as botlab: run it on
+# purpose (BOTLAB_LOAD_TEST=1), not in every test run on a shared machine.
+pytestmark = [pytest.mark.browser, pytest.mark.slow,
+              pytest.mark.skipif(not os.environ.get("BOTLAB_LOAD_TEST"),
+                                 reason="load test: set BOTLAB_LOAD_TEST=1 to run it")]
 BROWSERS = 5
 WATCH_S = 60.0
 MIN_RATE = 9.0
