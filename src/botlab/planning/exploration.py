@@ -262,6 +262,9 @@ class Exploration:
             return self._decision()
         resumed = self.paused
         self.paused = False
+        if resumed:
+            # The robot was stopped while lost: whatever it was following is gone; plan afresh.
+            self.target, self.path = None, None
         new_map = map_version is None or map_version != self._map_version
         if new_map:
             self.planner.set_map(grid, map_version)
