@@ -59,9 +59,7 @@ def read_log(path: str, remap: dict[str, str]) -> tuple[dict[str, np.ndarray], O
             last_map = ev.data
     grid = None
     if last_map is not None:
-        g = msgs.occupancy_grid_t.decode(last_map)
-        cells = np.array(g.cells, dtype=np.int8).reshape(g.height, g.width)
-        grid = OccupancyGrid(g.origin_x, g.origin_y, g.meters_per_cell, cells)
+        grid = OccupancyGrid.from_message(msgs.occupancy_grid_t.decode(last_map))
     return {c: np.array(v, dtype=np.float64).reshape(-1, 4) for c, v in poses.items()}, grid
 
 

@@ -10,22 +10,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.messages import channels
 from botlab.planning.exploration import Exploration, State, Status, stop_path
 from botlab.runtime.node import Node
 from botlab.slam.occupancy_grid import OccupancyGrid
-
-
-def grid_from_message(m: msgs.occupancy_grid_t) -> OccupancyGrid:
-    """An :class:`OccupancyGrid` from an ``occupancy_grid_t`` (row-major, index y*width+x)."""
-    cells = np.frombuffer(bytes(np.asarray(m.cells, dtype=np.int8).data), np.int8)
-    if m.width <= 0 or m.height <= 0 or cells.size != m.width * m.height:
-        raise ValueError(f"occupancy_grid_t of {m.width} x {m.height} carries {cells.size} cells")
-    return OccupancyGrid(m.origin_x, m.origin_y, m.meters_per_cell, cells.reshape(m.height, m.width))
 
 
 class ExplorationNode(Node):
@@ -55,7 +45,7 @@ class ExplorationNode(Node):
 
     def on_map(self, m: msgs.occupancy_grid_t) -> None:
         try:
-            self.grid = grid_from_message(m)
+            self.grid = OccupancyGrid.from_message(m)
         except ValueError:
             return
         self.map_utime = m.utime

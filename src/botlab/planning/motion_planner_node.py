@@ -28,14 +28,6 @@ from botlab.runtime.node import Node
 from botlab.slam.occupancy_grid import OccupancyGrid
 
 
-def _grid(m: msgs.occupancy_grid_t) -> OccupancyGrid | None:
-    """The grid an ``occupancy_grid_t`` carries (row-major, index y*width+x); None if malformed."""
-    cells = np.asarray(m.cells, dtype=np.int8)
-    if m.width <= 0 or m.height <= 0 or cells.size != m.width * m.height or not m.meters_per_cell > 0:
-        return None
-    return OccupancyGrid(m.origin_x, m.origin_y, m.meters_per_cell, cells.reshape(m.height, m.width))
-
-
 def _segment_index(path: msgs.robot_path_t, x: float, y: float) -> int:
     """The index of the path segment nearest the point (x, y)."""
     pts = np.array([[p.x, p.y] for p in path.path])
@@ -76,7 +68,10 @@ class MotionPlannerNode(Node):
         warm_up()  # compile-cache loading off the first goal's clock
 
     def on_map(self, m: msgs.occupancy_grid_t) -> None:
-        grid = _grid(m)
+        try:
+            grid = OccupancyGrid.from_message(m)
+        except ValueError:
+            grid = None
         if grid is None:
             self.log.append((self.now(), f"ignored a malformed SLAM_MAP ({m.width} x {m.height})"))
             return

@@ -48,6 +48,16 @@ class OccupancyGrid:
         oy = -height * meters_per_cell / 2 if origin_y is None else origin_y
         return cls(ox, oy, meters_per_cell, np.zeros((height, width), np.int8))
 
+    @classmethod
+    def from_message(cls, m) -> "OccupancyGrid":
+        """The grid an ``occupancy_grid_t`` carries (row-major cells, index y*width + x);
+        ValueError when its sizes disagree."""
+        cells = np.asarray(m.cells, dtype=np.int8)
+        if m.width <= 0 or m.height <= 0 or cells.size != m.width * m.height or not m.meters_per_cell > 0:
+            raise ValueError(f"occupancy_grid_t of {m.width} x {m.height} cells of {m.meters_per_cell} m "
+                             f"carries {cells.size} cells")
+        return cls(m.origin_x, m.origin_y, m.meters_per_cell, cells.reshape(m.height, m.width))
+
     @property
     def width(self) -> int:
         return self.cells.shape[1]
