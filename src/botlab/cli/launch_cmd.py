@@ -120,8 +120,9 @@ def run(args: argparse.Namespace) -> int:
                     c.proc.wait(timeout=10)
                 except subprocess.TimeoutExpired:
                     c.proc.kill()
-    # The first 10 samples are start-up (imports, compilation, first maps), not growth.
-    reports = [c.report(warmup=min(10, max(0, len(c.rss) - 1))) for c in children]
+    # Start-up (imports, compilation, the map filling in) is not growth: growth is counted from
+    # the fifth minute, or from the first sixth of a shorter run.
+    reports = [c.report(warmup=min(300, len(c.rss) // 6)) for c in children]
     result = {"seconds": round(time.monotonic() - t0, 1), "nodes": reports}
     emit(args, result, lambda r: "\n".join(
         f"{n['node']:<20} {'up' if n['stayed_up'] else 'exited ' + str(n['exit_codes'])}"
