@@ -46,7 +46,7 @@ def test_bad_start_and_world(tmp_path, capsys):
     assert main(["explore", "--world", "nowhere", "--out", str(tmp_path)]) == 2
     assert "unknown world 'nowhere'" in capsys.readouterr().err
     assert main(["explore", "--world", "maze", "--start", "1,x", "--out", str(tmp_path)]) == 2
-    assert "--start '1,x': expected X,Y or X,Y,THETA" in capsys.readouterr().err
+    assert "--start: expected X,Y or X,Y,THETA in metres and radians, got '1,x'" in capsys.readouterr().err
     assert main(["explore", "--world", "maze", "--start", "5,5", "--out", str(tmp_path)]) == 2
     assert "is not free for a robot" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -11,6 +12,7 @@ from typing import Any
 from tqdm import tqdm
 
 from botlab.config import Config, load_config
+from botlab.errors import BotlabError
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
@@ -44,3 +46,25 @@ def progress(iterable: Iterable | None = None, total: float | None = None, desc:
     """A progress bar on stderr (hidden when stderr is not a terminal)."""
     return tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr, leave=False,
                 disable=not sys.stderr.isatty(), dynamic_ncols=True, **kw)
+
+
+def parse_remap(items: list[str]) -> dict[str, str]:
+    """``--remap OLD=NEW`` options as a channel-renaming dict."""
+    out = {}
+    for item in items:
+        old, sep, new = item.partition("=")
+        if not sep or not old or not new:
+            raise BotlabError(f"--remap {item!r}: expected OLD=NEW")
+        out[old] = new
+    return out
+
+
+def parse_pose(text: str, option: str) -> tuple[float, float, float]:
+    """``X,Y`` or ``X,Y,THETA`` (metres, radians; theta 0 when left out), finite."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise BotlabError(f"{option}: expected X,Y or X,Y,THETA in metres and radians, got {text!r}")
+    return (values[0], values[1], values[2] if len(values) == 3 else 0.0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from botlab.cli.common import add_json, config_from_args, emit, progress
+from botlab.cli.common import add_json, config_from_args, emit, parse_pose, progress
 from botlab.errors import BotlabError
 
 
@@ -31,16 +31,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def parse_pose(text: str, what: str = "--start") -> tuple[float, float, float]:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise BotlabError(f"{what} {text!r}: expected X,Y or X,Y,THETA in metres and radians") from None
-    if len(values) not in (2, 3) or not all(map(lambda v: v == v and abs(v) < 1e6, values)):
-        raise BotlabError(f"{what} {text!r}: expected X,Y or X,Y,THETA in metres and radians")
-    return (values[0], values[1], values[2] if len(values) == 3 else 0.0)
-
-
 def _text(r: dict) -> str:
     return (f"{r['world']}: {r['status']} in {r['sim_seconds']:.0f} simulated s ({r['wall_seconds']:.1f} s wall); "
             f"driven {r['distance_driven_m']:.1f} m, {r['collisions']} collisions, home error "
@@ -57,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     world = load_world(args.world)
     if args.start:
-        world = world.with_start(*parse_pose(args.start))
+        world = world.with_start(*parse_pose(args.start, "--start"))
     elif Path(args.world).suffix:
         world = world.with_start(0.0, 0.0, 0.0)
     if not world.disc_is_free(world.start[0], world.start[1], config.robot.radius):

@@ -7,7 +7,7 @@ import signal
 import sys
 import threading
 
-from botlab.cli.common import add_json, config_from_args, emit
+from botlab.cli.common import add_json, config_from_args, emit, parse_remap
 from botlab.errors import BotlabError
 from botlab.runtime.bus import UDPM
 
@@ -30,23 +30,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _remap(items: list[str]) -> dict[str, str]:
-    out = {}
-    for item in items:
-        src, sep, dst = item.partition("=")
-        if not sep or not src or not dst:
-            raise BotlabError(f"--remap {item!r}: expected FROM=TO")
-        out[src] = dst
-    return out
-
-
 def run(args: argparse.Namespace) -> int:
     from botlab.gui.server import start_in_thread  # aiohttp loads only for this command
 
     config = config_from_args(args)
     if args.port is not None and not 0 <= args.port <= 65535:
         raise BotlabError(f"--port {args.port}: must be in 0..65535")
-    source = {"log_path": args.log, "remap": _remap(args.remap)} if args.log else {"url": args.url}
+    source = {"log_path": args.log, "remap": parse_remap(args.remap)} if args.log else {"url": args.url}
     if args.remap and not args.log:
         raise BotlabError("--remap applies to --log only")
     handle = start_in_thread(config, host=args.host, port=args.port, save_dir=args.save_dir, **source)

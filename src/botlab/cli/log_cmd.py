@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from botlab.cli.common import add_json, emit
+from botlab.cli.common import add_json, emit, parse_remap
 from botlab.errors import BotlabError
 from botlab.runtime.bus import UDPM
 from botlab.runtime.lcmlog import log_info
@@ -52,20 +52,10 @@ def info(args: argparse.Namespace) -> int:
     return 1 if result["error"] else 0
 
 
-def _remap(items: list[str]) -> dict[str, str]:
-    out = {}
-    for item in items:
-        old, sep, new = item.partition("=")
-        if not sep or not old or not new:
-            raise BotlabError(f"--remap {item!r}: expected OLD=NEW")
-        out[old] = new
-    return out
-
-
 def play(args: argparse.Namespace) -> int:
     if not args.speed > 0:
         raise BotlabError(f"--speed must be positive, got {args.speed}")
-    replay = LogReplay(args.file, remap=_remap(args.remap),
+    replay = LogReplay(args.file, remap=parse_remap(args.remap),
                        channels=[c for c in args.channels.split(",") if c], speed=args.speed)
     RealtimeRunner([replay], url=args.url).run(stop=lambda: replay.done)
     problem = replay.reader.problem()

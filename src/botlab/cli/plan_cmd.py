@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from botlab.cli.common import add_json, config_from_args, emit, progress
+from botlab.cli.common import add_json, config_from_args, emit, parse_pose, progress
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_path
 
@@ -128,23 +128,13 @@ def _astar_text(r: dict) -> str:
 
 # ----- plan ----------------------------------------------------------------------------------
 
-def _pose_arg(text: str, option: str) -> tuple[float, float, float]:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
-        raise BotlabError(f"{option}: expected X,Y or X,Y,THETA in metres and radians, got {text!r}")
-    return (values[0], values[1], values[2] if len(values) == 3 else 0.0)
-
-
 def plan(args: argparse.Namespace) -> int:
     from botlab.planning.astar import Planner
     from botlab.slam.map_files import load_grid
 
     config = config_from_args(args)
-    start = _pose_arg(args.start, "--start")
-    goal = _pose_arg(args.goal, "--goal")
+    start = parse_pose(args.start, "--start")
+    goal = parse_pose(args.goal, "--goal")
     radius = _radius(args, config.planner.robot_radius)
     grid = load_grid(args.map)
     planner = Planner.from_config(config, radius)

@@ -19,7 +19,7 @@ import numpy as np
 
 import mbot_lcm_msgs as msgs
 from botlab.cli.common import add_json, emit
-from botlab.cli.log_cmd import _remap
+from botlab.cli.common import parse_remap
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_path
 from botlab.messages import channels
@@ -75,7 +75,7 @@ def _figure():
 
 
 def pose_error(args: argparse.Namespace) -> int:
-    poses, _ = read_log(args.log, _remap(args.remap))
+    poses, _ = read_log(args.log, parse_remap(args.remap))
     if len(poses[channels.TRUE_POSE]) < 2:
         raise BotlabError(f"{args.log}: needs {channels.TRUE_POSE} to plot errors against")
     result = {"log": args.log, **plot_pose_error(poses, _out(args, "pose_error"),
@@ -117,7 +117,7 @@ def plot_pose_error(poses: dict[str, np.ndarray], out: Path, title: str) -> dict
 
 
 def map_paths(args: argparse.Namespace) -> int:
-    poses, logged_map = read_log(args.log, _remap(args.remap))
+    poses, logged_map = read_log(args.log, parse_remap(args.remap))
     grid = load_grid(args.map) if args.map else logged_map
     if grid is None:
         raise BotlabError(f"{args.log}: no {channels.SLAM_MAP} in the log; give the map with --map FILE")

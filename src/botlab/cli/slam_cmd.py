@@ -22,7 +22,7 @@ import numpy as np
 
 import mbot_lcm_msgs as msgs
 from botlab.cli.common import add_json, config_from_args, emit, progress
-from botlab.cli.log_cmd import _remap
+from botlab.cli.common import parse_remap
 from botlab.config import Config
 from botlab.control.odometry import odometry_step
 from botlab.errors import BotlabError
@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
                          global_localization=args.global_localization or None,
                          out_map=Path(args.out_map or f"{path.stem}_slam.map"),
                          out_log=Path(args.out_log or f"{path.stem}_slam.log"),
-                         remap=_remap(args.remap), log_particles=args.log_particles)
+                         remap=parse_remap(args.remap), log_particles=args.log_particles)
     emit(args, result, _text)
     return 0
 
