@@ -18,7 +18,6 @@ with the robot's clockwise lidar angles turned counter-clockwise by
 from __future__ import annotations
 
 import math
-import struct
 import threading
 from collections import deque
 from dataclasses import dataclass, field
@@ -29,7 +28,7 @@ import numpy as np
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.gui.protocol import encode_frame
-from botlab.messages import channels, lidar_ccw_angles, wrap_angle
+from botlab.messages import channels, decode_particles, lidar_ccw_angles, wrap_angle
 from botlab.planning.frontiers import find_frontiers
 from botlab.planning.obstacle_distance_grid import obstacle_distances
 from botlab.slam.occupancy_grid import OccupancyGrid
@@ -48,11 +47,6 @@ EXPLORATION_STATES = ("Initializing", "Exploring map", "Returning home",
 _POSE_DTYPE = np.dtype([("fp", "S8"), ("utime", ">i8"), ("x", ">f4"), ("y", ">f4"), ("theta", ">f4")])
 _POSE_FP = msgs.pose_xyt_t._get_packed_fingerprint()
 _ODOM_FP = msgs.odometry_t._get_packed_fingerprint()
-# particles_t after its fingerprint: int64 utime, int32 n, then n particle_t (pose, parent, weight).
-_PARTICLE_DTYPE = np.dtype([("utime", ">i8"), ("x", ">f4"), ("y", ">f4"), ("theta", ">f4"),
-                            ("putime", ">i8"), ("px", ">f4"), ("py", ">f4"), ("ptheta", ">f4"),
-                            ("weight", ">f8")])
-_PARTICLES_FP = msgs.particles_t._get_packed_fingerprint()
 HISTORY = 4096          # poses kept per channel for interpolating laser rays
 TRACE_MAX = 200_000     # trace points kept per channel (oldest dropped beyond)
 TRACE_MIN_STEP = 0.005  # m: a trace point is kept when the robot moved this far...
@@ -369,14 +363,13 @@ class Hub:
     def _on_particles(self, data: bytes) -> None:
         """Decoded with one array view: the generated decoder builds an object per particle,
         too slow for the tens of thousands of global localization."""
-        n = struct.unpack_from(">i", data, 16)[0] if len(data) >= 20 else -1
-        if data[:8] != _PARTICLES_FP or n < 0 or len(data) != 20 + n * _PARTICLE_DTYPE.itemsize:
+        try:
+            utime, rec = decode_particles(data)
+        except ValueError:
             self.decode_errors[channels.SLAM_PARTICLES] = self.decode_errors.get(channels.SLAM_PARTICLES, 0) + 1
             return
-        rec = np.frombuffer(data, _PARTICLE_DTYPE, n, 20)
         arr = np.column_stack([rec["x"], rec["y"], rec["theta"], rec["weight"]]).astype(np.float32)
-        utime = struct.unpack_from(">q", data, 8)[0]
-        self.slots["particles"].set({"utime": int(utime), "count": n}, {"particles": arr})
+        self.slots["particles"].set({"utime": int(utime), "count": len(rec)}, {"particles": arr})
 
     def _on_path(self, data: bytes) -> None:
         m = self._decode(channels.CONTROLLER_PATH, msgs.robot_path_t, data)

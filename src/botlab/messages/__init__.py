@@ -7,6 +7,7 @@ Types are looked up by their 8-byte fingerprint. ``pose_xyt_t`` and ``odometry_t
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 
@@ -84,3 +85,33 @@ def pose_msg(utime: int, x: float, y: float, theta: float, t: type = msgs.pose_x
     m = t()
     m.utime, m.x, m.y, m.theta = int(utime), float(x), float(y), float(theta)
     return m
+
+
+# particles_t after its fingerprint: int64 utime, int32 n, then n particle_t (pose, parent, weight).
+PARTICLE_DTYPE = np.dtype([("utime", ">i8"), ("x", ">f4"), ("y", ">f4"), ("theta", ">f4"),
+                           ("putime", ">i8"), ("px", ">f4"), ("py", ">f4"), ("ptheta", ">f4"),
+                           ("weight", ">f8")])
+
+
+def encode_particles(utime: int, x, y, theta, parent_x, parent_y, parent_theta, weights) -> bytes:
+    """A ``particles_t`` encoded straight from arrays (the generated encoder builds one object
+    per particle, far too slow for thousands of particles per scan)."""
+    n = len(x)
+    rec = np.empty(n, dtype=PARTICLE_DTYPE)
+    rec["utime"] = rec["putime"] = utime
+    rec["x"], rec["y"], rec["theta"] = x, y, theta
+    rec["px"], rec["py"], rec["ptheta"] = parent_x, parent_y, parent_theta
+    rec["weight"] = weights
+    return fingerprint(msgs.particles_t) + struct.pack(">qi", utime, n) + rec.tobytes()
+
+
+def decode_particles(data: bytes) -> tuple[int, np.ndarray]:
+    """A ``particles_t`` as (utime, structured array with fields x, y, theta, px, py, ptheta,
+    weight), one array view of the bytes; ValueError when they are not a whole particles_t."""
+    head = len(fingerprint(msgs.particles_t))
+    n = struct.unpack_from(">i", data, head + 8)[0] if len(data) >= head + 12 else -1
+    if bytes(data[:head]) != fingerprint(msgs.particles_t) or n < 0 \
+            or len(data) != head + 12 + n * PARTICLE_DTYPE.itemsize:
+        raise ValueError("not a whole particles_t")
+    utime = struct.unpack_from(">q", data, head)[0]
+    return utime, np.frombuffer(data, dtype=PARTICLE_DTYPE, count=n, offset=head + 12)

@@ -24,7 +24,7 @@ from botlab.report.common import (
 )
 from botlab.runtime.node import Node
 from botlab.sim.worlds import load_world
-from botlab.slam.slam_node import decode_particles
+from botlab.messages import decode_particles
 
 LOCALIZE_SEED = 1
 KEPT_PARTICLES = 5000   # per SLAM_PARTICLES message, for the pictures

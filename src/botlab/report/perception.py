@@ -25,7 +25,7 @@ from botlab.report.common import Context, Figure, Item, Table, new_figure, save
 from botlab.runtime.lcmlog import read_events
 from botlab.sim.worlds import load_world
 from botlab.slam.moving_laser_scan import interpolate_poses
-from botlab.slam.slam_node import decode_particles
+from botlab.messages import decode_particles
 
 PF_COUNTS = (100, 300, 500, 1000)   # the lab report's table
 SQUARE_PARTICLES = 300

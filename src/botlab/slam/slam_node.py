@@ -26,16 +26,12 @@ import numpy as np
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.fileio import atomic_open
-from botlab.messages import channels, fingerprint, pose_msg
+from botlab.messages import channels, encode_particles, fingerprint, pose_msg
 from botlab.runtime.node import Node
 from botlab.slam.map_files import load_grid
 from botlab.slam.moving_laser_scan import LidarScan, relative_pose
 from botlab.slam.occupancy_grid import MapFileError, OccupancyGrid
 from botlab.slam.slam import MAPPING_ONLY, Slam, SlamResult, compose
-
-_PARTICLE = np.dtype([("utime", ">i8"), ("x", ">f4"), ("y", ">f4"), ("theta", ">f4"),
-                      ("putime", ">i8"), ("px", ">f4"), ("py", ">f4"), ("ptheta", ">f4"),
-                      ("weight", ">f8")])
 
 
 log = logging.getLogger("botlab.slam")
@@ -96,26 +92,6 @@ def load_checkpoint(path: Path) -> tuple[OccupancyGrid, tuple, tuple] | None:
     if len(pose) != 3 or len(odom) != 3 or not all(map(math.isfinite, pose + odom)):
         raise MapFileError(f"{meta}: not a SLAM checkpoint (pose and odometry)")
     return OccupancyGrid.load_map(path), pose, odom
-
-
-def encode_particles(utime: int, x, y, theta, parent_x, parent_y, parent_theta, weights) -> bytes:
-    """A ``particles_t`` encoded straight from arrays (the generated encoder builds one object
-    per particle, far too slow for thousands of particles per scan)."""
-    n = len(x)
-    rec = np.empty(n, dtype=_PARTICLE)
-    rec["utime"] = rec["putime"] = utime
-    rec["x"], rec["y"], rec["theta"] = x, y, theta
-    rec["px"], rec["py"], rec["ptheta"] = parent_x, parent_y, parent_theta
-    rec["weight"] = weights
-    return fingerprint(msgs.particles_t) + struct.pack(">qi", utime, n) + rec.tobytes()
-
-
-def decode_particles(data: bytes) -> tuple[int, np.ndarray]:
-    """A ``particles_t`` as (utime, structured array with fields x, y, theta, px, py, ptheta,
-    weight), read straight from the bytes (the inverse of :func:`encode_particles`)."""
-    head = len(fingerprint(msgs.particles_t))
-    utime, n = struct.unpack_from(">qi", data, head)
-    return utime, np.frombuffer(data, dtype=_PARTICLE, count=n, offset=head + 12)
 
 
 def encode_grid(utime: int, grid: OccupancyGrid) -> bytes:
