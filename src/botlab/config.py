@@ -132,6 +132,7 @@ class SlamConfig:
     hit_odds: int
     miss_odds: int
     hit_gap: int
+    outlier_tolerance: float
     max_laser_distance: float
     min_laser_distance: float
     map_width: int
@@ -178,6 +179,16 @@ class SlamConfig:
     converged_theta: float
     converged_weight: float
     converged_updates: int
+    search_margin: float
+    recover_margin: float
+    doubt_threshold: float
+    search_every: float
+    search_stride: float
+    search_heading_step: float
+    search_sigma: float
+    search_points: int
+    search_voxel: float
+    search_window: float
     mode: str
     map_file: str
     global_localization: bool
@@ -388,10 +399,14 @@ _RULES: dict[str, tuple[float | None, float | None, bool]] = {
 }
 _RULES.update({
     "slam.hit_odds": (0, 127, False), "slam.miss_odds": (0, 127, False), "slam.hit_gap": (0, None, False),
+    "slam.outlier_tolerance": (0.0, None, False),
     "slam.parallel_min_particles": (0, None, False),
     "slam.z_hit": (0.0, 1.0, False), "slam.z_rand": (0.0, 1.0, False),
     "slam.resample_threshold": (0.0, 1.0, False), "slam.cluster_radius": (0.0, None, True),
     "slam.global_particles": (0, None, True), "slam.converged_weight": (0.0, 1.0, False),
+    "slam.search_margin": (0.0, None, False), "slam.recover_margin": (0.0, None, False),
+    "slam.doubt_threshold": (0.0, 1.0, False), "slam.search_every": (0.0, None, False),
+    **{f"slam.search_{k}": (0, None, True) for k in ("stride", "heading_step", "sigma", "points", "voxel", "window")},
     "lidar.dropout_probability": (0.0, 1.0, False), "sim.slip_probability": (0.0, 1.0, False),
     "sim.encoder_glitch_probability": (0.0, 1.0, False), "gui.port": (0, 65535, False),
 })

@@ -115,3 +115,33 @@ def test_nan_and_zero_ranges_change_nothing():
     grid = OccupancyGrid.empty(50, 50, 0.05)
     Mapping().update(grid, scan_from(0.0, 0.0, [0.0, 1.0, 2.0], [np.nan, 0.0, -1.0]))
     assert not grid.cells.any()
+
+
+def test_isolated_returns():
+    from botlab.slam.mapping import isolated_returns
+
+    r = np.full(12, 2.0)
+    assert not isolated_returns(r, 0.15).any()
+    r[4], r[0] = 0.6, 3.5           # two spikes (the first wraps round to the last ray)
+    r[8:10] = 1.0                    # two rays on a near object agree with each other
+    assert np.flatnonzero(isolated_returns(r, 0.15)).tolist() == [0, 4]
+    assert not isolated_returns(r, 0.0).any()     # 0: the lab's rule, nothing dropped
+    r[6] = 0.0                       # no return is never an outlier
+    assert not isolated_returns(r, 0.15)[6]
+
+
+def test_mapping_drops_isolated_returns():
+    from botlab.slam.mapping import Mapping
+    from botlab.slam.moving_laser_scan import MovingLaserScan
+
+    n = 360
+    th = np.linspace(-np.pi, np.pi, n, endpoint=False)
+    r = np.full(n, 2.0)
+    r[::37] = 0.7                    # isolated short returns inside the free space
+    scan = MovingLaserScan(np.zeros(n), np.zeros(n), th, r, np.zeros(n, np.int64))
+    for tol, expect_speckles in ((0.15, False), (0.0, True)):
+        grid = OccupancyGrid.empty(100, 100, 0.05, -2.5, -2.5)
+        Mapping(outlier_tolerance=tol).update(grid, scan)
+        ys, xs = np.nonzero(grid.cells > 0)
+        d = np.hypot(*grid.cell_to_world(xs, ys)) if xs.size else np.zeros(0)
+        assert (d < 1.5).any() == expect_speckles

@@ -1,11 +1,13 @@
 """The global-localization driver: turn in place, then wander carefully until SLAM is sure.
 
-Subscribes ``LIDAR``, ``ODOMETRY`` and ``SLAM_STATUS``; publishes ``MBOT_MOTOR_COMMAND``. Phase
-one turns a full turn in place; phase two wanders with
-:func:`botlab.planning.wander.wander_step`. A cloud can collapse onto a place that merely
-looks like the right one (mazes repeat themselves), so the driver is *sure* only once SLAM has
-said converged without a break while the robot drove ``sure_distance`` metres: new views that
-keep agreeing with the map. Then it stops.
+Subscribes ``LIDAR``, ``ODOMETRY`` and ``SLAM_STATUS``; publishes ``MBOT_MOTOR_COMMAND``. The
+robot first stands ``settle`` seconds (the firmware samples the gyro's bias while the wheels are
+still; without it the odometry's heading is the encoders' alone, which drifts). Phase one then
+turns a full turn in place; phase two wanders with
+:func:`botlab.planning.wander.wander_step`. SLAM says converged only once its estimate is the
+one place in the map where the scans seen so far fit (an exhaustive search checks it); the
+driver is *sure* once SLAM has said so without a break while the robot drove ``sure_distance``
+metres more. Then it stops.
 """
 
 from __future__ import annotations
@@ -23,15 +25,16 @@ class WanderNode(Node):
     name = "wander"
 
     def __init__(self, config: Config, rate_hz: float = 10.0, turn_speed: float = 1.0,
-                 sure_distance: float = 1.5) -> None:
+                 sure_hold: float = 1.0, settle: float = 1.5) -> None:
         super().__init__()
         self.params = WanderParams(robot_radius=config.robot.radius)
         self.turn_speed = turn_speed
-        self.sure_distance = sure_distance
+        self.sure_hold_us = round(sure_hold * 1e6)
+        self.settle_us = round(settle * 1e6)
+        self._start: int | None = None
         self.turned = 0.0
         self.scan: msgs.lidar_t | None = None
-        self.converged = False
-        self.streak_distance = 0.0   # m driven since SLAM last became converged
+        self.converged_since: int | None = None  # utime SLAM last became converged
         self.sure_utime: int | None = None
         self._odom: tuple[float, float, float] | None = None
         self.state = WanderState()
@@ -49,17 +52,15 @@ class WanderNode(Node):
         self.scan = m
 
     def on_odometry(self, m: msgs.odometry_t) -> None:
-        if self._odom is not None and self.converged:
-            self.streak_distance += math.hypot(m.x - self._odom[0], m.y - self._odom[1])
         self._odom = (m.x, m.y, m.theta)
 
     def on_status(self, m: msgs.slam_status_t) -> None:
-        if not m.converged:
-            self.converged, self.streak_distance = False, 0.0
+        if not m.converged or self.turned < 2 * math.pi:
+            self.converged_since = None
             return
-        self.converged = True
-        if (self.sure_utime is None and self.turned >= 2 * math.pi
-                and self.streak_distance >= self.sure_distance):
+        if self.converged_since is None:
+            self.converged_since = m.utime
+        if self.sure_utime is None and m.utime - self.converged_since >= self.sure_hold_us:
             self.sure_utime = m.utime
 
     def command(self, utime: int, v: float, w: float) -> None:
@@ -68,7 +69,8 @@ class WanderNode(Node):
         self.publish(channels.MBOT_MOTOR_COMMAND, c)
 
     def tick(self, utime: int) -> None:
-        if self.sure:
+        self._start = utime if self._start is None else self._start
+        if self.sure or utime - self._start < self.settle_us:
             self.command(utime, 0.0, 0.0)
         elif self.turned < 2 * math.pi:
             self.turned += self.turn_speed * self.period

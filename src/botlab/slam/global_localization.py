@@ -5,24 +5,32 @@ the map's free cells (log-odds < 0) with uniform headings, and the filter runs a
 the robot turns in place and moves. Most particles die at the first resamplings; the survivors
 gather where the scans fit.
 
-Whether the estimate can be trusted (:class:`ConvergenceMonitor`) is decided from the cloud,
-never from the truth: the best cluster must hold ``converged_weight`` of the weight with a
-position spread under ``converged_xy`` and a heading spread under ``converged_theta``, for
-``converged_updates`` filter updates in a row during which the estimate did not jump (moved no
-more than ``2 converged_xy + the odometry's own motion``). A cloud split between two places
-that fit equally well fails the weight test; one that has just collapsed onto a wrong place
-must stay put for several updates while the robot moves and the scans keep agreeing.
+Whether the estimate can be trusted is decided from the data, never from the truth, in two
+steps. :class:`ConvergenceMonitor` watches the cloud: the best cluster must hold
+``converged_weight`` of the weight with a position spread under ``converged_xy`` and a heading
+spread under ``converged_theta``, for ``converged_updates`` filter updates in a row during
+which the estimate did not jump. A tight cloud only says the particles agree, and in a maze
+that repeats itself they can all have died at a look-alike place before the view that tells
+the places apart came in. So a converged cloud is then checked by :func:`judge` against an
+exhaustive search of the whole map for the scans seen so far
+(:class:`~botlab.slam.pose_search.PoseSearch`): the estimate is trusted only when it is the
+best place and every other place fits at least ``search_margin`` (log-likelihood) worse.
+Otherwise the particles are spread over every place within the margin (:func:`reseed`) and the
+robot drives on until one of them wins. In a map with an exact symmetry (the regular hexagon)
+the places never separate, and the estimate is never trusted.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from botlab.errors import BotlabError
 from botlab.slam.occupancy_grid import OccupancyGrid
 from botlab.slam.particle_filter import Estimate, ParticleFilter
+from botlab.slam.pose_search import Hypothesis
 
 
 class FreeSpaceSampler:
@@ -92,3 +100,43 @@ class ConvergenceMonitor:
     def reset(self) -> None:
         self.streak = 0
         self._last = None
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What an exhaustive search says of the filter's estimate: ``unique`` when the estimate is
+    the best place and every distinct place fits at least ``margin`` worse; ``hypotheses``
+    the places within ``margin`` of the best (best first), for the filter to keep alive."""
+
+    unique: bool
+    hypotheses: tuple[Hypothesis, ...]
+    best: Hypothesis
+    estimate: Hypothesis
+    same_distance: float = 0.3
+    same_angle: float = 0.5
+
+    def place_of(self, h: Hypothesis) -> Hypothesis | None:
+        """The kept hypothesis that is the same place as ``h``, if any."""
+        return next((k for k in self.hypotheses if h.near(k.pose, self.same_distance, self.same_angle)), None)
+
+
+def judge(found: list[Hypothesis], estimate: Hypothesis, margin: float,
+          same_distance: float = 0.3, same_angle: float = 0.5) -> Verdict:
+    """Compare the estimate's score with the search's places (see :class:`Verdict`); two poses
+    within ``same_distance`` m and ``same_angle`` rad are one place."""
+    places = sorted([*found, estimate], key=lambda h: -h.score)
+    best = places[0]
+    kept: list[Hypothesis] = []
+    for h in places:
+        if h.score >= best.score - margin and not any(h.near(k.pose, same_distance, same_angle) for k in kept):
+            kept.append(h)
+    unique = len(kept) == 1 and estimate.near(best.pose, same_distance, same_angle)
+    return Verdict(unique, tuple(kept), best, estimate, same_distance, same_angle)
+
+
+def reseed(pf: ParticleFilter, hypotheses, sigma_xy: float = 0.02, sigma_theta: float = 0.03) -> None:
+    """Spread the filter's particles evenly over ``hypotheses`` (poses), normally around each."""
+    poses = np.array([h.pose for h in hypotheses], float)
+    which = np.arange(pf.n) % len(poses)
+    noise = pf.rng.standard_normal((pf.n, 3)) * (sigma_xy, sigma_xy, sigma_theta)
+    pf.set_particles(poses[which] + noise)

@@ -11,6 +11,13 @@ unmarked: with range noise the hits on a surface fall on both sides of a cell ed
 that lands in the farther cell would otherwise mark the nearer one free, which thins walls
 seen at a grazing angle and moves them away from the robot.
 
+An isolated return is not mapped (``[slam] outlier_tolerance``; 0 is the lab's rule): a ray
+whose range differs by more than the tolerance plus 5 % of its range from both rays beside it
+in the turn is a spurious return (a lidar's mixed pixel, a reflection). One such hit in free
+space takes several rays crossing the cell to erase, and one too long crosses a wall and marks
+the far side free. A real obstacle so thin that one ray alone sees it is lost with them, and so
+are rays that graze a wall at more than about 75 degrees of incidence.
+
 World -> cell uses ``floor`` here: it is the lab's truncation for every point inside the grid,
 and it keeps a ray end just outside the grid from being folded onto the border cell.
 """
@@ -27,6 +34,7 @@ from botlab.slam.occupancy_grid import OccupancyGrid
 
 LOG_ODDS_MAX = 127
 LOG_ODDS_MIN = -127
+RELATIVE_TOLERANCE = 0.05  # of a ray's range, added to outlier_tolerance (range noise grows with range)
 
 
 @njit(cache=True)
@@ -99,13 +107,25 @@ def integrate_rays(grid: OccupancyGrid, x, y, theta, ranges, hit_odds: int, miss
                int(hit_odds), int(miss_odds), f64(min_range), f64(max_range), int(hit_gap))
 
 
+def isolated_returns(ranges: np.ndarray, tolerance: float) -> np.ndarray:
+    """Which rays (in turn order) are isolated returns: a range that differs by more than
+    ``tolerance + RELATIVE_TOLERANCE * range`` from both neighbouring rays (the turn wraps
+    round; a neighbour with no return, 0, differs)."""
+    r = np.asarray(ranges, dtype=np.float64)
+    if r.size < 3 or tolerance <= 0:
+        return np.zeros(r.size, dtype=bool)
+    tol = tolerance + RELATIVE_TOLERANCE * r
+    return (r > 0) & (np.abs(r - np.roll(r, 1)) > tol) & (np.abs(r - np.roll(r, -1)) > tol)
+
+
 class Mapping:
     """Log-odds mapping with the lab's parameters (``[slam]`` hit_odds, miss_odds,
-    min_laser_distance, max_laser_distance)."""
+    min_laser_distance, max_laser_distance) and botlab's hit_gap and outlier_tolerance."""
 
     def __init__(self, hit_odds: int = 3, miss_odds: int = 1, min_range: float = 0.15,
-                 max_range: float = 5.0, hit_gap: int = 0) -> None:
+                 max_range: float = 5.0, hit_gap: int = 0, outlier_tolerance: float = 0.0) -> None:
         self.hit_gap = int(hit_gap)
+        self.outlier_tolerance = float(outlier_tolerance)
         self.hit_odds = int(hit_odds)
         self.miss_odds = int(miss_odds)
         self.min_range = float(min_range)
@@ -114,9 +134,14 @@ class Mapping:
     @classmethod
     def from_config(cls, slam) -> "Mapping":
         return cls(slam.hit_odds, slam.miss_odds, slam.min_laser_distance, slam.max_laser_distance,
-                   slam.hit_gap)
+                   slam.hit_gap, slam.outlier_tolerance)
 
     def update(self, grid: OccupancyGrid, scan: MovingLaserScan) -> None:
-        """Integrate a map-frame moving laser scan into ``grid`` (in place)."""
-        integrate_rays(grid, scan.x, scan.y, scan.theta, scan.ranges, self.hit_odds,
+        """Integrate a map-frame moving laser scan into ``grid`` (in place), isolated returns
+        dropped."""
+        ranges = scan.ranges
+        outliers = isolated_returns(ranges, self.outlier_tolerance)
+        if outliers.any():
+            ranges = np.where(outliers, 0.0, ranges)  # below min_range: not integrated
+        integrate_rays(grid, scan.x, scan.y, scan.theta, ranges, self.hit_odds,
                        self.miss_odds, self.min_range, self.max_range, self.hit_gap)

@@ -15,6 +15,13 @@ interpolated at its own time. Per scan, by mode:
 The pose reported for a scan is at its last ray's time: the filter's estimate composed with
 the odometry moved since the filter's last update (the filter is not updated while the robot
 stands still, below ``min_dist`` / ``min_theta``).
+
+While tracking (full mode, and localization from a known start) SLAM is lost when augmented
+MCL's fit collapses or the estimate has just jumped; a collapse starts an exhaustive search of
+the map for the scans seen since (:meth:`Slam._recover`), which keeps the estimate, moves the
+particles to the one place that fits clearly better (the kidnapped robot), or holds SLAM lost
+while several places fit. Global localization checks a converged cloud the same way
+(:mod:`botlab.slam.global_localization`).
 """
 
 from __future__ import annotations
@@ -28,11 +35,13 @@ import numpy as np
 from botlab.config import Config
 from botlab.errors import BotlabError
 from botlab.messages import wrap_angle
-from botlab.slam.global_localization import ConvergenceMonitor, FreeSpaceSampler, spread_uniformly
+from botlab.slam.global_localization import (ConvergenceMonitor, FreeSpaceSampler, judge, reseed,
+                                             spread_uniformly)
 from botlab.slam.mapping import Mapping
 from botlab.slam.moving_laser_scan import LidarScan, PoseHistory, moving_laser_scan, relative_pose
 from botlab.slam.occupancy_grid import OccupancyGrid
 from botlab.slam.particle_filter import Estimate, ParticleFilter
+from botlab.slam.pose_search import PoseSearch, ScanHistory
 
 FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY = "full", "mapping-only", "localization-only", "action-only"
 MODES = (FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY)
@@ -99,6 +108,19 @@ class Slam:
         self.jumps = 0
         self.filter: ParticleFilter | None = None
         self.monitor: ConvergenceMonitor | None = None
+        # Global localization: the scans seen so far, the exhaustive search that checks the
+        # filter's estimate against them, and whether the current estimate passed it.
+        self.history = ScanHistory(s.search_voxel, s.min_laser_distance, s.max_laser_distance,
+                                   s.search_window)
+        self.search: PoseSearch | None = None
+        self.verified = False
+        self.search_version = -1
+        self.checks: list = []
+        self._checked_odometry: np.ndarray | None = None
+        self._search_since: int | None = None   # tracking: when the fit collapsed and the search began
+        self._search_utime: int | None = None   # ... and when it last ran
+        self._search_after_jump = False          # ... and whether a jump of the estimate began it
+        self._search_end_odometry: np.ndarray | None = None  # the odometry when the last one ended
         if mode != MAPPING_ONLY:
             if global_localization and num_particles is None:
                 num_particles = s.global_particles
@@ -175,10 +197,102 @@ class Slam:
                 pf.resize(self.config.slam.num_particles)  # found: track with the usual count
         since = relative_pose(self._last_odometry, odom_end[None, :])[0]
         pose = compose(pf.estimate.pose, since)
-        lost = pf.lost or self._relocalizing(scan.end_time, pose, odom_end)
+        jumped = self._relocalizing(scan.end_time, pose, odom_end)
+        lost = pf.lost or jumped
+        if self._watch_jumps:
+            lost = self._recover(jumped, body, pose, odom_end, scan.end_time)
         if self.mode == ACTION_ONLY or (self.mode == FULL and not lost):
             self._map(body.transformed(pose))  # never map from a pose that cannot be trusted
-        return SlamResult(scan.end_time, pose, updated, pf.estimate, lost, self.monitor.converged)
+        converged = self.monitor.converged
+        if self.global_localization:
+            self.history.add(body, odom_end)
+            converged = converged and self._verify(pose, odom_end)
+        return SlamResult(scan.end_time, pose, updated, pf.estimate, lost, converged)
+
+    def _check(self, pose, odom, margin: float):
+        """The exhaustive search's verdict on ``pose`` for the scan history, the robot at the
+        odometry pose ``odom`` (:func:`~botlab.slam.global_localization.judge`)."""
+        s = self.config.slam
+        if self.search is None or self.search_version != self.map_version:
+            self.search = PoseSearch(self.grid, self.filter.sensor, self.config.robot.radius * 0.8,
+                                     s.search_stride, math.radians(s.search_heading_step),
+                                     s.search_sigma, s.search_points)
+            self.search_version = self.map_version
+        x, y = self.history.relative_to(odom)
+        verdict = judge(self.search.hypotheses(x, y), self.search.score(pose, x, y), margin)
+        self.checks.append(verdict)
+        return verdict
+
+    def _reseed(self, hypotheses, odom) -> None:
+        reseed(self.filter, hypotheses)
+        self._last_odometry = odom
+
+    def _verify(self, pose, odom) -> bool:
+        """Global localization: whether the converged estimate ``pose`` is the one place in the
+        map where the scan history fits. Checked again only after the robot moved
+        ``slam.search_every`` m or turned 1 rad since the last check; a failed check spreads the
+        particles over every place that fits as well."""
+        if self.verified:
+            return True
+        if self._checked_odometry is not None:
+            moved = relative_pose(self._checked_odometry, odom[None, :])[0]
+            if math.hypot(moved[0], moved[1]) < self.config.slam.search_every and abs(moved[2]) < 1.0:
+                return False
+        self._checked_odometry = odom
+        verdict = self._check(pose, odom, self.config.slam.search_margin)
+        if verdict.unique:
+            self.verified = True
+        else:
+            self._reseed(verdict.hypotheses, odom)
+            self.monitor.reset()
+        return self.verified
+
+    def _recover(self, jumped: bool, body, pose, odom, utime: int) -> bool:
+        """Tracking (full mode, localization from a known start): when the filter's fit
+        collapses, or falls below ``slam.doubt_threshold`` of its long-term level (at most
+        once a second), or its estimate jumps (augmented MCL's random particles took over), search
+        the map for where the robot is, from the scans seen since (the robot stands while SLAM
+        is lost, so one view is what there is). A place that fits ``slam.recover_margin``
+        better than every other takes the particles. After a collapse without a jump the estimate is
+        also kept while no place fits that much better than it (the robot was more likely not
+        carried off). Otherwise SLAM stays lost, the particles spread over the places that fit,
+        and the search is repeated every second; augmented MCL's random particles are held back
+        meanwhile. Returns whether SLAM is lost (``jumped``: the estimate jumped lately)."""
+        pf = self.filter
+        if self._search_since is None:
+            jumped_now = self._jump_utime == utime
+            doubt = (pf.w_slow > 0 and pf.w_fast < self.config.slam.doubt_threshold * pf.w_slow
+                     and (self._search_utime is None or utime - self._search_utime >= 1e6))
+            if not (pf.lost or jumped_now or doubt):
+                return jumped
+            self._search_since, self._search_utime = utime, None
+            self._search_after_jump = jumped_now
+            if not self._standing_since_search(odom):
+                self.history.clear()  # scans from before: another place, if the robot was carried
+            self.filter.random_injection = False
+        self.history.add(body, odom)
+        if self._search_utime is not None and utime - self._search_utime < 1e6:
+            return True
+        self._search_utime = utime
+        verdict = self._check(pose, odom, self.config.slam.recover_margin)
+        mine = verdict.place_of(verdict.estimate)
+        if len(verdict.hypotheses) == 1 or (mine is not None and not self._search_after_jump):
+            self._reseed((mine or verdict.best,), odom)
+            self._search_since, self._search_end_odometry = None, odom
+            self.filter.random_injection = self.config.slam.random_injection
+            if mine is None:  # moved to another place: lost for slam.lost_hold, not a new jump
+                self._reported, self._jump_utime = None, utime
+                return True
+            return jumped
+        self._reseed(verdict.hypotheses, odom)
+        return True
+
+    def _standing_since_search(self, odom) -> bool:
+        """Whether the robot has not moved since the last search ended (its scans still hold)."""
+        if self._search_end_odometry is None:
+            return False
+        moved = relative_pose(self._search_end_odometry, odom[None, :])[0]
+        return math.hypot(moved[0], moved[1]) < 0.02 and abs(moved[2]) < 0.05
 
     def _relocalizing(self, utime: int, pose, odom) -> bool:
         """Whether the estimate jumped within the last ``slam.lost_hold`` s: moved more than
