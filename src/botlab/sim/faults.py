@@ -56,8 +56,8 @@ PRESETS: dict[str, tuple[str, ...]] = {
                       "MBOT_MOTOR_COMMAND\""), "faults.lose_probability=0.1"),
     "message_delay": ("faults.delay_channels=\"LIDAR,ODOMETRY,SLAM_POSE,MBOT_MOTOR_COMMAND\"",
                       "faults.delay=0.05", "faults.delay_jitter=0.05"),
-    "slam_restart": ("faults.restart_node=\"slam\"", "faults.restart_time=60.0", "faults.restart_downtime=2.0"),
-    "controller_restart": ("faults.restart_node=\"motion_controller\"", "faults.restart_time=60.0",
+    "slam_restart": ("faults.restart_node=\"slam\"", "faults.restart_time=30.0", "faults.restart_downtime=2.0"),
+    "controller_restart": ("faults.restart_node=\"motion_controller\"", "faults.restart_time=30.0",
                            "faults.restart_downtime=2.0"),
     "kidnap": ("faults.kidnap_time=30.0", "faults.kidnap_distance=1.0"),
 }
