@@ -94,3 +94,33 @@ def test_judge():
     assert not v.unique and [h.pose for h in v.hypotheses] == [a.pose, b.pose]
     v = judge([a, b], b, 30.0)   # the estimate is the worse place
     assert not v.unique and v.best == a and v.hypotheses == (a,)
+
+
+def test_tracking_slam_finds_a_robot_carried_elsewhere():
+    """Localization from a known start while the robot turns in place; after 2 s it is
+    carried elsewhere: the fit collapses, SLAM says lost, the search finds the place, and
+    SLAM is found there."""
+    from botlab.slam.moving_laser_scan import LidarScan
+    from botlab.slam.slam import LOCALIZATION_ONLY, Slam
+
+    world = load_world("obstacle_arena")
+    believed, actual = (0.0, 0.0, 0.0), (-0.08, 1.9, 2.5)
+    cfg = default_config().replace(slam={"start_x": believed[0], "start_y": believed[1],
+                                         "start_theta": believed[2]})
+    slam = Slam(cfg, LOCALIZATION_ONLY, known_map(world))
+    angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    results = []
+    for k in range(80):
+        t, turn = 100_000 * (k + 1), 0.05 * k
+        slam.add_odometry(t - 50_000, (0.0, 0.0, turn - 0.025))
+        at = believed if k < 20 else actual
+        d, _ = cast_rays(world, at[0], at[1], angles + at[2] + turn, 5.0)
+        scan = LidarScan(t, np.where(d > 0, d, 0.0), angles, np.full(angles.size, t, np.int64))
+        slam.add_scan(scan)
+        results += slam.add_odometry(t, (0.0, 0.0, turn))
+    assert not any(r.lost for r in results[:19])
+    assert any(r.lost for r in results[19:])
+    last = results[-1]
+    assert not last.lost
+    assert math.hypot(last.pose[0] - actual[0], last.pose[1] - actual[1]) < 0.05
+    assert abs(wrap_angle(last.pose[2] - (actual[2] + 0.05 * 79))) < math.radians(3)
