@@ -29,6 +29,7 @@ from botlab.control.step_test_node import StepTestNode
 from botlab.control.umbmark import return_error, square_path, umbmark
 from botlab.errors import BotlabError
 from botlab.messages import wrap_angle
+from botlab.missions.drive import read_waypoints
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.realtime import RealtimeRunner
@@ -500,37 +501,13 @@ def umbmark_cmd(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-def _read_waypoints(path: str) -> list[tuple[float, float]]:
-    try:
-        lines = Path(path).read_text().splitlines()
-    except OSError as exc:
-        raise BotlabError(f"{path}: cannot read ({exc.strerror})") from None
-    pts = []
-    for n, line in enumerate(lines, start=1):
-        parts = line.split("#", 1)[0].replace(",", " ").split()
-        if not parts:
-            continue
-        try:
-            if len(parts) not in (2, 3):
-                raise ValueError
-            x, y = float(parts[0]), float(parts[1])
-        except ValueError:
-            raise BotlabError(f"{path}:{n}: expected 'x y', got {line.strip()!r}") from None
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise BotlabError(f"{path}:{n}: coordinates must be finite")
-        pts.append((x, y))
-    if not pts:
-        raise BotlabError(f"{path}: no waypoints")
-    return pts
-
-
 def drive_waypoints(args: argparse.Namespace) -> int:
     from botlab.control import plots
 
     config = config_from_args(args)
     world = None
     if args.file:
-        points = _read_waypoints(args.file)
+        points = read_waypoints(args.file)
     elif args.url:
         raise BotlabError("give a waypoint file: --tour needs the simulated world")
     else:

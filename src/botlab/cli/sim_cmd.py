@@ -146,8 +146,8 @@ def run(args: argparse.Namespace) -> int:
             raise BotlabError(f"world {world.name} has no tour: use --drive path:FILE")
         make_path = waypoint_path(world.start, list(world.tour), args.laps)
     elif drive.startswith("path:"):
-        from botlab.cli.control_cmd import _read_waypoints
-        make_path = waypoint_path(world.start, _read_waypoints(drive[5:]), 1)
+        from botlab.missions.drive import read_waypoints
+        make_path = waypoint_path(world.start, read_waypoints(drive[5:]), 1)
 
     mc = config.motion_controller
     if make_path is not None:

@@ -8,6 +8,7 @@ optional log recorder and any extra nodes (SLAM, observers). Deterministic for a
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -16,6 +17,7 @@ from pathlib import Path
 from botlab.config import Config
 from botlab.control.motion_controller_node import MotionControllerNode
 from botlab.control.path_run_node import PathRunNode
+from botlab.errors import BotlabError
 from botlab.messages import channels
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
@@ -76,3 +78,29 @@ def record_tour(config: Config, world: World, laps: int, log: str | Path, seed: 
     if not drive.finished:
         raise RuntimeError(f"the {world.name} tour did not finish in {drive.sim_s:.0f} s")
     return drive
+
+
+def read_waypoints(path: str | Path) -> list[tuple[float, float]]:
+    """Waypoints from a text file: one ``x y`` (or ``x,y``, a third value ignored) per line,
+    ``#`` comments; a bad file raises :class:`BotlabError` naming it and the line."""
+    try:
+        lines = Path(path).read_text().splitlines()
+    except OSError as exc:
+        raise BotlabError(f"{path}: cannot read ({exc.strerror})") from None
+    pts = []
+    for n, line in enumerate(lines, start=1):
+        parts = line.split("#", 1)[0].replace(",", " ").split()
+        if not parts:
+            continue
+        try:
+            if len(parts) not in (2, 3):
+                raise ValueError
+            x, y = float(parts[0]), float(parts[1])
+        except ValueError:
+            raise BotlabError(f"{path}:{n}: expected 'x y', got {line.strip()!r}") from None
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise BotlabError(f"{path}:{n}: coordinates must be finite")
+        pts.append((x, y))
+    if not pts:
+        raise BotlabError(f"{path}: no waypoints")
+    return pts

@@ -1,6 +1,8 @@
 """Global localization mission: the robot is put somewhere in a known map without being told
-where; SLAM (localization-only, particles over all free space) runs while the robot turns in
-place and then wanders on its lidar, until SLAM says the estimate can be trusted."""
+where; SLAM (localization-only, particles over all free space) runs while the robot stands
+1.5 s, turns in place and then wanders on its lidar, until SLAM says the estimate can be
+trusted (a converged cloud that an exhaustive search of the map finds to be the one place that
+fits, :mod:`botlab.slam.global_localization`)."""
 
 from __future__ import annotations
 
@@ -94,7 +96,7 @@ def run_localization(config: Config, world: World, seed: int, time_limit_s: floa
         "converged": converged,
         "time_to_converge_s": round(driver.sure_utime / 1e6, 2) if converged else None,
         "final_error_m": round(err, 4), "final_heading_error_deg": round(math.degrees(herr), 2),
-        "claims_while_wrong": watch.claims_while_wrong,
+        "claims_while_wrong": watch.claims_while_wrong, "pose_searches": slam.slam.checks,
         "worst_claim_error_m": round(watch.worst_claim_error, 4),
         "collisions": int(sim.sim.collisions), "sim_seconds": round(runner.utime / 1e6, 2),
         "wall_seconds": round(wall, 2), "particles": config.slam.global_particles,

@@ -115,7 +115,8 @@ class Slam:
         self.search: PoseSearch | None = None
         self.verified = False
         self.search_version = -1
-        self.checks: list = []
+        self.checks = 0                          # searches run, and the last one's verdict
+        self.last_verdict = None
         self._checked_odometry: np.ndarray | None = None
         self._search_since: int | None = None   # tracking: when the fit collapsed and the search began
         self._search_utime: int | None = None   # ... and when it last ran
@@ -220,7 +221,8 @@ class Slam:
             self.search_version = self.map_version
         x, y = self.history.relative_to(odom)
         verdict = judge(self.search.hypotheses(x, y), self.search.score(pose, x, y), margin)
-        self.checks.append(verdict)
+        self.checks += 1
+        self.last_verdict = verdict
         return verdict
 
     def _reseed(self, hypotheses, odom) -> None:
