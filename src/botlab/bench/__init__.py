@@ -10,6 +10,7 @@ BENCHES: dict[str, str] = {
     "explore": "botlab.bench.explore",
     "mapping": "botlab.bench.mapping",
     "pf": "botlab.bench.pf",
+    "pose_search": "botlab.bench.pose_search",
     "sim": "botlab.bench.sim",
     "slam": "botlab.bench.slam",
 }

@@ -25,16 +25,15 @@ from __future__ import annotations
 import gc
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 
-from botlab.bench.common import figure
+from botlab.bench.common import SHARED_DATA, figure
 from botlab.config import Config
 from botlab.planning.astar import SQRT2, Planner, warm_up, world_to_cell32
 from botlab.planning.astar_test import GridTest, builtin_suite, load_folder, planner_for
 
-DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "botlab"
+DATA = SHARED_DATA
 MAX_PLAN_MS = 5.0
 
 

@@ -11,10 +11,14 @@ from __future__ import annotations
 import os
 import platform
 import time
+from pathlib import Path
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
+# The lab's reference data beside a checkout (``../shared/data/botlab``), when it is there.
+SHARED_DATA = Path(__file__).resolve().parents[4] / "shared" / "data" / "botlab"
 
 
 def machine() -> dict[str, Any]:
