@@ -110,3 +110,22 @@ def test_filter_started_0p3_m_and_20_deg_off_converges_within_20_scans(arena):
     after = errors[19:]
     assert after[:, 0].max() < 0.05, after[:, 0].max()
     assert np.degrees(after[:, 1]).max() < 3.0
+
+
+def test_estimate_of_a_degenerate_cloud():
+    """All the weight on one particle, or on two at opposite corners of the best block: the
+    estimate is still a pose (an edge of the histogram's binning once divided by zero)."""
+    from botlab.slam.particle_filter import _cluster_estimate
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        x, y = rng.uniform(-3, 3, 50), rng.uniform(-3, 3, 50)
+        t = rng.uniform(-np.pi, np.pi, 50)
+        w = np.zeros(50)
+        w[rng.integers(50)] = 1.0
+        mx, my, mt, weight, sxy, sth = _cluster_estimate(x, y, t, w, 0.2)
+        assert weight == 1.0 and np.isfinite([mx, my, mt, sxy, sth]).all()
+    x, y = np.array([0.0, 0.59, 5.0]), np.array([0.0, 0.59, 5.0])
+    w = np.array([0.5, 0.5, 0.0])
+    mx, my, _, weight, _, _ = _cluster_estimate(x, y, np.zeros(3), w, 0.2)
+    assert weight == 1.0 and abs(mx - 0.295) < 1e-9 and abs(my - 0.295) < 1e-9

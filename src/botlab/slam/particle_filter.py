@@ -147,25 +147,30 @@ def _cluster_estimate(x, y, t, w, bin_size):
                     s += hist[j + dj, i + di]
             if s > best:
                 best, bx, by = s, i, j
-    cx0 = xmin + (bx - 2) * size
-    cy0 = ymin + (by - 2) * size
-    sw = sx = sy = 0.0
-    for i in range(n):
-        if cx0 <= x[i] < cx0 + 3 * size and cy0 <= y[i] < cy0 + 3 * size:
-            sw += w[i]
-            sx += w[i] * x[i]
-            sy += w[i] * y[i]
-    mx, my = sx / sw, sy / sw
-    radius2 = (1.5 * size) ** 2
     sw = sx = sy = ss = sc = 0.0
     for i in range(n):
-        if (x[i] - mx) ** 2 + (y[i] - my) ** 2 <= radius2:
+        # the same binning as the histogram's, so that the block's weight is found again
+        if abs(int((x[i] - xmin) / size) + 1 - bx) <= 1 and abs(int((y[i] - ymin) / size) + 1 - by) <= 1:
             sw += w[i]
             sx += w[i] * x[i]
             sy += w[i] * y[i]
             ss += w[i] * math.sin(t[i])
             sc += w[i] * math.cos(t[i])
     mx, my = sx / sw, sy / sw
+    radius2 = (1.5 * size) ** 2
+    rw = rx = ry = rs = rc = 0.0
+    for i in range(n):
+        if (x[i] - mx) ** 2 + (y[i] - my) ** 2 <= radius2:
+            rw += w[i]
+            rx += w[i] * x[i]
+            ry += w[i] * y[i]
+            rs += w[i] * math.sin(t[i])
+            rc += w[i] * math.cos(t[i])
+    if rw > 0:
+        sw, ss, sc = rw, rs, rc
+        mx, my = rx / rw, ry / rw
+    else:  # all the weight at the block's far corners, none near its mean: the block's figures
+        radius2 = 2 * (3 * size) ** 2
     var = 0.0
     for i in range(n):
         d2 = (x[i] - mx) ** 2 + (y[i] - my) ** 2
