@@ -231,9 +231,10 @@ class Slam:
 
     def _verify(self, pose, odom) -> bool:
         """Global localization: whether the converged estimate ``pose`` is the one place in the
-        map where the scan history fits. Checked again only after the robot moved
-        ``slam.search_every`` m or turned 1 rad since the last check; a failed check spreads the
-        particles over every place that fits as well."""
+        map where the scan history fits; once it is, the particles gather round the search's
+        refined pose. Checked again only after the robot moved ``slam.search_every`` m or turned
+        1 rad since the last check; a failed check spreads the particles over every place that
+        fits as well."""
         if self.verified:
             return True
         if self._checked_odometry is not None:
@@ -244,6 +245,7 @@ class Slam:
         verdict = self._check(pose, odom, self.config.slam.search_margin)
         if verdict.unique:
             self.verified = True
+            self._reseed((verdict.best,), odom)  # the search's refined pose is the finer one
         else:
             self._reseed(verdict.hypotheses, odom)
             self.monitor.reset()
