@@ -33,3 +33,15 @@ def test_wander_drives_into_open_space_and_turns_away_from_walls():
     assert v == 0 and w != 0 and not state.driving
     assert abs(state.heading) > 0.8  # a new heading, away from the wall
     assert wander_step(WanderState(), np.zeros(0), np.zeros(0), 0.0, p) == (0.0, 0.0)
+
+
+def test_wander_drives_along_a_wall_it_was_put_down_beside():
+    """0.13 m from a wall on its left (inside the widened disc) and open ahead: it drives."""
+    p = WanderParams(robot_radius=0.1)
+    angles = np.linspace(-np.pi, np.pi, 720, endpoint=False)
+    with np.errstate(divide="ignore"):
+        side = np.where(np.sin(angles) > 0.05, 0.13 / np.sin(angles), np.inf)
+    ranges = np.minimum(side, 3.0)  # a wall along y = 0.13, open 3 m elsewhere
+    state = WanderState(heading=0.0)
+    v, w = wander_step(state, ranges, angles, 0.0, p)
+    assert v == p.forward_speed and state.driving

@@ -45,8 +45,11 @@ def _ranges(ranges, angles_ccw, p: WanderParams) -> tuple[np.ndarray, np.ndarray
 
 
 def clear_ahead(r: np.ndarray, a: np.ndarray, p: WanderParams) -> float:
-    """Free distance (m) straight ahead along the robot's widened disc (rays with a return)."""
-    ahead = (np.abs(a) < math.pi / 2) & (np.abs(r * np.sin(a)) < p.robot_radius + p.side_margin)
+    """Free distance (m) straight ahead along the robot's widened disc (rays with a return).
+    A robot already nearer a wall than the widened disc (put down beside it) is widened only
+    to just inside that wall, so that it can drive along it, away."""
+    half = min(p.robot_radius + p.side_margin, max(p.robot_radius + 0.01, float(r.min()) - 0.01))
+    ahead = (np.abs(a) < math.pi / 2) & (np.abs(r * np.sin(a)) < half)
     return float(np.min(r[ahead] * np.cos(a[ahead]))) if ahead.any() else p.max_range
 
 
