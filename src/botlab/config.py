@@ -133,6 +133,7 @@ class SlamConfig:
     miss_odds: int
     hit_gap: int
     outlier_tolerance: float
+    wall_odds: int
     max_laser_distance: float
     min_laser_distance: float
     map_width: int
@@ -399,7 +400,7 @@ _RULES: dict[str, tuple[float | None, float | None, bool]] = {
 }
 _RULES.update({
     "slam.hit_odds": (0, 127, False), "slam.miss_odds": (0, 127, False), "slam.hit_gap": (0, None, False),
-    "slam.outlier_tolerance": (0.0, None, False),
+    "slam.outlier_tolerance": (0.0, None, False), "slam.wall_odds": (0, 127, False),
     "slam.parallel_min_particles": (0, None, False),
     "slam.z_hit": (0.0, 1.0, False), "slam.z_rand": (0.0, 1.0, False),
     "slam.resample_threshold": (0.0, 1.0, False), "slam.cluster_radius": (0.0, None, True),

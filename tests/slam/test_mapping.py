@@ -145,3 +145,16 @@ def test_mapping_drops_isolated_returns():
         ys, xs = np.nonzero(grid.cells > 0)
         d = np.hypot(*grid.cell_to_world(xs, ys)) if xs.size else np.zeros(0)
         assert (d < 1.5).any() == expect_speckles
+
+
+def test_a_ray_stops_at_a_sure_wall():
+    """A ray longer than the distance to a wall the map is sure of marks nothing beyond it and
+    no hit; with wall_odds 0 (the lab's rule) it carves through."""
+    for wall_odds, carved in ((100, False), (0, True)):
+        grid = OccupancyGrid.empty(60, 20, 0.05, 0.0, 0.0)
+        grid.cells[:, 30] = 127                    # a wall at x = 1.5 m
+        integrate_rays(grid, [0.52], [0.52], [0.0], [2.0], 3, 1, 0.15, 5.0, 0, wall_odds)
+        beyond = grid.cells[10, 31:51]
+        assert (beyond < 0).any() == carved and (beyond > 0).any() == carved
+        assert (grid.cells[10, 11:30] < 0).all()    # the free space before the wall is marked
+        assert grid.cells[10, 30] == (126 if carved else 127)

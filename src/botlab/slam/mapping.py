@@ -18,6 +18,11 @@ space takes several rays crossing the cell to erase, and one too long crosses a 
 the far side free. A real obstacle so thin that one ray alone sees it is lost with them, and so
 are rays that graze a wall at more than about 75 degrees of incidence.
 
+A ray stops at a cell the map is sure is a wall (``[slam] wall_odds``; 0 is the lab's rule):
+it marks nothing beyond it and no hit. A ray that would cross a wall (a spurious long return,
+or a pose a little off at a wall's end) then cannot carve the wall open or mark the far side
+free; a wall once that sure stays, which suits the lab's static mazes.
+
 World -> cell uses ``floor`` here: it is the lab's truncation for every point inside the grid,
 and it keeps a ray end just outside the grid from being folded onto the border cell.
 """
@@ -39,7 +44,7 @@ RELATIVE_TOLERANCE = 0.05  # of a ray's range, added to outlier_tolerance (range
 
 @njit(cache=True)
 def _integrate(cells, origin_x, origin_y, cells_per_meter, rx, ry, rtheta, ranges,
-               hit_odds, miss_odds, min_range, max_range, hit_gap):
+               hit_odds, miss_odds, min_range, max_range, hit_gap, wall_odds):
     height, width = cells.shape
     flat = cells.reshape(-1)
     for k in range(ranges.size):
@@ -70,9 +75,13 @@ def _integrate(cells, origin_x, origin_y, cells_per_meter, rx, ry, rtheta, range
         err = 2 * minor - major
         free = major - min(hit_gap, major) if is_hit else major
         inside = (0 <= x0 < width and 0 <= y0 < height and 0 <= x1 < width and 0 <= y1 < height)
+        blocked = False
         if inside:  # the line stays in the endpoints' bounding box: no per-cell checks
             idx = y0 * width + x0
             for _ in range(free):
+                if flat[idx] >= wall_odds:
+                    blocked = True
+                    break
                 v = np.int16(flat[idx]) - miss_odds
                 flat[idx] = max(v, LOG_ODDS_MIN)
                 up = np.int64(err > 0)
@@ -82,6 +91,9 @@ def _integrate(cells, origin_x, origin_y, cells_per_meter, rx, ry, rtheta, range
             x, y = x0, y0
             for _ in range(free):
                 if 0 <= x < width and 0 <= y < height:
+                    if cells[y, x] >= wall_odds:
+                        blocked = True
+                        break
                     v = np.int16(cells[y, x]) - miss_odds
                     cells[y, x] = max(v, LOG_ODDS_MIN)
                 if err > 0:
@@ -91,20 +103,22 @@ def _integrate(cells, origin_x, origin_y, cells_per_meter, rx, ry, rtheta, range
                 err += 2 * minor
                 x += mx
                 y += my
-        if is_hit and 0 <= x1 < width and 0 <= y1 < height:
+        if is_hit and not blocked and 0 <= x1 < width and 0 <= y1 < height:
             v = np.int16(cells[y1, x1]) + hit_odds
             cells[y1, x1] = min(v, LOG_ODDS_MAX)
 
 
 def integrate_rays(grid: OccupancyGrid, x, y, theta, ranges, hit_odds: int, miss_odds: int,
-                   min_range: float, max_range: float, hit_gap: int = 0) -> None:
+                   min_range: float, max_range: float, hit_gap: int = 0, wall_odds: int = 0) -> None:
     """Integrate rays given by origin (m), heading (rad) and range (m), map frame, in place;
-    the ``hit_gap`` cells just before a hit are not marked free."""
+    the ``hit_gap`` cells just before a hit are not marked free, and a ray that meets a cell of
+    at least ``wall_odds`` (1-127; 0: none) stops there, marking no hit."""
     f64 = np.float64
     _integrate(grid.cells, f64(grid.origin_x), f64(grid.origin_y), f64(grid.cells_per_meter),
                np.ascontiguousarray(x, f64), np.ascontiguousarray(y, f64),
                np.ascontiguousarray(theta, f64), np.ascontiguousarray(ranges, f64),
-               int(hit_odds), int(miss_odds), f64(min_range), f64(max_range), int(hit_gap))
+               int(hit_odds), int(miss_odds), f64(min_range), f64(max_range), int(hit_gap),
+               int(wall_odds) if wall_odds > 0 else LOG_ODDS_MAX + 1)
 
 
 def isolated_returns(ranges: np.ndarray, tolerance: float) -> np.ndarray:
@@ -123,8 +137,10 @@ class Mapping:
     min_laser_distance, max_laser_distance) and botlab's hit_gap and outlier_tolerance."""
 
     def __init__(self, hit_odds: int = 3, miss_odds: int = 1, min_range: float = 0.15,
-                 max_range: float = 5.0, hit_gap: int = 0, outlier_tolerance: float = 0.0) -> None:
+                 max_range: float = 5.0, hit_gap: int = 0, outlier_tolerance: float = 0.0,
+                 wall_odds: int = 0) -> None:
         self.hit_gap = int(hit_gap)
+        self.wall_odds = int(wall_odds)
         self.outlier_tolerance = float(outlier_tolerance)
         self.hit_odds = int(hit_odds)
         self.miss_odds = int(miss_odds)
@@ -134,7 +150,7 @@ class Mapping:
     @classmethod
     def from_config(cls, slam) -> "Mapping":
         return cls(slam.hit_odds, slam.miss_odds, slam.min_laser_distance, slam.max_laser_distance,
-                   slam.hit_gap, slam.outlier_tolerance)
+                   slam.hit_gap, slam.outlier_tolerance, slam.wall_odds)
 
     def update(self, grid: OccupancyGrid, scan: MovingLaserScan) -> None:
         """Integrate a map-frame moving laser scan into ``grid`` (in place), isolated returns
@@ -144,4 +160,4 @@ class Mapping:
         if outliers.any():
             ranges = np.where(outliers, 0.0, ranges)  # below min_range: not integrated
         integrate_rays(grid, scan.x, scan.y, scan.theta, ranges, self.hit_odds,
-                       self.miss_odds, self.min_range, self.max_range, self.hit_gap)
+                       self.miss_odds, self.min_range, self.max_range, self.hit_gap, self.wall_odds)
