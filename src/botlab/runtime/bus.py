@@ -95,6 +95,9 @@ class Bus:
         return self.lc.handle_timeout(max(0, int(timeout_s * 1000))) > 0
 
     def close(self) -> None:
+        """Undo every subscription. Do this before dropping a bus: the ``lcm`` module crashes
+        (segfault) when the garbage collector frees an ``LCM`` that still has subscriptions
+        together with them, as it does for runs whose nodes and bus refer to each other."""
         for sub in self._subs:
             self.lc.unsubscribe(sub)
         self._subs.clear()

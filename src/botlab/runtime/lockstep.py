@@ -20,6 +20,7 @@ class LockstepRunner:
 
     def __init__(self, nodes: Iterable[Node] = (), start_utime: int = 0, bus: Bus | None = None) -> None:
         self.bus = bus or Bus(MEMQ)
+        self._own_bus = bus is None
         self.utime = int(start_utime)
         self.nodes: list[Node] = []
         self._queue: list[tuple[int, int, Callable[[int], None]]] = []
@@ -104,8 +105,11 @@ class LockstepRunner:
         return self.run_until(self.utime + round(seconds * 1e6), stop)
 
     def stop(self) -> None:
+        """Stop every node, deliver what they sent, and close the bus if the runner made it."""
         if not self._stopped:
             self._stopped = True
             for node in self.nodes:
                 node.stop(self.utime)
             self.bus.handle_pending()
+            if self._own_bus:
+                self.bus.close()
