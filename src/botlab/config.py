@@ -183,6 +183,7 @@ class SlamConfig:
     search_margin: float
     recover_margin: float
     doubt_threshold: float
+    search_patience: float
     search_every: float
     search_stride: float
     search_heading_step: float
@@ -406,7 +407,7 @@ _RULES.update({
     "slam.resample_threshold": (0.0, 1.0, False), "slam.cluster_radius": (0.0, None, True),
     "slam.global_particles": (0, None, True), "slam.converged_weight": (0.0, 1.0, False),
     "slam.search_margin": (0.0, None, False), "slam.recover_margin": (0.0, None, False),
-    "slam.doubt_threshold": (0.0, 1.0, False), "slam.search_every": (0.0, None, False),
+    "slam.doubt_threshold": (0.0, 1.0, False), "slam.search_patience": (0.0, None, False), "slam.search_every": (0.0, None, False),
     **{f"slam.search_{k}": (0, None, True) for k in ("stride", "heading_step", "sigma", "points", "voxel", "window")},
     "lidar.dropout_probability": (0.0, 1.0, False), "sim.slip_probability": (0.0, 1.0, False),
     "sim.encoder_glitch_probability": (0.0, 1.0, False), "gui.port": (0, 65535, False),

@@ -41,7 +41,7 @@ from botlab.slam.mapping import Mapping
 from botlab.slam.moving_laser_scan import LidarScan, PoseHistory, moving_laser_scan, relative_pose
 from botlab.slam.occupancy_grid import OccupancyGrid
 from botlab.slam.particle_filter import Estimate, ParticleFilter
-from botlab.slam.pose_search import PoseSearch, ScanHistory
+from botlab.slam.pose_search import Hypothesis, PoseSearch, ScanHistory
 
 FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY = "full", "mapping-only", "localization-only", "action-only"
 MODES = (FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY)
@@ -122,6 +122,7 @@ class Slam:
         self._search_utime: int | None = None   # ... and when it last ran
         self._search_after_jump = False          # ... and whether a jump of the estimate began it
         self._search_end_odometry: np.ndarray | None = None  # the odometry when the last one ended
+        self._jumped_from: tuple | None = None  # where the estimate would have been without its last jump
         if mode != MAPPING_ONLY:
             if global_localization and num_particles is None:
                 num_particles = s.global_particles
@@ -257,9 +258,10 @@ class Slam:
         once a second), or its estimate jumps (augmented MCL's random particles took over), search
         the map for where the robot is, from the scans seen since (the robot stands while SLAM
         is lost, so one view is what there is). A place that fits ``slam.recover_margin``
-        better than every other takes the particles. After a collapse without a jump the estimate is
-        also kept while no place fits that much better than it (the robot was more likely not
-        carried off). Otherwise SLAM stays lost, the particles spread over the places that fit,
+        better than every other takes the particles. Otherwise the estimate is kept while no
+        place fits that much better than it (the robot was more likely not carried off): after
+        a collapse the estimate, after a jump the pose the track would have had without it, or,
+        ``slam.search_patience`` s on (a standing robot's view will not change), the estimate. Otherwise SLAM stays lost, the particles spread over the places that fit,
         and the search is repeated every second; augmented MCL's random particles are held back
         meanwhile. Returns whether SLAM is lost (``jumped``: the estimate jumped lately)."""
         pf = self.filter
@@ -279,8 +281,13 @@ class Slam:
             return True
         self._search_utime = utime
         verdict = self._check(pose, odom, self.config.slam.recover_margin)
-        mine = verdict.place_of(verdict.estimate)
-        if len(verdict.hypotheses) == 1 or (mine is not None and not self._search_after_jump):
+        if self._search_after_jump:  # the track before the jump is the estimate to keep, if it fits
+            mine = verdict.place_of(Hypothesis(*self._jumped_from, 0.0))
+            if mine is None and utime - self._search_since >= self.config.slam.search_patience * 1e6:
+                mine = verdict.place_of(verdict.estimate)  # no view will tell: the filter's choice
+        else:
+            mine = verdict.place_of(verdict.estimate)
+        if len(verdict.hypotheses) == 1 or mine is not None:
             self._reseed((mine or verdict.best,), odom)
             self._search_since, self._search_end_odometry = None, odom
             self.filter.random_injection = self.config.slam.random_injection
@@ -311,7 +318,7 @@ class Slam:
             expected = compose(last, relative_pose(last_odom, odom[None, :])[0])
             if (math.hypot(pose[0] - expected[0], pose[1] - expected[1]) > s.jump_distance
                     or abs(wrap_angle(pose[2] - expected[2])) > s.jump_angle):
-                self._jump_utime = utime
+                self._jump_utime, self._jumped_from = utime, expected
                 self.jumps += 1
         self._reported = (pose, odom)
         return self._jump_utime is not None and utime - self._jump_utime < s.lost_hold * 1e6
