@@ -244,7 +244,21 @@ def test_kidnap_recovery_is_timed_from_slam_pose_and_status():
     runner.run_for(10.0)
     rec = inj.report()["kidnap"]
     assert rec["lost_flagged_after_s"] == pytest.approx(0.0, abs=0.11)
-    assert rec["recovered_after_s"] == pytest.approx(3.0, abs=0.11)
+    assert rec["recovered_after_s"] == pytest.approx(3.0, abs=0.11) and not rec["held_to_end"]
+
+    # a mission that ends 1 s after SLAM is right again (sooner than the 2 s hold): recovered
+    # then, held to the end; one that ends while SLAM is still wrong: not recovered
+    for end_s, recovered in ((5.0, 3.0), (3.5, None)):
+        sim = Sim(cfg, load_world("square"), 0)
+        inj = FaultInjector(cfg, sim, seed=0)
+        runner = LockstepRunner([inj, FakeSlam()])
+        runner.run_for(end_s)
+        runner.stop()
+        rec = inj.report()["kidnap"]
+        if recovered is None:
+            assert rec["recovered_after_s"] is None and not rec["held_to_end"]
+        else:
+            assert rec["recovered_after_s"] == pytest.approx(recovered, abs=0.11) and rec["held_to_end"]
 
 
 def test_restart_replaces_the_node_after_the_downtime():

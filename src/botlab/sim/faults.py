@@ -14,7 +14,7 @@ From ``[faults]`` (all off by default):
 - the kidnapped robot: at ``kidnap_time`` the robot is carried to a spot of its own earlier path
   at least ``kidnap_distance`` away, with a random heading (:meth:`Sim.teleport`); the injector
   then times how long SLAM takes to flag itself lost and to recover (its error below
-  ``recovery_error`` for :data:`RECOVERY_HOLD_S` s).
+  ``recovery_error`` for :data:`RECOVERY_HOLD_S` s, or from then until the mission ended).
 
 :func:`install_faults` puts them into a built lockstep run; :data:`PRESETS` names a typical
 setting of each fault (``botlab evaluate --faults``).
@@ -148,6 +148,7 @@ class KidnapRecord:
     destination: tuple[float, float, float]
     lost_flagged_after_s: float | None = None
     recovered_after_s: float | None = None
+    held_to_end: bool = False  # recovered less than RECOVERY_HOLD_S before the mission ended
     _below_since: int | None = field(default=None, repr=False)
 
     def as_dict(self) -> dict:
@@ -155,7 +156,7 @@ class KidnapRecord:
                 "origin": [round(v, 3) for v in self.origin],
                 "destination": [round(v, 3) for v in self.destination],
                 "lost_flagged_after_s": self.lost_flagged_after_s,
-                "recovered_after_s": self.recovered_after_s}
+                "recovered_after_s": self.recovered_after_s, "held_to_end": self.held_to_end}
 
 
 class FaultInjector(Node):
@@ -257,6 +258,15 @@ class FaultInjector(Node):
             k._below_since = now
         elif now - k._below_since >= RECOVERY_HOLD_S * 1e6:
             k.recovered_after_s = round((k._below_since - k.utime) / 1e6, 3)
+
+    def stop(self, utime: int) -> None:
+        """A mission that ends with SLAM's error under ``recovery_error`` since some moment
+        after the kidnapping (it can finish at home sooner than RECOVERY_HOLD_S after it) has
+        recovered then, held to the end."""
+        k = self.kidnap
+        if k is not None and k.recovered_after_s is None and k._below_since is not None:
+            k.recovered_after_s = round((k._below_since - k.utime) / 1e6, 3)
+            k.held_to_end = True
 
     def report(self) -> dict:
         out: dict = {}
