@@ -1,17 +1,23 @@
-"""Many short lockstep runs in one process (an evaluation's worker): the ``lcm`` module
-segfaults when the garbage collector frees an LCM together with live subscriptions, so a
-stopped runner must leave its bus without any."""
+"""Many short lockstep runs in one process (an evaluation's worker). An ``LCM`` instance keeps
+its handlers, which refer back to the bus: a cycle the garbage collector cannot see, so every
+run leaked its LCM and two file descriptors, and past descriptor 1024 LCM's ``select`` crashed
+the process (an evaluation with one worker died after about 510 runs). A stopped runner closes
+its bus, which lets the LCM go."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
 
+import pytest
 
-def test_thousands_of_stopped_runners_are_collected_without_a_crash():
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="counts descriptors in /proc")
+def test_a_stopped_runner_leaves_no_lcm_behind():
     code = textwrap.dedent("""
-        import gc
+        import os
         import mbot_lcm_msgs as msgs
         from botlab.messages import channels, pose_msg
         from botlab.runtime.lockstep import LockstepRunner
@@ -26,13 +32,13 @@ def test_thousands_of_stopped_runners_are_collected_without_a_crash():
                     self.subscribe(channels.SLAM_POSE, msgs.pose_xyt_t, lambda m: None)
                 self.every(0.1, lambda t: self.publish(channels.SLAM_POSE, pose_msg(t, 0.0, 0.0, 0.0)))
 
-        for i in range(4000):
+        fds = len(os.listdir("/proc/self/fd"))
+        for i in range(1500):
             runner = LockstepRunner([Echo()])
             runner.run_for(0.3)
             runner.stop()
-            if i % 500 == 0:
-                gc.collect()
-        print("ok")
+        grown = len(os.listdir("/proc/self/fd")) - fds
+        print("ok" if grown < 10 else f"{grown} more file descriptors open")
     """)
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0 and done.stdout.strip() == "ok", (done.returncode, done.stderr[-2000:])

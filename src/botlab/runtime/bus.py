@@ -20,6 +20,13 @@ UDPM = "udpm://239.255.76.67:7667?ttl=0"
 log = logging.getLogger("botlab.bus")
 
 
+class _ClosedLCM:
+    """Stands in for the ``LCM`` instance of a closed bus."""
+
+    def __getattr__(self, name: str) -> Any:
+        raise RuntimeError("the LCM bus is closed")
+
+
 class Bus:
     """Typed LCM publish / subscribe on one ``lcm.LCM`` instance."""
 
@@ -95,9 +102,14 @@ class Bus:
         return self.lc.handle_timeout(max(0, int(timeout_s * 1000))) > 0
 
     def close(self) -> None:
-        """Undo every subscription. Do this before dropping a bus: the ``lcm`` module crashes
-        (segfault) when the garbage collector frees an ``LCM`` that still has subscriptions
-        together with them, as it does for runs whose nodes and bus refer to each other."""
+        """Undo every subscription and let the ``LCM`` instance go (its file descriptors with
+        it). The instance keeps its handlers, which refer back to this bus: a cycle through a C
+        object that the garbage collector cannot see, so a bus never closed leaks its LCM (two
+        descriptors each; past 1024 of them LCM's ``select`` crashes the process). Publishing
+        or handling on a closed bus is an error."""
+        if isinstance(self.lc, _ClosedLCM):
+            return
         for sub in self._subs:
             self.lc.unsubscribe(sub)
         self._subs.clear()
+        self.lc = _ClosedLCM()
