@@ -21,7 +21,7 @@ from botlab.runtime.recorder import LogRecorder
 from botlab.sim.node import SimNode
 from botlab.sim.worlds import load_world
 from botlab.slam.slam_node import SlamNode
-from conftest import screenshot, serve
+from gui_helpers import screenshot, serve
 
 pytestmark = pytest.mark.browser
 WORLD = "square"  # a 2.5 m room round a central block, the robot at (0, 0) facing +x

@@ -17,7 +17,7 @@ from botlab.runtime.node import Node
 from botlab.sim.node import SimNode
 from botlab.sim.worlds import load_world
 from botlab.slam.slam_node import SlamNode
-from conftest import screenshot, serve
+from gui_helpers import screenshot, serve
 
 # Five browsers and a simulation for a minute measure the machine as much as botlab: run it on
 # purpose (BOTLAB_LOAD_TEST=1), not in every test run on a shared machine.
