@@ -48,6 +48,8 @@ MODES = (FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY)
 
 # Scans waiting for their poses beyond this many are dropped, oldest first (a stalled pose stream).
 MAX_PENDING_SCANS = 20
+# The pose search judges nothing by fewer scan-history points than this.
+MIN_SEARCH_POINTS = 30
 
 
 @dataclass(frozen=True)
@@ -213,14 +215,17 @@ class Slam:
 
     def _check(self, pose, odom, margin: float):
         """The exhaustive search's verdict on ``pose`` for the scan history, the robot at the
-        odometry pose ``odom`` (:func:`~botlab.slam.global_localization.judge`)."""
+        odometry pose ``odom`` (:func:`~botlab.slam.global_localization.judge`); None while the
+        history holds fewer than MIN_SEARCH_POINTS points (a blinded lidar: nothing to judge by)."""
         s = self.config.slam
+        x, y = self.history.relative_to(odom)
+        if x.size < MIN_SEARCH_POINTS:
+            return None
         if self.search is None or self.search_version != self.map_version:
             self.search = PoseSearch(self.grid, self.filter.sensor, self.config.robot.radius * 0.8,
                                      s.search_stride, math.radians(s.search_heading_step),
                                      s.search_sigma, s.search_points)
             self.search_version = self.map_version
-        x, y = self.history.relative_to(odom)
         verdict = judge(self.search.hypotheses(x, y), self.search.score(pose, x, y), margin)
         self.checks += 1
         self.last_verdict = verdict
@@ -244,6 +249,8 @@ class Slam:
                 return False
         self._checked_odometry = odom
         verdict = self._check(pose, odom, self.config.slam.search_margin)
+        if verdict is None:
+            return False
         if verdict.unique:
             self.verified = True
             self._reseed((verdict.best,), odom)  # the search's refined pose is the finer one
@@ -281,6 +288,8 @@ class Slam:
             return True
         self._search_utime = utime
         verdict = self._check(pose, odom, self.config.slam.recover_margin)
+        if verdict is None:
+            return True
         if self._search_after_jump:  # the track before the jump is the estimate to keep, if it fits
             mine = verdict.place_of(Hypothesis(*self._jumped_from, 0.0))
             if mine is None and utime - self._search_since >= self.config.slam.search_patience * 1e6:
