@@ -51,8 +51,13 @@ def test_map_layer_and_distances_reach_a_client_once():
     assert (meta["width"], meta["height"], meta["origin_x"]) == (40, 30, -2.0)
     cells = blobs["map.cells"].reshape(30, 40)
     assert cells[0, 0] == 100 and cells[5, 5] == -50
+    assert "distance" not in header["layers"]      # not drawn by this client: not sent
+    assert frame(hub, view) is None
+    view.show("distance", True)                    # the page ticks "Show Obstacle Distances"
+    header, blobs = frame(hub, view)
     dist = blobs["distance.distance"].reshape(30, 40)
     assert dist[15, 0] == 0 and dist[15, 7] == 7   # cells from the wall column
+    assert "map" not in header["layers"]
     assert frame(hub, view) is None               # nothing new: nothing sent
     hub.ingest(channels.SLAM_POSE, pose_msg(1, 0, 0, 0).encode())
     hub.update()

@@ -66,6 +66,7 @@ def test_valid_messages(msg):
     ('{"type": "drive", "forward": 2, "turn": 0, "speed": 0.3, "trim": 0}', "must be in"),
     ('{"type": "exploration", "command": "explode"}', "must be one of"),
     ('{"type": "save_map", "name": 5}', "expected a string"),
+    ('{"type": "layers", "distance": 1}', "expected true or false"),
     ('{"type": "stop", "id": -1}', "id must be"),
     ('{"type": "stop", "id": "x"}', "id must be"),
 ])

@@ -51,6 +51,16 @@ async def hello_and_frames(ws, n_frames, timeout=10.0):
     return hello, frames
 
 
+async def hello_and_frames_after_reply(ws, n_frames, timeout=10.0):
+    """The next ``n_frames`` frames (no hello: the connection is already open)."""
+    frames = []
+    while len(frames) < n_frames:
+        msg = await ws.receive(timeout=timeout)
+        if msg.type == aiohttp.WSMsgType.BINARY:
+            frames.append(decode_frame(msg.data))
+    return None, frames
+
+
 async def request(ws, obj, timeout=10.0):
     """Send ``obj`` and return the reply to it (frames in between are skipped)."""
     await ws.send_str(json.dumps(obj))
@@ -80,12 +90,18 @@ def test_page_and_frames(live_gui):
                     assert r.status == 200
             async with s.ws_connect(ws_url(lg.gui)) as ws:
                 hello, frames = await hello_and_frames(ws, 15)
-        return hello, frames
+                # the distance layer only once the page draws it
+                reply = await request(ws, {"type": "layers", "id": 1, "distance": True})
+                _, shown = await hello_and_frames_after_reply(ws, 3)
+        return hello, frames, reply, shown
 
-    hello, frames = run(go())
+    hello, frames, reply, shown = run(go())
     assert hello["mode"] == "sim" and hello["can_drive"] is True
     layers = {name for h, _ in frames for name in h["layers"]}
-    assert {"map", "distance", "lidar", "particles"} <= layers
+    assert {"map", "lidar", "particles"} <= layers and "distance" not in layers
+    assert reply["ok"] and "distance" in shown[0][0]["layers"]
+    assert shown[0][1]["distance.distance"].size == shown[0][0]["layers"]["distance"]["width"] * \
+        shown[0][0]["layers"]["distance"]["height"]
     last_particles = [b["particles.particles"] for h, b in frames if "particles" in h["layers"]][-1]
     assert len(last_particles) == 1200 * 4
     assert set(frames[-1][0]["poses"]) == {channels.TRUE_POSE, channels.ODOMETRY, channels.SLAM_POSE}

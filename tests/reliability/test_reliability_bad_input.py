@@ -147,6 +147,7 @@ CASES = [
     Case("gui_wrong_type", ProtocolError, 'goal.x: expected a number', _gui('{"type": "goal", "x": "1", "y": 2}')),
     Case("gui_nan", ProtocolError, 'goal.x: must be finite', _gui('{"type": "goal", "x": NaN, "y": 2}')),
     Case("gui_out_of_range", ProtocolError, 'drive.forward: must be in [-1, 1]', _gui('{"type": "drive", "forward": 3, "turn": 0, "speed": 0.2, "trim": 0}')),
+    Case("gui_not_a_bool", ProtocolError, 'layers.distance: expected true or false', _gui('{"type": "layers", "distance": 1}')),
     Case("gui_bad_id", ProtocolError, 'id must be a non-negative integer', _gui('{"type": "stop", "id": -1}')),
     Case("gui_long_string", ProtocolError, 'save_map.name: longer than 128 characters', _gui('{"type": "save_map", "name": "' + "a" * 200 + '"}')),
     Case("gui_not_utf8", ProtocolError, "not JSON ('utf-8' codec can't decode byte 0xff in position 14: invalid start byte)", _gui(b'{"type": "stop\xff"}')),

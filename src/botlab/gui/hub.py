@@ -52,6 +52,7 @@ TRACE_MAX = 200_000     # trace points kept per channel (oldest dropped beyond)
 TRACE_MIN_STEP = 0.005  # m: a trace point is kept when the robot moved this far...
 TRACE_MIN_TURN = 0.05   # rad: ... or turned this much
 PENDING_MAX = 20_000    # raw pose messages buffered between updates
+OPTIONAL_LAYERS = ("distance",)  # layers a client gets only once it asks to draw them
 
 
 def decode_poses(datas: list[bytes]) -> np.ndarray:
@@ -144,12 +145,23 @@ class Trace:
 
 @dataclass
 class ClientView:
-    """What one client has been sent: slot versions and trace cursors."""
+    """What one client has been sent (slot versions and trace cursors) and the optional layers
+    it does not draw (not sent until it does: the distance layer is as large as the map)."""
 
     epoch: int = -1
     versions: dict[str, int] = field(default_factory=dict)
     cursors: dict[str, int] = field(default_factory=dict)
     seq_seen: int = -1
+    hidden: set[str] = field(default_factory=lambda: set(OPTIONAL_LAYERS))
+
+    def show(self, layer: str, shown: bool) -> None:
+        """Draw ``layer`` or not; a layer shown again is sent afresh with the next frame."""
+        if shown:
+            self.hidden.discard(layer)
+            self.versions.pop(layer, None)
+            self.seq_seen = -1
+        else:
+            self.hidden.add(layer)
 
 
 class Hub:
@@ -422,7 +434,7 @@ class Hub:
         blobs: dict[str, np.ndarray] = {}
         layers = {}
         for name, slot in self.slots.items():
-            if view.versions.get(name, 0) != slot.version:
+            if name not in view.hidden and view.versions.get(name, 0) != slot.version:
                 layers[name] = slot.meta
                 for bname, arr in slot.blobs.items():
                     blobs[f"{name}.{bname}"] = arr

@@ -95,6 +95,8 @@ SCHEMAS: dict[str, dict[str, Field]] = {
     "odometry_goal": {"x": _COORD, "y": _COORD},
     "exploration": {"command": Field(str, choices=("start", "stop", "reset"))},
     "save_map": {"name": Field(str, max_len=128)},
+    # Which optional layers this page draws (the obstacle-distance layer is sent only if so).
+    "layers": {"distance": Field(bool)},
     "replay": {"action": Field(str, choices=("play", "pause", "seek", "speed")),
                "t": Field(_NUM, 0.0, 1e7, optional=True),          # s from the log's start
                "speed": Field(_NUM, 0.01, 100.0, optional=True)},
@@ -150,6 +152,10 @@ def parse_client_message(data: str | bytes, max_bytes: int) -> ClientMessage:
 
 def _check(kind: str, name: str, spec: Field, value: Any) -> Any:
     where = f"{kind}.{name}"
+    if spec.kind is bool:
+        if not isinstance(value, bool):
+            raise ProtocolError(f"{where}: expected true or false")
+        return value
     if spec.kind is str:
         if not isinstance(value, str):
             raise ProtocolError(f"{where}: expected a string")

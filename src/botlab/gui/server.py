@@ -291,6 +291,9 @@ class GuiServer:
                                            self.config.robot)
             self._publish(channels.MBOT_MOTOR_COMMAND, commands.motor_command(v, w))
             client.reply(msg.id, True, trans_v=v, angular_v=w)
+        elif kind == "layers":
+            client.view.show("distance", msg["distance"])
+            client.reply(msg.id, True)
         elif kind == "stop":
             # An empty path makes the motion controller drop its path; then stop the wheels.
             self._publish(channels.CONTROLLER_PATH, path_message(np.zeros((0, 3))))

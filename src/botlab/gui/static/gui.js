@@ -72,6 +72,7 @@
   function onText(msg) {
     if (msg.type === "hello") {
       S.hello = msg;
+      if ($("show-distances").checked) send({type: "layers", distance: true});
       setupTraces(msg.trace_channels);
       setupExploration(msg.exploration_states);
       $("drive-section").style.opacity = msg.can_drive ? 1 : 0.4;
@@ -635,6 +636,8 @@
   for (const id of ["show-map", "show-laser", "show-particles", "show-path", "show-distances", "show-frontiers"]) {
     $(id).addEventListener("change", () => { dirty = true; });
   }
+  // The distance layer is as large as the map: the server sends it only to pages that draw it.
+  $("show-distances").addEventListener("change", (e) => send({type: "layers", distance: e.target.checked}));
   $("follow").addEventListener("change", (e) => { view.follow = e.target.checked; if (view.follow) follow(); dirty = true; });
   $("fit").addEventListener("click", () => { view.touched = false; fitMap(); });
   for (const id of ["speed", "trim"]) {
