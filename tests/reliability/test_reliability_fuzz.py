@@ -264,7 +264,10 @@ def test_fuzz_gui_client_messages():
         assert isinstance(msg, ClientMessage) and msg.type in SCHEMAS
         for name, value in msg.fields.items():
             spec = SCHEMAS[msg.type][name]
-            assert isinstance(value, str) or (math.isfinite(value) and spec.lo <= value <= spec.hi)
+            if spec.kind is bool:
+                assert isinstance(value, bool)
+            else:
+                assert isinstance(value, str) or (math.isfinite(value) and spec.lo <= value <= spec.hi)
 
     fuzz("gui_protocol", st.tuples(st.one_of(raw, raw.map(lambda b: b.decode("utf-8", "replace")
                                                          if isinstance(b, bytes) else b)), limit), target)
