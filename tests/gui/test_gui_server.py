@@ -41,24 +41,19 @@ def ws_url(gui, token=None):
     return url + (f"?token={token}" if token else "")
 
 
+async def next_frames(ws, n_frames, timeout=10.0):
+    """The next ``n_frames`` frames (text messages in between are skipped)."""
+    frames = []
+    while len(frames) < n_frames:
+        msg = await ws.receive(timeout=timeout)
+        if msg.type == aiohttp.WSMsgType.BINARY:
+            frames.append(decode_frame(msg.data))
+    return frames
+
+
 async def hello_and_frames(ws, n_frames, timeout=10.0):
     hello = json.loads((await ws.receive(timeout=timeout)).data)
-    frames = []
-    while len(frames) < n_frames:
-        msg = await ws.receive(timeout=timeout)
-        if msg.type == aiohttp.WSMsgType.BINARY:
-            frames.append(decode_frame(msg.data))
-    return hello, frames
-
-
-async def hello_and_frames_after_reply(ws, n_frames, timeout=10.0):
-    """The next ``n_frames`` frames (no hello: the connection is already open)."""
-    frames = []
-    while len(frames) < n_frames:
-        msg = await ws.receive(timeout=timeout)
-        if msg.type == aiohttp.WSMsgType.BINARY:
-            frames.append(decode_frame(msg.data))
-    return None, frames
+    return hello, await next_frames(ws, n_frames, timeout)
 
 
 async def request(ws, obj, timeout=10.0):
@@ -92,7 +87,7 @@ def test_page_and_frames(live_gui):
                 hello, frames = await hello_and_frames(ws, 15)
                 # the distance layer only once the page draws it
                 reply = await request(ws, {"type": "layers", "id": 1, "distance": True})
-                _, shown = await hello_and_frames_after_reply(ws, 3)
+                shown = await next_frames(ws, 3)
         return hello, frames, reply, shown
 
     hello, frames, reply, shown = run(go())
