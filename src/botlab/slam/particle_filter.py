@@ -123,6 +123,12 @@ def _normalize(logw, out_w):
     return m + math.log(total / logw.size)
 
 
+@njit(cache=True, inline="always")
+def _in_block(x, y, xmin, ymin, size, bx, by):
+    """Whether (x, y) falls in the 3 x 3 bins round bin (bx, by), binned as the histogram is."""
+    return abs(int((x - xmin) / size) + 1 - bx) <= 1 and abs(int((y - ymin) / size) + 1 - by) <= 1
+
+
 @njit(cache=True)
 def _cluster_estimate(x, y, t, w, bin_size):
     n = x.size
@@ -147,15 +153,12 @@ def _cluster_estimate(x, y, t, w, bin_size):
                     s += hist[j + dj, i + di]
             if s > best:
                 best, bx, by = s, i, j
-    sw = sx = sy = ss = sc = 0.0
+    sw = sx = sy = 0.0
     for i in range(n):
-        # the same binning as the histogram's, so that the block's weight is found again
-        if abs(int((x[i] - xmin) / size) + 1 - bx) <= 1 and abs(int((y[i] - ymin) / size) + 1 - by) <= 1:
+        if _in_block(x[i], y[i], xmin, ymin, size, bx, by):
             sw += w[i]
             sx += w[i] * x[i]
             sy += w[i] * y[i]
-            ss += w[i] * math.sin(t[i])
-            sc += w[i] * math.cos(t[i])
     mx, my = sx / sw, sy / sw
     radius2 = (1.5 * size) ** 2
     rw = rx = ry = rs = rc = 0.0
@@ -171,6 +174,11 @@ def _cluster_estimate(x, y, t, w, bin_size):
         mx, my = rx / rw, ry / rw
     else:  # all the weight at the block's far corners, none near its mean: the block's figures
         radius2 = 2 * (3 * size) ** 2
+        ss = sc = 0.0
+        for i in range(n):
+            if _in_block(x[i], y[i], xmin, ymin, size, bx, by):
+                ss += w[i] * math.sin(t[i])
+                sc += w[i] * math.cos(t[i])
     var = 0.0
     for i in range(n):
         d2 = (x[i] - mx) ** 2 + (y[i] - my) ** 2

@@ -124,6 +124,10 @@ class PoseSearch:
         self.positions = np.column_stack((grid.origin_x + (xs * step + 0.5) * grid.meters_per_cell,
                                           grid.origin_y + (ys * step + 0.5) * grid.meters_per_cell))
         self.headings = np.arange(-math.pi, math.pi, self.heading_step) + self.heading_step
+        # every candidate pose, position-major: what the coarse pass scores
+        self._cx = np.repeat(self.positions[:, 0], len(self.headings))
+        self._cy = np.repeat(self.positions[:, 1], len(self.headings))
+        self._ct = np.tile(self.headings, len(self.positions))
 
     def _points(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """At most ``max_points`` of the points, evenly through them (the same for the same input)."""
@@ -140,11 +144,9 @@ class PoseSearch:
         x, y = self._points(np.asarray(x, float), np.asarray(y, float))
         if x.size == 0 or self.positions.size == 0:
             return []
-        n_pos, n_head = len(self.positions), len(self.headings)
-        px = np.repeat(self.positions[:, 0], n_head)
-        py = np.repeat(self.positions[:, 1], n_head)
-        pt = np.tile(self.headings, n_pos)
-        scores = self.coarse.log_likelihood(px, py, pt, _rays(self.coarse, x, y))
+        px, py, pt = self._cx, self._cy, self._ct
+        coarse, fine = _rays(self.coarse, x, y), _rays(self.fine, x, y)
+        scores = self.coarse.log_likelihood(px, py, pt, coarse)
         pool = min(scores.size, 200 * count)
         top = np.argpartition(scores, scores.size - pool)[scores.size - pool:]
         top = top[np.argsort(scores[top])[::-1]]
@@ -155,7 +157,6 @@ class PoseSearch:
                 peaks.append(h)
                 if len(peaks) == count:
                     break
-        coarse, fine = _rays(self.coarse, x, y), _rays(self.fine, x, y)
         refined = [self.refine(self.refine(p.pose, coarse, self.coarse, self.stride / 2,
                                            self.heading_step / 2, 2).pose, fine)
                    for p in peaks]

@@ -66,6 +66,12 @@ class SlamResult:
     converged: bool
 
 
+def moved(a, b, distance: float, angle: float) -> bool:
+    """Whether odometry pose ``b`` lies at least ``distance`` m or ``angle`` rad from ``a``."""
+    d = relative_pose(np.asarray(a, float), np.asarray(b, float)[None, :])[0]
+    return math.hypot(d[0], d[1]) >= distance or abs(d[2]) >= angle
+
+
 def compose(a, b) -> tuple[float, float, float]:
     """Pose ``a`` followed by the relative motion ``b`` (both x, y, theta)."""
     c, s = math.cos(a[2]), math.sin(a[2])
@@ -243,10 +249,9 @@ class Slam:
         fits as well."""
         if self.verified:
             return True
-        if self._checked_odometry is not None:
-            moved = relative_pose(self._checked_odometry, odom[None, :])[0]
-            if math.hypot(moved[0], moved[1]) < self.config.slam.search_every and abs(moved[2]) < 1.0:
-                return False
+        if self._checked_odometry is not None and not moved(self._checked_odometry, odom,
+                                                            self.config.slam.search_every, 1.0):
+            return False
         self._checked_odometry = odom
         verdict = self._check(pose, odom, self.config.slam.search_margin)
         if verdict is None:
@@ -262,15 +267,17 @@ class Slam:
     def _recover(self, jumped: bool, body, pose, odom, utime: int) -> bool:
         """Tracking (full mode, localization from a known start): when the filter's fit
         collapses, or falls below ``slam.doubt_threshold`` of its long-term level (at most
-        once a second), or its estimate jumps (augmented MCL's random particles took over), search
-        the map for where the robot is, from the scans seen since (the robot stands while SLAM
-        is lost, so one view is what there is). A place that fits ``slam.recover_margin``
-        better than every other takes the particles. Otherwise the estimate is kept while no
-        place fits that much better than it (the robot was more likely not carried off): after
-        a collapse the estimate, after a jump the pose the track would have had without it, or,
-        ``slam.search_patience`` s on (a standing robot's view will not change), the estimate. Otherwise SLAM stays lost, the particles spread over the places that fit,
-        and the search is repeated every second; augmented MCL's random particles are held back
-        meanwhile. Returns whether SLAM is lost (``jumped``: the estimate jumped lately)."""
+        once a second), or its estimate jumps (augmented MCL's random particles took over),
+        search the map for where the robot is, from the scans seen since (the robot stands
+        while SLAM is lost, so one view is what there is). A place that fits
+        ``slam.recover_margin`` better than every other takes the particles. Otherwise the
+        track is kept while no place fits that much better than it (the robot was more likely
+        not carried off): after a collapse the estimate, after a jump the pose the track would
+        have had without it, or, ``slam.search_patience`` s on (a standing robot's view will not
+        change), the estimate. Failing that, SLAM stays lost, the particles spread over the
+        places that fit, and the search repeats every second; augmented MCL's random particles
+        are held back meanwhile. Returns whether SLAM is lost (``jumped``: the estimate jumped
+        lately)."""
         pf = self.filter
         if self._search_since is None:
             jumped_now = self._jump_utime == utime
@@ -309,10 +316,8 @@ class Slam:
 
     def _standing_since_search(self, odom) -> bool:
         """Whether the robot has not moved since the last search ended (its scans still hold)."""
-        if self._search_end_odometry is None:
-            return False
-        moved = relative_pose(self._search_end_odometry, odom[None, :])[0]
-        return math.hypot(moved[0], moved[1]) < 0.02 and abs(moved[2]) < 0.05
+        return self._search_end_odometry is not None and not moved(self._search_end_odometry, odom,
+                                                                   0.02, 0.05)
 
     def _relocalizing(self, utime: int, pose, odom) -> bool:
         """Whether the estimate jumped within the last ``slam.lost_hold`` s: moved more than
