@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from botlab.bridges import se2
+from botlab.geometry import se2
 
 # Room 6 m x 4 m centred on the origin, with a 1.2 m x 0.8 m box in the middle.
 ROOM = [(-3.0, -2.0), (3.0, -2.0), (3.0, 2.0), (-3.0, 2.0)]

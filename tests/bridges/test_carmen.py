@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import mbot_lcm_msgs as msgs
-from botlab.bridges import se2
+from botlab.geometry import se2
 from botlab.bridges.carmen import CarmenError, CarmenWriter, flaser_angles, import_carmen, read_carmen
 from botlab.cli import main
 from botlab.messages import channels, lidar_ccw_angles, lidar_cw_angles

@@ -12,7 +12,7 @@ import pytest
 from botlab.bridges.carmen import read_carmen
 from botlab.bridges.metrics import wall_thickness
 from botlab.cli import main
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 # A worn MBot: one wheel 3 % large, the true wheel base 1 cm wider than the firmware's, no gyro:
 # odometry that drifts like the classic datasets' (tens of degrees a lap).

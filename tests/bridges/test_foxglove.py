@@ -17,7 +17,7 @@ from botlab.bridges.foxglove import even_scan, export_mcap  # noqa: E402
 from botlab.cli import main  # noqa: E402
 from botlab.messages import channels, lidar_cw_angles, pose_msg  # noqa: E402
 from botlab.runtime.lcmlog import LogWriter  # noqa: E402
-from botlab.slam.occupancy_grid import OccupancyGrid  # noqa: E402
+from botlab.maps.grid import OccupancyGrid  # noqa: E402
 from synthetic_room import loop_drive, ray_cast  # noqa: E402
 
 

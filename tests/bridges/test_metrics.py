@@ -7,11 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from botlab.bridges import se2
+from botlab.geometry import se2
 from botlab.bridges.metrics import (MetricsError, Trajectory, absolute_trajectory_error, compare_maps,
                                     compare_trajectories, interpolate, relative_pose_error, umeyama_2d,
                                     wall_thickness)
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 from synthetic_room import loop_drive
 
 angles = st.floats(-np.pi, np.pi)

@@ -11,7 +11,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from scipy.spatial.transform import Rotation
 
 import mbot_lcm_msgs as msgs
-from botlab.bridges import se2
+from botlab.geometry import se2
 from botlab.bridges.rosbag import RosbagError, TfTree, import_rosbag
 from botlab.cli import main
 from botlab.messages import channels, lidar_ccw_angles

@@ -10,7 +10,8 @@ import mbot_lcm_msgs as msgs
 from botlab.config import default_config
 from botlab.control.motion_controller import MotionController, Phase, forward_speed, turn_speed
 from botlab.control.motion_controller_node import MotionControllerNode
-from botlab.messages import channels, pose_msg, wrap_angle
+from botlab.messages import channels, pose_msg
+from botlab.geometry import wrap_angle
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 

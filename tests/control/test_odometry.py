@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from botlab.config import default_config
 from botlab.control.odometry import Odometry, odometry_step
-from botlab.messages import wrap_angle
+from botlab.geometry import wrap_angle
 
 B = 0.155
 

@@ -9,7 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from botlab.control.odometry import odometry_step
-from botlab.control.umbmark import relative_pose, return_error, square_path, umbmark
+from botlab.control.umbmark import return_error, square_path, umbmark
+from botlab.geometry import between
 
 B, D, L = 0.155, 0.084, 1.0
 
@@ -70,10 +71,10 @@ def test_signs_of_the_first_order_model():
     assert y_ccw == pytest.approx(2 * L * alpha, rel=0.2)
 
 
-def test_square_path_and_relative_pose():
+def test_square_path_and_between():
     path = square_path((1.0, 2.0, math.pi / 2), 1.0, clockwise=True, laps=2)
     assert len(path) == 9
     assert path[1][:2] == pytest.approx((1.0, 3.0))      # straight ahead (north)
     assert path[2][:2] == pytest.approx((2.0, 3.0))      # clockwise: then east
     assert path[-1][:2] == pytest.approx((1.0, 2.0)) and path[-1][2] == pytest.approx(math.pi / 2)
-    assert relative_pose((1.0, 2.0, math.pi / 2), (1.0, 3.0, math.pi)) == pytest.approx((1.0, 0.0, math.pi / 2))
+    assert between((1.0, 2.0, math.pi / 2), (1.0, 3.0, math.pi)) == pytest.approx((1.0, 0.0, math.pi / 2))

@@ -14,7 +14,7 @@ import numpy as np
 import mbot_lcm_msgs as msgs
 from botlab.messages import channels, lidar_cw_angles, pose_msg
 from botlab.runtime.node import Node
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 
 def room_grid(half: float = 2.0, mpc: float = 0.05) -> OccupancyGrid:

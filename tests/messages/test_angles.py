@@ -1,4 +1,4 @@
-"""Angle wrapping to (-pi, pi] and the one lidar convention conversion."""
+"""The one lidar convention conversion (clockwise on the wire, counter-clockwise inside)."""
 
 from __future__ import annotations
 
@@ -8,23 +8,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from botlab.messages import lidar_ccw_angles, lidar_cw_angles, wrap_angle
-
-finite = st.floats(min_value=-1e4, max_value=1e4, allow_nan=False)
-
-
-@given(finite)
-def test_wrap_is_in_range_and_equivalent(theta):
-    w = wrap_angle(theta)
-    assert -math.pi < w <= math.pi
-    assert abs(math.remainder(w - theta, 2 * math.pi)) < 1e-9
-
-
-def test_wrap_edges():
-    assert wrap_angle(math.pi) == math.pi
-    assert wrap_angle(-math.pi) == math.pi
-    assert wrap_angle(0.0) == 0.0
-
+from botlab.messages import lidar_ccw_angles, lidar_cw_angles
 
 @given(st.lists(st.floats(min_value=0, max_value=2 * math.pi - 1e-6), min_size=1, max_size=50))
 def test_cw_ccw_round_trip(cw):

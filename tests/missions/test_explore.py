@@ -8,7 +8,7 @@ import numpy as np
 
 from botlab.cli import main
 from botlab.sim.world import World
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 from botlab.missions.scoring import score_map
 from botlab.runtime.lcmlog import log_info
 from botlab.sim.worlds import load_world

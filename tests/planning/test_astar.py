@@ -17,7 +17,7 @@ from botlab.planning.astar import (
     Planner, SearchParams, astar_cells, cost_to_go, nearest_goal, segment_clear, simplify,
     world_to_cell32)
 from botlab.planning.obstacle_distance_grid import obstacle_distances
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 MPC = 0.05
 

@@ -15,7 +15,7 @@ from botlab.planning.astar import path_message
 from botlab.planning.astar_test import (
     LAB_TESTS, Case, _judge, builtin_suite, is_safe_cell, planner_for, read_poses, run_grid_test,
     timing_stats)
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 
 def _run_cli(capsys, *argv) -> tuple[int, dict]:

@@ -12,7 +12,7 @@ from botlab.planning.astar import world_to_cell32
 from botlab.planning.motion_planner_node import MotionPlannerNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.registry import create
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 
 def _room(door_open: bool = True, second_door: bool = False) -> OccupancyGrid:

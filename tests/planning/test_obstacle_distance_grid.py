@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from botlab.planning.obstacle_distance_grid import ObstacleDistanceGrid, obstacle_distances
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 SIDE = 25
 LOW, HIGH = 1, SIDE - 2  # the wall rows and columns

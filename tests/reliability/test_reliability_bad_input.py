@@ -28,8 +28,8 @@ from botlab.missions.evaluate import parse_seeds
 from botlab.planning.astar import Planner
 from botlab.runtime.lcmlog import LogError, LogWriter, read_events
 from botlab.runtime.lockstep import LockstepRunner
-from botlab.slam.map_files import load_grid
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.files import load_grid
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.slam_node import SlamNode
 
 

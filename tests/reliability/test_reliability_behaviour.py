@@ -16,7 +16,7 @@ from botlab.runtime.node import Node
 from botlab.sim.faults import apply_preset, install_faults
 from botlab.sim.node import SimNode
 from botlab.sim.worlds import load_world
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 
 class Tap(Node):

@@ -33,8 +33,8 @@ from botlab.messages import CHANNEL_TYPES
 from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lcmlog import LogError, log_info, read_events
 from botlab.runtime.lockstep import LockstepRunner
-from botlab.slam.map_files import load_grid
-from botlab.slam.occupancy_grid import MapFileError, OccupancyGrid
+from botlab.maps.files import load_grid
+from botlab.maps.grid import MapFileError, OccupancyGrid
 from botlab.slam.slam_node import SlamNode
 
 CORPUS = Path(__file__).resolve().parents[1] / "fuzz_corpus"

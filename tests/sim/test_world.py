@@ -8,10 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from botlab.errors import BotlabError
-from botlab.sim.maze import generate_maze
+from botlab.sim.worlds import generate_maze
 from botlab.sim.world import World
 from botlab.sim.worlds import BUILTIN, load_world
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 ROBOT_RADIUS = 0.1
 
@@ -36,7 +36,7 @@ def test_map_takes_only_known_free_cells_as_free():
 
 
 def test_world_from_png_and_map_files(tmp_path):
-    from botlab.slam.map_files import save_grid
+    from botlab.maps.files import save_grid
 
     grid = _box_world().to_occupancy_grid(visible_only=False)
     for name in ("w.map", "w.png", "w.pgm"):

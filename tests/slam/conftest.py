@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.synthetic import arena_grid
 
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.synthetic import scan_msg
 
 

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from botlab.slam.mapping import LOG_ODDS_MAX, LOG_ODDS_MIN, Mapping, integrate_rays
 from botlab.slam.moving_laser_scan import MovingLaserScan
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 
 def reference_line(x0: int, y0: int, x1: int, y1: int) -> list[tuple[int, int]]:

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 import mbot_lcm_msgs as msgs
-from botlab.messages import lidar_cw_angles, wrap_angle
-from botlab.slam.moving_laser_scan import (LidarScan, interpolate_poses, moving_laser_scan,
-                                           relative_pose)
+from botlab.messages import lidar_cw_angles
+from botlab.geometry import wrap_angle
+from botlab.geometry import between
+from botlab.slam.moving_laser_scan import LidarScan, interpolate_poses, moving_laser_scan
 
 
 def lidar_msg(angles_ccw, ranges, times):
@@ -61,7 +62,7 @@ def test_body_frame_scan_placed_at_the_end_pose_equals_the_map_frame_scan():
     placed = body.transformed(poses[-1])
     assert np.allclose(placed.x, world.x) and np.allclose(placed.y, world.y)
     assert np.allclose(wrap_angle(placed.theta - world.theta), 0.0, atol=1e-9)
-    assert np.allclose(relative_pose(poses[-1], [poses[-1]]), 0.0)
+    assert np.allclose(between(poses[-1], poses[-1:]), 0.0)
 
 
 def test_a_scan_without_ray_times_uses_its_utime():

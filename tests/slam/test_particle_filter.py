@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from botlab.config import default_config
-from botlab.messages import wrap_angle
+from botlab.geometry import wrap_angle
 from botlab.slam.action_model import ActionModel
 from botlab.slam.moving_laser_scan import LidarScan, moving_laser_scan
 from botlab.slam.particle_filter import ParticleFilter, low_variance_indices

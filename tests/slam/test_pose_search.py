@@ -9,7 +9,7 @@ import pytest
 
 from botlab.config import default_config
 from botlab.missions.localize import known_map
-from botlab.messages import wrap_angle
+from botlab.geometry import wrap_angle
 from botlab.sim.lidar import cast_rays
 from botlab.sim.worlds import load_world
 from botlab.slam.global_localization import judge

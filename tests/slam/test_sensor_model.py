@@ -8,7 +8,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from botlab.slam.moving_laser_scan import LidarScan, moving_laser_scan
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.sensor_model import SensorModel
 from botlab.slam.synthetic import scan_msg
 

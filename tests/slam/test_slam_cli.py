@@ -11,8 +11,8 @@ import mbot_lcm_msgs as msgs
 from botlab.cli import main
 from botlab.messages import channels, pose_msg
 from botlab.runtime.lcmlog import LogWriter
-from botlab.slam.map_files import load_grid
-from botlab.slam.moving_laser_scan import relative_pose
+from botlab.maps.files import load_grid
+from botlab.geometry import between
 from botlab.slam.synthetic import arena_grid
 
 from slam_helpers import drive, lap
@@ -23,7 +23,7 @@ def synthetic_log(tmp_path_factory):
     """Laps of the arena with drifting odometry, as a log with LIDAR, ODOMETRY and TRUE_POSE."""
     path = tmp_path_factory.mktemp("slamlog") / "laps.log"
     laps = lap(80)
-    truth = relative_pose(laps[0], laps)  # start at (0, 0, 0), the SLAM start pose
+    truth = between(np.asarray(laps[0]), np.asarray(laps))  # start at (0, 0, 0), the SLAM start pose
     grid = arena_grid(400, 400, 0.025, walls=(-1.5, -0.6, 1.5, 2.3),
                       boxes=((-0.3, 0.5, 0.2, 1.0), (1.0, -0.4, 1.3, 0.3)))
     with LogWriter(path) as w:

@@ -27,7 +27,7 @@ from botlab.bridges.metrics import wall_thickness
 from botlab.cli import main
 from botlab.cli.config_cmd import _toml
 from botlab.config import Config
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 ROBOTS = {
     "default MBot": [],

@@ -16,7 +16,7 @@ from botlab.bench.common import figure, timings
 from botlab.config import Config
 from botlab.slam.mapping import Mapping, integrate_rays
 from botlab.slam.moving_laser_scan import LidarScan, moving_laser_scan
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.synthetic import arena_grid, scan_msg
 
 

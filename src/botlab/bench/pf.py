@@ -41,7 +41,7 @@ from botlab.slam.moving_laser_scan import (
     interpolate_poses,
     moving_laser_scan,
 )
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.particle_filter import ParticleFilter
 from botlab.slam.pose_error import pose_errors, rms
 from botlab.slam.synthetic import arena_grid, scan_msg

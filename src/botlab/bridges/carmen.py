@@ -48,11 +48,12 @@ from typing import IO
 import numpy as np
 
 import mbot_lcm_msgs as msgs
-from botlab.bridges import se2
+from botlab.geometry import se2
 from botlab.bridges.events import EventList
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_path
-from botlab.messages import channels, lidar_cw_angles, pose_msg, wrap_angle
+from botlab.messages import channels, lidar_cw_angles, pose_msg
+from botlab.geometry import wrap_angle
 
 FLASER_MAX_RANGE = 80.0  # m, CARMEN's guess for lines that do not say
 # A laser pose that stays this close to odometry ⊕ (one fixed offset) is raw odometry.

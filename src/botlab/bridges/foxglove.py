@@ -33,7 +33,7 @@ from botlab.errors import BotlabError
 from botlab.fileio import atomic_path
 from botlab.messages import channels
 from botlab.runtime.lcmlog import LogReader, log_info
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 MAP_FRAME, BASE_FRAME = "map", "base_link"
 FRAME_SOURCES = (channels.SLAM_POSE, channels.TRUE_POSE, channels.ODOMETRY)
@@ -175,7 +175,7 @@ def export_mcap(logs, out: str | Path, map_file: str | Path | None = None,
     """Write one or more logs of a run (say the input log and ``botlab slam``'s output log),
     merged in time, and a static map as MCAP; a channel in several logs is taken from the first
     that has it. Returns a summary of topics and counts."""
-    from botlab.slam.map_files import load_grid
+    from botlab.maps.files import load_grid
 
     logs = [Path(p) for p in ([logs] if isinstance(logs, (str, Path)) else logs)]
     out = Path(out)

@@ -15,7 +15,7 @@ Trajectories (poses ``(x, y, theta)`` in metres and radians, times in microsecon
   ``E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j)``; translation error ``|E_xy|`` and rotation error
   ``|E_theta|``. Needs no alignment.
 
-Maps (:class:`~botlab.slam.occupancy_grid.OccupancyGrid`, same resolution): the two grids are
+Maps (:class:`~botlab.maps.grid.OccupancyGrid`, same resolution): the two grids are
 laid on one frame by their origins (to the nearest cell), then over the cells both know a cell
 *agrees* when both say the same, or when one says occupied and the other has an occupied cell
 within ``tolerance`` cells (a wall drawn one cell off still agrees). Occupied precision and
@@ -31,10 +31,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from botlab.bridges import se2
+from botlab.geometry import se2
 from botlab.errors import BotlabError
-from botlab.messages import wrap_angle
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.geometry import wrap_angle
+from botlab.maps.grid import OccupancyGrid
 
 
 class MetricsError(BotlabError):

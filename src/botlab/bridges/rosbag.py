@@ -28,7 +28,8 @@ from scipy.spatial.transform import Rotation, Slerp
 import mbot_lcm_msgs as msgs
 from botlab.bridges.events import EventList
 from botlab.errors import BotlabError
-from botlab.messages import channels, lidar_cw_angles, pose_msg, wrap_angle
+from botlab.messages import channels, lidar_cw_angles, pose_msg
+from botlab.geometry import wrap_angle
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
 ODOM_TYPE = "nav_msgs/msg/Odometry"

@@ -147,7 +147,7 @@ def import_rosbag(args: argparse.Namespace) -> int:
 def compare_map(args: argparse.Namespace) -> int:
     from botlab.bridges.metrics import compare_maps
     from botlab.errors import BotlabError
-    from botlab.slam.map_files import load_grid
+    from botlab.maps.files import load_grid
 
     if args.tolerance < 0:
         raise BotlabError(f"--tolerance {args.tolerance}: must be 0 or more cells")

@@ -28,7 +28,7 @@ from botlab.control.path_run_node import PathRunNode
 from botlab.control.step_test_node import StepTestNode
 from botlab.control.umbmark import return_error, square_path, umbmark
 from botlab.errors import BotlabError
-from botlab.messages import wrap_angle
+from botlab.geometry import wrap_angle
 from botlab.missions.drive import read_waypoints
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node

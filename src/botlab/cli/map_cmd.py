@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from botlab.cli.common import add_json, emit
-from botlab.slam.map_files import load_grid, render_png, save_grid
+from botlab.maps.files import load_grid, render_png, save_grid
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -130,7 +130,7 @@ def _astar_text(r: dict) -> str:
 
 def plan(args: argparse.Namespace) -> int:
     from botlab.planning.astar import Planner
-    from botlab.slam.map_files import load_grid
+    from botlab.maps.files import load_grid
 
     config = config_from_args(args)
     start = parse_pose(args.start, "--start")

@@ -24,8 +24,8 @@ from botlab.errors import BotlabError
 from botlab.fileio import atomic_path
 from botlab.messages import channels
 from botlab.runtime.lcmlog import read_events
-from botlab.slam.map_files import load_grid
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.files import load_grid
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.pose_error import align_to, pose_errors, rms
 
 POSE_CHANNELS = (channels.TRUE_POSE, channels.ODOMETRY, channels.SLAM_POSE)

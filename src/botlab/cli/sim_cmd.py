@@ -18,7 +18,8 @@ import time
 
 from botlab.cli.common import add_json, config_from_args, emit, progress
 from botlab.errors import BotlabError
-from botlab.messages import channels, wrap_angle
+from botlab.messages import channels
+from botlab.geometry import between, compose, wrap_angle
 from botlab.runtime.bus import UDPM
 
 Pose = tuple[float, float, float]
@@ -74,19 +75,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _compose(a: Pose, b: Pose) -> Pose:
-    """Pose ``b`` given in the frame of pose ``a``, in ``a``'s parent frame."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2])
-
-
-def _relative(a: Pose, b: Pose) -> Pose:
-    """Pose ``b`` (parent frame) in the frame of pose ``a``."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[2] - a[2])
-
-
 def _through(start: Pose, points: list[tuple[float, float]]) -> list[Pose]:
     """A path from ``start`` through ``points``; each theta faces the next pose."""
     seq = [start[:2]]
@@ -101,8 +89,8 @@ def waypoint_path(world_start: Pose, points: list[tuple[float, float]], laps: in
     """A path maker for :class:`PathRunNode`: world-frame ``points`` (``laps`` times) carried into
     the odometry frame, which starts where the robot starts."""
     def make(odo_start: Pose) -> list[Pose]:
-        local = [_relative(world_start, (x, y, 0.0)) for x, y in points * laps]
-        return _through(odo_start, [_compose(odo_start, p)[:2] for p in local])
+        local = [between(world_start, (x, y, 0.0)) for x, y in points * laps]
+        return _through(odo_start, [compose(odo_start, p)[:2] for p in local])
     return make
 
 
@@ -203,7 +191,7 @@ def run(args: argparse.Namespace) -> int:
 
     reading = sim.reading
     sim_s = (reading.utime - sim.sim.start_utime) * 1e-6
-    odo_world = _compose(world.start, sim.firmware.pose)
+    odo_world = compose(world.start, sim.firmware.pose)
     result = {
         "world": world.name, "drive": drive, "seed": seed, "log": args.log,
         "sim_seconds": sim_s, "wall_seconds": wall, "realtime_factor": sim_s / wall if wall > 0 else None,

@@ -31,8 +31,8 @@ from botlab.runtime.lcmlog import LogReader
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder, LogReplay
-from botlab.slam.map_files import load_grid, save_grid
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.files import load_grid, save_grid
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.pose_error import align_to, pose_errors, rms
 from botlab.slam.slam import MAPPING_ONLY, MODES
 from botlab.slam.slam_node import SlamNode

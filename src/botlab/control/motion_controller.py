@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 from botlab.config import MotionControllerConfig
-from botlab.messages import wrap_angle
+from botlab.geometry import wrap_angle
 
 Pose = tuple[float, float, float]
 

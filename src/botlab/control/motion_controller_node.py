@@ -18,7 +18,8 @@ import math
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.control.motion_controller import MotionController, Phase, Pose
-from botlab.messages import channels, wrap_angle
+from botlab.messages import channels
+from botlab.geometry import wrap_angle
 from botlab.runtime.node import Node
 
 

@@ -22,7 +22,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from botlab.config import OdometryConfig, RobotConfig
-from botlab.messages import wrap_angle
+from botlab.geometry import wrap_angle
 
 
 def wheel_travel(d_left_ticks: int, d_right_ticks: int, robot: RobotConfig) -> tuple[float, float]:

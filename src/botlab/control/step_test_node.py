@@ -18,7 +18,8 @@ from botlab.config import Config
 from botlab.control.encoder_speed import EncoderSpeed
 from botlab.control.step_response import StepResponse, step_response
 from botlab.control.velocity_controller import body_speeds
-from botlab.messages import channels, wrap_angle
+from botlab.messages import channels
+from botlab.geometry import wrap_angle
 from botlab.runtime.node import Node
 
 PERIOD_S = 0.05

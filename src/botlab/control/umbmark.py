@@ -25,22 +25,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from botlab.messages import wrap_angle
+from botlab.geometry import between, wrap_angle
 
 Pose = tuple[float, float, float]
 
 
-def relative_pose(origin: Pose, pose: Pose) -> Pose:
-    """``pose`` expressed in the frame of ``origin`` (m, rad)."""
-    dx, dy = pose[0] - origin[0], pose[1] - origin[1]
-    c, s = math.cos(origin[2]), math.sin(origin[2])
-    return (c * dx + s * dy, -s * dx + c * dy, wrap_angle(pose[2] - origin[2]))
-
-
 def return_error(true_start: Pose, true_end: Pose, odo_start: Pose, odo_end: Pose) -> tuple[float, float]:
     """One run's return error (m): the true motion minus the odometry's, in the start frame."""
-    t = relative_pose(true_start, true_end)
-    o = relative_pose(odo_start, odo_end)
+    t = between(true_start, true_end)
+    o = between(odo_start, odo_end)
     return (t[0] - o[0], t[1] - o[1])
 
 

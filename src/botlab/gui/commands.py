@@ -14,7 +14,7 @@ import numpy as np
 import mbot_lcm_msgs as msgs
 from botlab.config import RobotConfig
 from botlab.errors import BotlabError
-from botlab.messages import wrap_angle
+from botlab.geometry import wrap_angle
 from botlab.planning.astar import path_message
 
 Pose = tuple[float, float, float]

@@ -28,10 +28,11 @@ import numpy as np
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.gui.protocol import encode_frame
-from botlab.messages import channels, decode_particles, lidar_ccw_angles, wrap_angle
+from botlab.messages import channels, decode_particles, lidar_ccw_angles
+from botlab.geometry import wrap_angle
 from botlab.planning.frontiers import find_frontiers
 from botlab.planning.obstacle_distance_grid import obstacle_distances
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 # Pose channels drawn as traces, in the lab's colours (trace, robot body).
 TRACE_CHANNELS = (channels.TRUE_POSE, channels.ODOMETRY, channels.SLAM_POSE)

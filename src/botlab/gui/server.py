@@ -47,7 +47,7 @@ from botlab.messages import channels, pose_msg
 from botlab.planning.astar import Planner, path_message, warm_up
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.realtime import RealtimeRunner
-from botlab.slam.map_files import save_grid
+from botlab.maps.files import save_grid
 
 log = logging.getLogger("botlab.gui")
 STATIC = Path(__file__).with_name("static")

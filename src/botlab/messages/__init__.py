@@ -12,6 +12,7 @@ import struct
 import numpy as np
 
 import mbot_lcm_msgs as msgs
+from botlab.geometry import wrap_angle
 from botlab.messages import channels
 
 TYPES: tuple[type, ...] = tuple(
@@ -59,12 +60,6 @@ def type_for(data: bytes, channel: str | None = None) -> type | None:
         return None
     known = CHANNEL_TYPES.get(channel or "")
     return known if known in candidates else candidates[0]
-
-
-def wrap_angle(theta):
-    """Wrap radians to (-pi, pi] (scalars or arrays)."""
-    wrapped = np.pi - np.mod(np.pi - np.asarray(theta, dtype=float), 2.0 * np.pi)
-    return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 
 
 def lidar_ccw_angles(thetas) -> np.ndarray:

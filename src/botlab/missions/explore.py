@@ -27,7 +27,7 @@ from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder
 from botlab.sim.node import SimNode
 from botlab.sim.world import World
-from botlab.slam.map_files import render_png
+from botlab.maps.files import render_png
 from botlab.slam.slam_node import SlamNode
 
 # What the run's log carries: the lab's channels plus SLAM's and exploration's outputs.

@@ -14,14 +14,15 @@ import numpy as np
 
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
-from botlab.messages import channels, wrap_angle
+from botlab.messages import channels
+from botlab.geometry import wrap_angle
 from botlab.missions.explore import TruthMonitor
 from botlab.planning.wander_node import WanderNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.sim.node import SimNode
 from botlab.sim.world import World
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.slam_node import SlamNode
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from scipy import ndimage
 
 from botlab.sim.world import World
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 
 @dataclass(frozen=True)

@@ -44,9 +44,9 @@ from scipy import ndimage
 
 import mbot_lcm_msgs as msgs
 from botlab.config import Config, PlannerConfig
-from botlab.messages import wrap_angle
+from botlab.geometry import wrap, wrap_angle
 from botlab.planning.obstacle_distance_grid import ObstacleDistanceGrid, obstacle_distances
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid, cell_coordinate, world_to_cell
 
 SQRT2 = math.sqrt(2.0)
 # A distance within this fraction of the clearance counts as equal to it, and so as too close:
@@ -338,17 +338,16 @@ def _poses(path, dist, w, mpc, ox, oy, clear, max_d, sx, sy, sth, gx, gy, gth):
         dx = out[i + 1, 0] - out[i, 0]
         dy = out[i + 1, 1] - out[i, 1]
         th = sth if dx == 0.0 and dy == 0.0 else math.atan2(dy, dx)
-        out[i, 2] = math.pi - (math.pi - th) % (2.0 * math.pi)
-    out[n - 1, 2] = math.pi - (math.pi - gth) % (2.0 * math.pi)
+        out[i, 2] = wrap(th)
+    out[n - 1, 2] = wrap(gth)
     return out
 
 
 @njit(cache=True)
 def _cell32(x, y, ox, oy, mpc):
-    """World -> cell in float32 arithmetic, truncated toward zero (see world_to_cell32)."""
-    cpm = np.float32(1.0) / np.float32(mpc)
-    return (int((np.float32(x) - np.float32(ox)) * cpm),
-            int((np.float32(y) - np.float32(oy)) * cpm))
+    """World -> cell in float32 arithmetic (see world_to_cell32)."""
+    return (cell_coordinate(np.float32(x), np.float32(ox), np.float32(mpc)),
+            cell_coordinate(np.float32(y), np.float32(oy), np.float32(mpc)))
 
 
 @njit(cache=True)
@@ -589,11 +588,12 @@ def segment_clear(dist: np.ndarray, a: tuple[int, int], b: tuple[int, int], para
 
 def world_to_cell32(x: float, y: float, origin_x: float, origin_y: float,
                     meters_per_cell: float) -> tuple[int, int]:
-    """World metres -> cell (x, y) in float32 arithmetic, truncating toward zero: the lab's
-    ``global_position_to_grid_cell`` on the float32 poses of ``pose_xyt_t``. It differs from a
-    float64 conversion only for points on a cell boundary (the lab's test poses -0.05 and -7.45
-    on a -7.5 origin are such points), and there it puts them where the lab does."""
-    return _cell32(float(x), float(y), float(origin_x), float(origin_y), float(meters_per_cell))
+    """World metres -> cell (x, y) in float32 arithmetic: the lab's ``global_position_to_grid_cell``
+    on the float32 poses of ``pose_xyt_t``. It differs from a float64 conversion only for points
+    on a cell boundary (the lab's test poses -0.05 and -7.45 on a -7.5 origin are such points),
+    and there it puts them where the lab does."""
+    f32 = np.float32
+    return world_to_cell(f32(x), f32(y), f32(origin_x), f32(origin_y), f32(meters_per_cell))
 
 
 def _pose(p) -> tuple[float, float, float]:

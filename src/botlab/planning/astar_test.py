@@ -33,7 +33,7 @@ import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.errors import BotlabError
 from botlab.planning.astar import Planner, SearchParams, world_to_cell32
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 LAB_TESTS = ("empty", "filled", "narrow", "wide", "convex", "maze")
 LAB_FUNCTIONS = {
@@ -138,7 +138,7 @@ def _convex_room() -> OccupancyGrid:
 def _maze(seed: int = 550, cols: int = 4, rows: int = 4, cell: float = 0.6) -> OccupancyGrid:
     """A lab-like maze of ``cols x rows`` cells of ``cell`` metres, 0.1 m walls, unknown outside,
     its lower-left corner at (-cols*cell/2, -rows*cell/2)."""
-    from botlab.sim.maze import carve
+    from botlab.maps.maze import carve
 
     east, north = carve(cols, rows, np.random.default_rng(seed), loops=0.1)
     grid = OccupancyGrid.empty(200, 200, 0.05, -5.0, -5.0)

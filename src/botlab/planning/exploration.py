@@ -29,9 +29,10 @@ from scipy import ndimage
 
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
+from botlab.geometry import wrap_angle
 from botlab.planning.astar import Planner, path_message
 from botlab.planning.frontiers import find_frontiers
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 
 class State(IntEnum):
@@ -173,7 +174,7 @@ class Exploration:
         since the path was sent."""
         last = self._rest_pose
         if last is None or math.hypot(pose[0] - last[0], pose[1] - last[1]) > 0.005 \
-                or abs(math.remainder(pose[2] - last[2], 2 * math.pi)) > 0.02:
+                or abs(wrap_angle(pose[2] - last[2])) > 0.02:
             self._rest_pose, self._rest_utime = pose, utime
             return False
         return utime - max(self._rest_utime, self._last_plan_utime) >= self.cfg.settle_time * 1e6

@@ -15,7 +15,7 @@ from botlab.config import Config
 from botlab.messages import channels
 from botlab.planning.exploration import Exploration, State, Status, stop_path
 from botlab.runtime.node import Node
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 
 class ExplorationNode(Node):

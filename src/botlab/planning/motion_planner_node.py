@@ -25,7 +25,7 @@ from botlab.config import Config
 from botlab.messages import channels
 from botlab.planning.astar import Planner, path_message, warm_up
 from botlab.runtime.node import Node
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 
 def _segment_index(path: msgs.robot_path_t, x: float, y: float) -> int:

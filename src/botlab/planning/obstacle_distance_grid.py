@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid, cell_to_world, world_to_cell
 
 
 def obstacle_mask(cells: np.ndarray, unknown_is_obstacle: bool = True) -> np.ndarray:
@@ -85,11 +85,10 @@ class ObstacleDistanceGrid:
         return 0 <= cx < self.width and 0 <= cy < self.height
 
     def world_to_cell(self, x: float, y: float) -> tuple[int, int]:
-        """World metres -> cell, truncating toward zero as the occupancy grid does."""
-        cpm = 1.0 / self.meters_per_cell
-        return int((x - self.origin_x) * cpm), int((y - self.origin_y) * cpm)
+        """World metres -> cell (:func:`botlab.maps.grid.world_to_cell`)."""
+        return world_to_cell(float(x), float(y), float(self.origin_x), float(self.origin_y),
+                             float(self.meters_per_cell))
 
     def cell_to_world(self, cx: float, cy: float) -> tuple[float, float]:
         """Cell -> world metres of its centre."""
-        return ((cx + 0.5) * self.meters_per_cell + self.origin_x,
-                (cy + 0.5) * self.meters_per_cell + self.origin_y)
+        return cell_to_world(cx, cy, self.origin_x, self.origin_y, self.meters_per_cell)

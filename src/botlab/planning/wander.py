@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from botlab.geometry import wrap_angle
+
 
 @dataclass(frozen=True)
 class WanderParams:
@@ -61,7 +63,7 @@ def open_direction(r: np.ndarray, a: np.ndarray, avoid: float | None = None) -> 
     k = max(1, r_s.size // 24)
     smooth = np.convolve(np.concatenate((r_s[-k:], r_s, r_s[:k])), np.ones(2 * k + 1) / (2 * k + 1), "valid")
     if avoid is not None:
-        away = np.abs(np.remainder(a_s - avoid + math.pi, 2 * math.pi) - math.pi)
+        away = np.abs(wrap_angle(a_s - avoid))
         smooth = smooth * (0.4 + 0.6 * away / math.pi)
     return float(a_s[int(np.argmax(smooth))])
 
@@ -74,18 +76,18 @@ def wander_step(state: WanderState, ranges, angles_ccw, heading: float,
         return 0.0, 0.0
     if state.driving:
         if clear_ahead(r, a, p) > p.stop_distance + p.robot_radius:
-            err = math.remainder(state.heading - heading, 2 * math.pi)
+            err = wrap_angle(state.heading - heading)
             return p.forward_speed, max(-0.5, min(0.5, 2.0 * err))
         state.driving = False
-        state.heading = math.remainder(heading + open_direction(r, a, avoid=0.0), 2 * math.pi)
+        state.heading = wrap_angle(heading + open_direction(r, a, avoid=0.0))
     if state.heading is None:
-        state.heading = math.remainder(heading + open_direction(r, a), 2 * math.pi)
-    err = math.remainder(state.heading - heading, 2 * math.pi)
+        state.heading = wrap_angle(heading + open_direction(r, a))
+    err = wrap_angle(state.heading - heading)
     if abs(err) > p.heading_tolerance:
         return 0.0, math.copysign(p.turn_speed, err)
     if clear_ahead(r, a, p) > p.stop_distance + p.robot_radius:
         state.driving = True
         return p.forward_speed, 0.0
     # Facing the chosen way but it closed up: choose again, away from here.
-    state.heading = math.remainder(heading + open_direction(r, a, avoid=0.0), 2 * math.pi)
+    state.heading = wrap_angle(heading + open_direction(r, a, avoid=0.0))
     return 0.0, p.turn_speed

@@ -20,7 +20,8 @@ from botlab.control.calibration import DIRECTIONS, WHEELS
 from botlab.control.calibration_sweep_node import CalibrationSweepNode
 from botlab.control.step_test_node import StepTestNode, speeds_from_poses
 from botlab.control.umbmark import square_path
-from botlab.messages import channels, wrap_angle
+from botlab.messages import channels
+from botlab.geometry import wrap_angle
 from botlab.missions.drive import drive_in_sim
 from botlab.report.common import (
     Collector,

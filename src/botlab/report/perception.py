@@ -18,7 +18,8 @@ import mbot_lcm_msgs as msgs
 from botlab.cli.plot_cmd import plot_map_paths, plot_pose_error, read_log
 from botlab.cli.slam_cmd import slam_on_log
 from botlab.control.umbmark import square_path
-from botlab.messages import channels, wrap_angle
+from botlab.messages import channels
+from botlab.geometry import wrap_angle
 from botlab.missions.drive import drive_in_sim, record_tour
 from botlab.missions.explore import build_mission
 from botlab.report.common import Context, Figure, Item, Table, new_figure, save

@@ -16,12 +16,18 @@ from pathlib import Path
 from numba.core import caching
 
 
+# The floor's packages: their compiled helpers (``geometry.wrap``, ``maps.cell_coordinate``) are
+# compiled into kernels of every package above them.
+FLOOR = tuple(Path(__file__).resolve().parent.parent / name for name in ("geometry", "maps"))
+
+
 def package_stamp(package_dir: Path) -> bytes:
-    """SHA-256 of every module of the package, in name order."""
+    """SHA-256 of every module of the package and of the floor's packages, in name order."""
     h = hashlib.sha256()
-    for path in sorted(Path(package_dir).glob("*.py")):
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
+    for folder in (Path(package_dir), *FLOOR):
+        for path in sorted(folder.glob("*.py")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
     return h.digest()
 
 

@@ -36,12 +36,6 @@ def arc_step(x, y, theta, v, w, h):
 
 
 @njit(cache=True)
-def wrap(theta):
-    """Radians to (-pi, pi], as :func:`botlab.messages.wrap_angle`."""
-    return math.pi - (math.pi - theta) % (2.0 * math.pi)
-
-
-@njit(cache=True)
 def move_disc(walls, clearance, ox, oy, res, radius, x, y, nx, ny):
     """Take the step (x, y) -> (nx, ny) if the disc fits there, else stay: (x, y, blocked)."""
     if nx == x and ny == y:

@@ -26,7 +26,8 @@ from botlab.sim import lidar
 from botlab.sim.lidar import LidarScan
 from botlab.sim.motors import MotorModel, first_order, steady_speed
 from botlab.sim.noise import RandomStream, normal, ou_step, uniform
-from botlab.sim.robot import arc_step, move_disc, wrap
+from botlab.geometry import wrap, wrap_angle
+from botlab.sim.robot import arc_step, move_disc
 from botlab.sim.sensors import GRAVITY, counts_per_radian, encoder_reading, glitch_step, gyro_z
 from botlab.sim.world import World, disc_is_free
 
@@ -250,7 +251,7 @@ class Sim:
             gyro=(v[S_GYRO_X], v[S_GYRO_Y], v[S_GYRO_Z]),
             accel=(v[S_ACC_X], v[S_ACC_Y], v[S_ACC_Z]),
             yaw=v[S_YAW],
-            pose=(v[S_X], v[S_Y], math.pi - (math.pi - th) % (2.0 * math.pi)),
+            pose=(v[S_X], v[S_Y], wrap_angle(th)),
             wheel_speeds=(v[S_WL] * self._radii[0], v[S_WR] * self._radii[1]),
             collisions=int(v[S_COLLISIONS]),
             touching=v[S_TOUCH] != 0.0,
@@ -280,8 +281,7 @@ class Sim:
     def pose(self) -> tuple[float, float, float]:
         """True pose (x m, y m, theta rad in (-pi, pi]) of the axle centre."""
         s = self._state
-        th = float(s[S_TH])
-        return float(s[S_X]), float(s[S_Y]), math.pi - (math.pi - th) % (2.0 * math.pi)
+        return float(s[S_X]), float(s[S_Y]), wrap_angle(float(s[S_TH]))
 
     @property
     def collisions(self) -> int:

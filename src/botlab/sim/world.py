@@ -2,7 +2,7 @@
 
 A world is the ground truth the simulator drives in and the lidar sees. Cell (x, y) covers
 [origin + x*res, origin + (x+1)*res) in both axes, stored ``walls[y, x]`` (as
-:class:`botlab.slam.occupancy_grid.OccupancyGrid`); everything outside the grid is wall.
+:class:`botlab.maps.grid.OccupancyGrid`); everything outside the grid is wall.
 
 A world read from a lab ``.map`` (or a PNG / PGM / ROS YAML map) takes only the known-free cells
 (log-odds < 0) as free and everything else, unknown included, as wall: a SLAM map has holes in
@@ -26,8 +26,8 @@ from numba import njit
 from scipy import ndimage
 
 from botlab.errors import BotlabError
-from botlab.slam.map_files import load_grid
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.files import load_grid
+from botlab.maps.grid import OccupancyGrid, cell_to_world, world_to_cell
 
 
 class WorldError(BotlabError):
@@ -93,20 +93,14 @@ class World:
                 self.origin_y, self.origin_y + self.height * self.resolution)
 
     def world_to_cell(self, x, y):
-        """Metres -> integer cell (x, y), by floor (points left of the origin fall outside)."""
-        cx = np.floor((np.asarray(x, dtype=float) - self.origin_x) / self.resolution).astype(np.int64)
-        cy = np.floor((np.asarray(y, dtype=float) - self.origin_y) / self.resolution).astype(np.int64)
-        if cx.ndim == 0:
-            return int(cx), int(cy)
-        return cx, cy
+        """Metres -> integer cell (x, y) (:func:`botlab.maps.grid.world_to_cell`; points left of
+        the origin fall outside)."""
+        return world_to_cell(np.asarray(x, dtype=float), np.asarray(y, dtype=float),
+                             float(self.origin_x), float(self.origin_y), float(self.resolution))
 
     def cell_to_world(self, cx, cy):
         """Cell (x, y) -> metres of the cell's centre."""
-        x = (np.asarray(cx, dtype=float) + 0.5) * self.resolution + self.origin_x
-        y = (np.asarray(cy, dtype=float) + 0.5) * self.resolution + self.origin_y
-        if x.ndim == 0:
-            return float(x), float(y)
-        return x, y
+        return cell_to_world(cx, cy, self.origin_x, self.origin_y, self.resolution)
 
     def is_free(self, x, y):
         """Whether the point(s) lie in a free cell (outside the grid is wall)."""

@@ -22,11 +22,22 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
-from botlab.sim.maze import generate_maze
+from botlab.maps.maze import MazeError, maze_layout
 from botlab.sim.world import World, WorldError, polygon_world
 
 MAP_SUFFIXES = (".map", ".png", ".pgm", ".yaml", ".yml")
 DEFAULT_MAZE_SIZE = (5, 5)
+
+
+def generate_maze(cols: int, rows: int, seed: int = 0, cell_size: float = 0.6,
+                  resolution: float = 0.025, loops: float = 0.1, name: str | None = None) -> World:
+    """A maze world (:func:`botlab.maps.maze.maze_layout`), the start cell's centre at (0, 0)."""
+    try:
+        m = maze_layout(cols, rows, seed, cell_size, resolution, loops)
+    except MazeError as e:
+        raise WorldError(str(e)) from None
+    return World(m.walls, m.origin, m.origin, m.resolution, (0.0, 0.0, m.start_theta),
+                 name or f"maze:{seed}:{cols}x{rows}", m.tour)
 
 
 def obstacle_arena() -> World:

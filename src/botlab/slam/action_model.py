@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 from numba import njit
 
-from botlab.messages import wrap_angle
+from botlab.geometry import wrap, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -104,6 +104,4 @@ def sample_motion(x, y, theta, rot1, trans, rot2, n_rot1, n_trans, n_rot2):
     x = x + d * math.cos(heading)
     y = y + d * math.sin(heading)
     t = heading + rot2 + n_rot2
-    # wrap to (-pi, pi]
-    t = math.pi - ((math.pi - t) % (2.0 * math.pi))
-    return x, y, t
+    return x, y, wrap(t)

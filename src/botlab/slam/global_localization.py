@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from botlab.errors import BotlabError
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.particle_filter import Estimate, ParticleFilter
 from botlab.slam.pose_search import Hypothesis
 

@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from botlab.slam.moving_laser_scan import MovingLaserScan
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 LOG_ODDS_MAX = 127
 LOG_ODDS_MIN = -127

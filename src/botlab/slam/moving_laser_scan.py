@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from botlab.messages import lidar_ccw_angles, wrap_angle
+from botlab.messages import lidar_ccw_angles
+from botlab.geometry import between, wrap, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -84,11 +85,6 @@ class MovingLaserScan:
 
 
 @njit(cache=True)
-def _wrap(a: float) -> float:
-    return math.pi - ((math.pi - a) % (2.0 * math.pi))
-
-
-@njit(cache=True)
 def _interpolate(q, t, p, out) -> None:
     n = t.size
     j = 1
@@ -106,7 +102,7 @@ def _interpolate(q, t, p, out) -> None:
         f = (q[k] - t[j - 1]) / (t[j] - t[j - 1])
         out[k, 0] = p[j - 1, 0] + f * (p[j, 0] - p[j - 1, 0])
         out[k, 1] = p[j - 1, 1] + f * (p[j, 1] - p[j - 1, 1])
-        out[k, 2] = _wrap(p[j - 1, 2] + f * _wrap(p[j, 2] - p[j - 1, 2]))
+        out[k, 2] = wrap(p[j - 1, 2] + f * wrap(p[j, 2] - p[j - 1, 2]))
 
 
 def interpolate_poses(query_times, pose_times, poses) -> np.ndarray:
@@ -122,15 +118,6 @@ def interpolate_poses(query_times, pose_times, poses) -> np.ndarray:
     return out
 
 
-def relative_pose(base, poses) -> np.ndarray:
-    """``poses`` (n, 3) expressed in the frame of ``base`` (x, y, theta): base^-1 * pose."""
-    bx, by, bt = (float(v) for v in base)
-    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    c, s = np.cos(bt), np.sin(bt)
-    dx, dy = p[:, 0] - bx, p[:, 1] - by
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(p[:, 2] - bt)], axis=1)
-
-
 def moving_laser_scan(scan: LidarScan, pose_times, poses, lidar_offset_x: float = 0.0,
                       stride: int = 1, frame_pose=None) -> MovingLaserScan:
     """Each ray's origin and heading from the robot's poses interpolated at the ray's own time.
@@ -144,7 +131,7 @@ def moving_laser_scan(scan: LidarScan, pose_times, poses, lidar_offset_x: float 
     times = scan.times[sel]
     at = interpolate_poses(times, pose_times, poses)
     if frame_pose is not None:
-        at = relative_pose(frame_pose, at)
+        at = between(np.asarray(frame_pose, dtype=np.float64), at)
     c, s = np.cos(at[:, 2]), np.sin(at[:, 2])
     return MovingLaserScan(at[:, 0] + lidar_offset_x * c, at[:, 1] + lidar_offset_x * s,
                            np.atleast_1d(wrap_angle(at[:, 2] + scan.angles[sel])),

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from botlab.geometry import wrap_angle
 from botlab.slam.action_model import ActionModel, Motion, sample_motion
 from botlab.slam.sensor_model import Rays, SensorModel, pose_log_likelihood
 
@@ -246,7 +247,7 @@ class ParticleFilter:
         if p.shape[0] != self.n:
             raise ValueError(f"expected {self.n} poses, got {p.shape[0]}")
         self.x, self.y = p[:, 0].copy(), p[:, 1].copy()
-        self.theta = np.pi - np.mod(np.pi - p[:, 2], 2 * np.pi)
+        self.theta = wrap_angle(p[:, 2])
         self.parent_x, self.parent_y, self.parent_theta = self.x.copy(), self.y.copy(), self.theta.copy()
         self.weights = np.full(self.n, 1.0 / self.n)
         self.w_slow = self.w_fast = 0.0

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from botlab.messages import wrap_angle
+from botlab.geometry import wrap_angle
 from botlab.slam.moving_laser_scan import interpolate_poses
 
 

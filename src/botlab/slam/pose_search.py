@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from botlab.messages import wrap_angle
-from botlab.slam.moving_laser_scan import MovingLaserScan, relative_pose
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.geometry import between, wrap_angle
+from botlab.slam.moving_laser_scan import MovingLaserScan
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.sensor_model import Rays, SensorModel
 
 
@@ -93,7 +93,7 @@ class ScanHistory:
             return np.empty(0), np.empty(0)
         x, y = self._thin(np.concatenate([s[1] for s in reversed(self.scans)]),
                           np.concatenate([s[2] for s in reversed(self.scans)]))
-        p = relative_pose(np.asarray(odometry, float), np.column_stack((x, y, np.zeros(x.size))))
+        p = between(np.asarray(odometry, float), np.column_stack((x, y, np.zeros(x.size))))
         return p[:, 0], p[:, 1]
 
 

@@ -35,7 +35,7 @@ from numba import njit
 from scipy.ndimage import distance_transform_edt
 
 from botlab.slam.moving_laser_scan import MovingLaserScan
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 LIKELIHOOD_FIELD = 0
 ENDPOINT = 1

@@ -34,12 +34,12 @@ import numpy as np
 
 from botlab.config import Config
 from botlab.errors import BotlabError
-from botlab.messages import wrap_angle
+from botlab.geometry import between, compose, wrap_angle
 from botlab.slam.global_localization import (ConvergenceMonitor, FreeSpaceSampler, judge, reseed,
                                              spread_uniformly)
 from botlab.slam.mapping import Mapping
-from botlab.slam.moving_laser_scan import LidarScan, PoseHistory, moving_laser_scan, relative_pose
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.slam.moving_laser_scan import LidarScan, PoseHistory, moving_laser_scan
+from botlab.maps.grid import OccupancyGrid
 from botlab.slam.particle_filter import Estimate, ParticleFilter
 from botlab.slam.pose_search import Hypothesis, PoseSearch, ScanHistory
 
@@ -68,14 +68,8 @@ class SlamResult:
 
 def moved(a, b, distance: float, angle: float) -> bool:
     """Whether odometry pose ``b`` lies at least ``distance`` m or ``angle`` rad from ``a``."""
-    d = relative_pose(np.asarray(a, float), np.asarray(b, float)[None, :])[0]
+    d = between(a, b)
     return math.hypot(d[0], d[1]) >= distance or abs(d[2]) >= angle
-
-
-def compose(a, b) -> tuple[float, float, float]:
-    """Pose ``a`` followed by the relative motion ``b`` (both x, y, theta)."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
 
 
 class Slam:
@@ -205,7 +199,7 @@ class Slam:
             updated = True
             if self.monitor.update(pf.estimate, step) and self.global_localization and pf.n > self.config.slam.num_particles:
                 pf.resize(self.config.slam.num_particles)  # found: track with the usual count
-        since = relative_pose(self._last_odometry, odom_end[None, :])[0]
+        since = between(self._last_odometry, odom_end)
         pose = compose(pf.estimate.pose, since)
         jumped = self._relocalizing(scan.end_time, pose, odom_end)
         lost = pf.lost or jumped
@@ -329,7 +323,7 @@ class Slam:
         s = self.config.slam
         if self._reported is not None:
             last, last_odom = self._reported
-            expected = compose(last, relative_pose(last_odom, odom[None, :])[0])
+            expected = compose(last, between(last_odom, odom))
             if (math.hypot(pose[0] - expected[0], pose[1] - expected[1]) > s.jump_distance
                     or abs(wrap_angle(pose[2] - expected[2])) > s.jump_angle):
                 self._jump_utime, self._jumped_from = utime, expected

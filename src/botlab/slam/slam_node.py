@@ -28,10 +28,11 @@ from botlab.config import Config
 from botlab.fileio import atomic_open
 from botlab.messages import channels, encode_particles, fingerprint, pose_msg
 from botlab.runtime.node import Node
-from botlab.slam.map_files import load_grid
-from botlab.slam.moving_laser_scan import LidarScan, relative_pose
-from botlab.slam.occupancy_grid import MapFileError, OccupancyGrid
-from botlab.slam.slam import MAPPING_ONLY, Slam, SlamResult, compose
+from botlab.maps.files import load_grid
+from botlab.geometry import between, compose
+from botlab.slam.moving_laser_scan import LidarScan
+from botlab.maps.grid import MapFileError, OccupancyGrid
+from botlab.slam.slam import MAPPING_ONLY, Slam, SlamResult
 
 
 log = logging.getLogger("botlab.slam")
@@ -160,7 +161,7 @@ class SlamNode(Node):
             # resume where the checkpoint was, moved on by the odometry since
             _, pose, then = self._resume
             self._resume = None
-            self.slam.filter.initialize(compose(pose, relative_pose(then, np.array([odom]))[0]))
+            self.slam.filter.initialize(compose(pose, between(then, odom)))
         self._publish(self.slam.add_odometry(msg.utime, odom))
 
     def _save_checkpoint(self, utime: int) -> None:

@@ -16,7 +16,7 @@ from numba import njit
 
 import mbot_lcm_msgs as msgs
 from botlab.messages import lidar_cw_angles
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 OCCUPIED = 100
 FREE = -100

@@ -4,19 +4,21 @@ The lab's mazes are built from floor tiles with thin walls on the tile edges. He
 ``cols x rows`` cells is carved by a randomised depth-first search (the "recursive backtracker",
 a spanning tree of the cell graph, so every cell is reachable), then a fraction ``loops`` of the
 remaining inner walls is knocked down so that there is more than one way round, as in the lab.
-The start cell is the bottom-left one; the world's origin is placed so that its centre is at
+The start cell is the bottom-left one; the grid's origin is placed so that its centre is at
 (0, 0), where SLAM starts, and its east side is always open so that the robot starts facing +x
-(the frame of SLAM's map). The world's tour walks the maze depth first from the start cell,
-through every cell and back, along cell centres.
+(the frame of SLAM's map). The tour walks the maze depth first from the start cell, through
+every cell and back, along cell centres. The simulator makes worlds of these
+(:func:`botlab.sim.worlds.generate_maze`); the planner tests make grids of them.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from botlab.sim.world import World, WorldError
+from botlab.errors import BotlabError
 
 MAX_CELLS = 60  # per side; larger mazes are legal but make no sense for a 10 m lab map
 
@@ -59,15 +61,31 @@ def carve(cols: int, rows: int, rng: np.random.Generator,
     return east, north
 
 
-def generate_maze(cols: int, rows: int, seed: int = 0, cell_size: float = 0.6,
-                  resolution: float = 0.025, loops: float = 0.1, name: str | None = None) -> World:
-    """A maze world of ``cols x rows`` cells of ``cell_size`` m with one-cell-thick walls
+class MazeError(BotlabError):
+    """A maze that cannot be laid out (too many cells, cells under three grid cells)."""
+
+
+@dataclass(frozen=True)
+class MazeLayout:
+    """A carved maze on a grid: ``walls`` (rows, cols) of bool, the grid's origin (m), the start
+    heading (rad) and the tour's cell centres (m, start cell at (0, 0))."""
+
+    walls: np.ndarray
+    origin: float
+    resolution: float
+    start_theta: float
+    tour: tuple[tuple[float, float], ...]
+
+
+def maze_layout(cols: int, rows: int, seed: int = 0, cell_size: float = 0.6,
+                resolution: float = 0.025, loops: float = 0.1) -> MazeLayout:
+    """A maze of ``cols x rows`` cells of ``cell_size`` m with one-cell-thick walls
     (``resolution`` m) on the cell edges, the start cell's centre at (0, 0)."""
     if not (1 <= cols <= MAX_CELLS and 1 <= rows <= MAX_CELLS):
-        raise WorldError(f"maze size {cols}x{rows}: each side must be 1 to {MAX_CELLS} cells")
+        raise MazeError(f"maze size {cols}x{rows}: each side must be 1 to {MAX_CELLS} cells")
     k = int(round(cell_size / resolution))
     if k < 3:
-        raise WorldError(f"maze cell size {cell_size:g} m is under three grid cells of {resolution:g} m")
+        raise MazeError(f"maze cell size {cell_size:g} m is under three grid cells of {resolution:g} m")
     rng = np.random.default_rng(seed)
     east, north = carve(cols, rows, rng, loops)
     if cols > 1:
@@ -86,8 +104,7 @@ def generate_maze(cols: int, rows: int, seed: int = 0, cell_size: float = 0.6,
     theta = 0.0 if not east[0, 0] else math.pi / 2
     cell = k * resolution
     tour = tuple((c * cell, r * cell) for c, r in depth_first_tour(east, north))
-    return World(walls, -centre, -centre, resolution, (0.0, 0.0, theta),
-                 name or f"maze:{seed}:{cols}x{rows}", tour)
+    return MazeLayout(walls, -centre, resolution, theta, tour)
 
 
 def depth_first_tour(east: np.ndarray, north: np.ndarray) -> list[tuple[int, int]]:

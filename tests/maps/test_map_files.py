@@ -8,8 +8,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from botlab.cli import main
-from botlab.slam.map_files import load_grid, save_grid
-from botlab.slam.occupancy_grid import MapFileError, OccupancyGrid
+from botlab.maps.files import load_grid, save_grid
+from botlab.maps.grid import MapFileError, OccupancyGrid
 
 
 def _all_maps(data_dir):

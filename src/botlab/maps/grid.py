@@ -1,9 +1,13 @@
-"""The occupancy grid (int8 log-odds) and the lab's `.map` file format.
+"""The occupancy grid (int8 log-odds), the one world <-> cell rule, and the lab's `.map` format.
 
 Cell (x, y) covers [origin + x*mpc, origin + (x+1)*mpc) in both axes; cells are stored
 row-major, index ``y*width + x`` (``cells[y, x]`` here). Occupied means log-odds > 0, unknown 0,
-free < 0. World -> cell truncates toward zero, as the lab's ``global_position_to_grid_cell``
-(a ``static_cast<int>``) does.
+free < 0. World -> cell is ``floor((x - origin) * (1 / mpc))``: the lab's
+``global_position_to_grid_cell`` arithmetic (offset times cells per metre, float32 on float32
+poses), floored so that a point left of the origin falls outside the grid (the lab's
+``static_cast<int>`` truncates, which agrees inside the grid and puts such a point in cell 0).
+Every grid in botlab (sim worlds, SLAM maps, obstacle distance grids, the planner) converts
+with :func:`world_to_cell` / :func:`cell_coordinate` and :func:`cell_to_world`.
 """
 
 from __future__ import annotations
@@ -11,10 +15,42 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import math
+
 import numpy as np
+from numba import vectorize
 
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_open
+
+
+# float32 first: a ufunc takes the first loop its inputs cast to safely
+@vectorize(["int64(float32, float32, float32)", "int64(float64, float64, float64)"], cache=True)
+def cell_coordinate(value, origin, meters_per_cell):
+    """The cell index along one axis of the world coordinate ``value`` (m): ``floor((value -
+    origin) * (1 / meters_per_cell))``, in float32 arithmetic for float32 arguments. A ufunc:
+    scalars or arrays from Python, scalars inside Numba kernels."""
+    cells_per_meter = np.float32(1.0) / meters_per_cell
+    return math.floor((value - origin) * cells_per_meter)
+
+
+def world_to_cell(x, y, origin_x, origin_y, meters_per_cell):
+    """World metres -> integer cell (x, y) of a grid with that origin and cell size: ints for
+    scalars, int64 arrays for arrays. Pass NumPy float32 values for the lab's float32 result."""
+    cx = cell_coordinate(x, origin_x, meters_per_cell)
+    cy = cell_coordinate(y, origin_y, meters_per_cell)
+    if np.ndim(cx) == 0:
+        return int(cx), int(cy)
+    return cx, cy
+
+
+def cell_to_world(cx, cy, origin_x, origin_y, meters_per_cell):
+    """Cell (x, y) -> world metres of the cell's centre: floats for scalars, arrays for arrays."""
+    x = (np.asarray(cx, dtype=float) + 0.5) * meters_per_cell + origin_x
+    y = (np.asarray(cy, dtype=float) + 0.5) * meters_per_cell + origin_y
+    if x.ndim == 0:
+        return float(x), float(y)
+    return x, y
 
 
 class MapFileError(BotlabError):
@@ -75,20 +111,13 @@ class OccupancyGrid:
         return OccupancyGrid(self.origin_x, self.origin_y, self.meters_per_cell, self.cells.copy())
 
     def world_to_cell(self, x, y):
-        """World metres -> integer cell (x, y), truncated toward zero as the lab does."""
-        cx = np.trunc((np.asarray(x, dtype=float) - self.origin_x) * self.cells_per_meter)
-        cy = np.trunc((np.asarray(y, dtype=float) - self.origin_y) * self.cells_per_meter)
-        if cx.ndim == 0:
-            return int(cx), int(cy)
-        return cx.astype(np.int64), cy.astype(np.int64)
+        """World metres -> integer cell (x, y) (:func:`world_to_cell`)."""
+        return world_to_cell(np.asarray(x, dtype=float), np.asarray(y, dtype=float),
+                             float(self.origin_x), float(self.origin_y), float(self.meters_per_cell))
 
     def cell_to_world(self, cx, cy):
         """Cell (x, y) -> world metres of the cell's centre."""
-        x = (np.asarray(cx, dtype=float) + 0.5) * self.meters_per_cell + self.origin_x
-        y = (np.asarray(cy, dtype=float) + 0.5) * self.meters_per_cell + self.origin_y
-        if x.ndim == 0:
-            return float(x), float(y)
-        return x, y
+        return cell_to_world(cx, cy, self.origin_x, self.origin_y, self.meters_per_cell)
 
     def in_grid(self, cx, cy):
         """Whether cell (x, y) lies inside the grid."""

@@ -1,6 +1,6 @@
 """Map files in every format botlab reads and writes, chosen by extension.
 
-- ``.map``: the lab's text format (:mod:`botlab.slam.occupancy_grid`), byte-compatible.
+- ``.map``: the lab's text format (:mod:`botlab.maps.grid`), byte-compatible.
 - ``.yaml`` + ``.pgm``: ROS map_server (trinary): occupied -> 0, free -> 254, unknown -> 205;
   read back with the YAML's ``occupied_thresh`` / ``free_thresh`` / ``negate`` (modes trinary
   and scale), occupied as +127 and free as -127.
@@ -19,7 +19,7 @@ import yaml
 from PIL import Image, PngImagePlugin, UnidentifiedImageError
 
 from botlab.fileio import atomic_open, atomic_path
-from botlab.slam.occupancy_grid import MapFileError, OccupancyGrid
+from botlab.maps.grid import MapFileError, OccupancyGrid
 
 ROS_OCCUPIED, ROS_FREE, ROS_UNKNOWN = 0, 254, 205
 

@@ -1,0 +1,17 @@
+"""The floor of botlab: rigid motions of the plane, SE(2), written once.
+
+Everything above (sim, slam, planning, control, GUI, bridges) wraps, composes and relates poses
+with these functions and nothing else. Poses are ``(x, y, theta)`` in metres and radians, theta
+counter-clockwise and wrapped to (-pi, pi].
+"""
+
+from botlab.geometry.se2 import (
+    between,
+    compose,
+    inverse,
+    transform_points,
+    wrap,
+    wrap_angle,
+)
+
+__all__ = ["between", "compose", "inverse", "transform_points", "wrap", "wrap_angle"]

@@ -1,0 +1,47 @@
+"""The one world <-> cell rule that every grid in botlab uses."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from botlab.maps import OccupancyGrid, cell_to_world, world_to_cell
+from botlab.planning.obstacle_distance_grid import ObstacleDistanceGrid
+from botlab.sim.world import World
+
+coord = st.floats(min_value=-20, max_value=20, allow_nan=False)
+res = st.sampled_from([0.025, 0.05, 0.1])
+
+
+@given(coord, coord, res)
+def test_a_point_lies_in_the_cell_it_maps_to(x, y, mpc):
+    cx, cy = world_to_cell(x, y, -10.0, -5.0, mpc)
+    wx, wy = cell_to_world(cx, cy, -10.0, -5.0, mpc)
+    # the cell's centre is within half a cell (plus rounding) of the point
+    assert abs(wx - x) <= mpc / 2 + 1e-9 and abs(wy - y) <= mpc / 2 + 1e-9
+
+
+def test_floor_puts_points_left_of_the_origin_outside():
+    assert world_to_cell(-0.01, -0.01, 0.0, 0.0, 0.05) == (-1, -1)
+    assert world_to_cell(0.0, 0.049, 0.0, 0.0, 0.05) == (0, 0)
+    cx, cy = world_to_cell(np.array([-0.01, 0.06]), np.array([0.0, 0.11]), 0.0, 0.0, 0.05)
+    assert cx.tolist() == [-1, 1] and cy.tolist() == [0, 2]
+
+
+def test_float32_arguments_give_the_labs_float32_cell():
+    f = np.float32
+    # the lab's A* test poses on a -7.5 origin: in float32 -7.45 lands in cell 1, in float64 in 0
+    assert world_to_cell(f(-0.05), f(-7.45), f(-7.5), f(-7.5), f(0.05)) == (149, 1)
+    assert world_to_cell(-0.05, -7.45, -7.5, -7.5, 0.05) == (149, 0)
+
+
+@given(coord, coord)
+def test_every_grid_type_converts_alike(x, y):
+    grid = OccupancyGrid.empty(40, 30, 0.05, -1.0, -0.5)
+    world = World.from_grid(grid)
+    dg = ObstacleDistanceGrid.from_grid(grid)
+    expect = world_to_cell(x, y, -1.0, -0.5, 0.05)
+    assert grid.world_to_cell(x, y) == expect
+    assert world.world_to_cell(x, y) == expect
+    assert dg.world_to_cell(x, y) == expect

@@ -1,0 +1,58 @@
+"""The floor is written once: no second spelling of angle wrapping, pose composition or the
+world -> cell rule anywhere in ``src/`` outside ``botlab/geometry`` and ``botlab/maps``."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "botlab"
+FLOOR = {SRC / "geometry" / "se2.py", SRC / "maps" / "grid.py"}
+
+# Each pattern is one way the floor's functions have been spelled out by hand.
+PATTERNS = {
+    "angle wrap": re.compile(r"%\s*\(?\s*2(\.0)?\s*\*\s*(math|np)\.pi|np\.mod\(\s*(np|math)\.pi\s*-"
+                             r"|math\.remainder\([^)]*2(\.0)?\s*\*\s*math\.pi|def wrap"),
+    "pose composition": re.compile(r"c\s*\*\s*\w+\[0\]\s*-\s*s\s*\*\s*\w+\[1\]"),
+    "world to cell": re.compile(r"def (world_to_cell|cell_to_world)\b(?!.*\n\s+\"\"\".*\n\s+return world_to_cell)"),
+    "truncating cell": re.compile(r"int\(\(\s*\w+\s*-\s*(self\.)?(origin_x|origin_y|ox|oy)\)\s*\*"),
+}
+
+
+def _offences() -> list[str]:
+    found = []
+    for path in sorted(SRC.rglob("*.py")):
+        if path in FLOOR:
+            continue
+        text = path.read_text()
+        for name, pattern in PATTERNS.items():
+            for m in pattern.finditer(text):
+                line = text.count("\n", 0, m.start()) + 1
+                found.append(f"{path.relative_to(SRC)}:{line}: {name}: {m.group(0)!r}")
+    return found
+
+
+def test_the_floor_has_no_second_implementation():
+    # grid types keep world_to_cell / cell_to_world methods that delegate to botlab.maps.grid
+    delegating = re.compile(r"def (world_to_cell|cell_to_world)\(self[^\n]*\n(\s+\"\"\"[^\n]*\n([^\n]*\n)*?)?"
+                            r"\s+return (world_to_cell|cell_to_world)\(")
+    offences = [o for o in _offences() if "world to cell" not in o]
+    for path in sorted(SRC.rglob("*.py")):
+        if path in FLOOR:
+            continue
+        text = path.read_text()
+        defs = len(re.findall(r"def (world_to_cell|cell_to_world)\(", text))
+        assert defs == len(delegating.findall(text)), f"{path}: a world/cell conversion of its own"
+    assert offences == []
+
+
+def test_the_patterns_catch_what_they_are_for():
+    samples = {
+        "angle wrap": ["t = math.pi - (math.pi - t) % (2.0 * math.pi)", "np.pi - np.mod(np.pi - a, 2 * np.pi)",
+                       "math.remainder(a - b, 2 * math.pi)"],
+        "pose composition": ["a[0] + c * b[0] - s * b[1]"],
+        "truncating cell": ["int((x - self.origin_x) * cpm)"],
+    }
+    for name, lines in samples.items():
+        for line in lines:
+            assert PATTERNS[name].search(line), (name, line)
