@@ -56,3 +56,36 @@ def test_the_patterns_catch_what_they_are_for():
     for name, lines in samples.items():
         for line in lines:
             assert PATTERNS[name].search(line), (name, line)
+
+
+def _imports(path: Path) -> set[str]:
+    """Every botlab module that ``path`` imports, at any depth of the file."""
+    import ast
+
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+    return {n for n in names if n == "botlab" or n.startswith("botlab.")}
+
+
+def _package(path: Path) -> str:
+    rel = path.relative_to(SRC)
+    return rel.parts[0] if len(rel.parts) > 1 else rel.stem
+
+
+def test_nothing_imports_the_command_line():
+    for path in sorted(SRC.rglob("*.py")):
+        if _package(path) in ("cli", "__main__"):
+            continue
+        assert not any(m == "botlab.cli" or m.startswith("botlab.cli.") for m in _imports(path)), path
+
+
+def test_the_floor_imports_only_the_floor():
+    floor = {"geometry", "maps", "errors", "fileio"}
+    for pkg in ("geometry", "maps"):
+        for path in sorted((SRC / pkg).rglob("*.py")):
+            above = {m.split(".")[1] for m in _imports(path) if m.count(".") >= 1} - floor
+            assert not above, f"{path.relative_to(SRC)} imports {sorted(above)}"

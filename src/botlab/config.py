@@ -347,6 +347,22 @@ class Config:
     def to_dict(self) -> dict[str, dict[str, Any]]:
         return dataclasses.asdict(self)
 
+    def to_toml(self) -> str:
+        """The whole configuration as TOML that :func:`load_config` reads back."""
+        return config_toml(self.to_dict())
+
+
+def config_toml(d: dict[str, dict[str, Any]]) -> str:
+    """A ``{section: {key: value}}`` table as TOML (booleans, strings, numbers)."""
+    out = []
+    for section, values in d.items():
+        out.append(f"[{section}]")
+        for k, v in values.items():
+            val = ("true" if v else "false") if isinstance(v, bool) else (f'"{v}"' if isinstance(v, str) else repr(v))
+            out.append(f"{k} = {val}")
+        out.append("")
+    return "\n".join(out)
+
 
 def _check_value(key: str, kind: type, value: Any) -> Any:
     if kind is bool:

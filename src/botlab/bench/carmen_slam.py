@@ -15,17 +15,15 @@ agreement of the full-SLAM map with it, and the import and full-SLAM speeds.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 from botlab.bench.common import figure
 from botlab.bridges.metrics import wall_thickness
-from botlab.cli import main
-from botlab.cli.config_cmd import _toml
 from botlab.config import Config
 from botlab.maps.grid import OccupancyGrid
 
@@ -37,14 +35,15 @@ ROBOTS = {
 
 
 def _botlab(config_file: Path, sets: list[str], *argv: str) -> dict:
-    """Run one ``botlab`` command with the bench's configuration, ``sets`` and ``--json``."""
-    out = io.StringIO()
+    """Run one ``botlab`` command, as a user does (its own process), with the bench's
+    configuration, ``sets`` and ``--json``."""
     flags = ["--config", str(config_file), *(a for s in sets for a in ("--set", s))]
-    with contextlib.redirect_stdout(out):
-        status = main([*flags, *argv, "--json"])
-    if status != 0:
-        raise RuntimeError(f"botlab {' '.join(argv)} exited {status}")
-    return json.loads(out.getvalue())
+    done = subprocess.run([sys.executable, "-m", "botlab", *flags, *argv, "--json"],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        last = done.stderr.strip().splitlines()[-1:] or [""]
+        raise RuntimeError(f"botlab {' '.join(argv)} exited {done.returncode}: {last[0]}")
+    return json.loads(done.stdout)
 
 
 def run(config: Config, quick: bool = False) -> list[dict]:
@@ -53,7 +52,7 @@ def run(config: Config, quick: bool = False) -> list[dict]:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         cfg = d / "config.toml"  # the configuration this bench was given, for every command
-        cfg.write_text(_toml(config.to_dict()))
+        cfg.write_text(config.to_toml())
         for robot, sets in ROBOTS.items():
             name = robot.replace(" ", "_")
             clf, log = d / f"{name}.clf.gz", d / f"{name}.log"

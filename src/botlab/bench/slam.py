@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 from botlab.bench.common import figure
-from botlab.cli.slam_cmd import slam_on_log
+from botlab.slam.replay import slam_on_log
 from botlab.config import Config
 from botlab.missions.drive import record_tour
 from botlab.sim.worlds import load_world

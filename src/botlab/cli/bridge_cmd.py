@@ -6,7 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from botlab.cli.common import add_json, emit, progress
+from botlab.cli.common import add_json, emit
+from botlab.progress import progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -6,10 +6,8 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from typing import Any
-
-from tqdm import tqdm
 
 from botlab.config import Config, load_config
 from botlab.errors import BotlabError
@@ -39,13 +37,6 @@ def _jsonable(obj: Any) -> Any:
     if hasattr(obj, "__fspath__"):
         return str(obj)
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def progress(iterable: Iterable | None = None, total: float | None = None, desc: str = "",
-             unit: str = "it", **kw: Any) -> tqdm:
-    """A progress bar on stderr (hidden when stderr is not a terminal)."""
-    return tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr, leave=False,
-                disable=not sys.stderr.isatty(), dynamic_ncols=True, **kw)
 
 
 def parse_remap(items: list[str]) -> dict[str, str]:

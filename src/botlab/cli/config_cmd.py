@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from botlab.config import config_toml
 from botlab.cli.common import add_json, config_from_args, emit
 
 
@@ -13,17 +14,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=show)
 
 
-def _toml(d: dict) -> str:
-    out = []
-    for section, values in d.items():
-        out.append(f"[{section}]")
-        for k, v in values.items():
-            val = ("true" if v else "false") if isinstance(v, bool) else (f'"{v}"' if isinstance(v, str) else repr(v))
-            out.append(f"{k} = {val}")
-        out.append("")
-    return "\n".join(out)
-
-
 def show(args: argparse.Namespace) -> int:
-    emit(args, config_from_args(args).to_dict(), _toml)
+    emit(args, config_from_args(args).to_dict(), config_toml)
     return 0

@@ -19,13 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from botlab.cli.common import add_json, config_from_args, emit, progress
+from botlab.cli.common import add_json, config_from_args, emit
+from botlab.progress import progress
 from botlab.config import Config
 from botlab.control.calibration import CalibrationError, fit_tables, save_calibration
 from botlab.control.calibration_sweep_node import CalibrationSweepNode
 from botlab.control.motion_controller_node import MotionControllerNode
 from botlab.control.path_run_node import PathRunNode
-from botlab.control.step_test_node import StepTestNode
+from botlab.control.step_test_node import StepTestNode, step_config
 from botlab.control.umbmark import return_error, square_path, umbmark
 from botlab.errors import BotlabError
 from botlab.geometry import wrap_angle
@@ -91,7 +92,7 @@ class _Robot:
             from botlab.sim.node import SimNode
             from botlab.sim.worlds import load_world
             if world is None:
-                world = open_world() if args.world == "open" else load_world(args.world)
+                world = load_world(args.world)
             self.sim_node = SimNode(config, world, seed=args.seed)
 
     @property
@@ -119,13 +120,6 @@ class _Robot:
 
             runner.run(limit_s, stop=stop)
             return time.monotonic() - start
-
-
-def open_world():
-    """``--world open``: an empty 10 m x 10 m room with the robot in its middle, room for squares
-    either way that wander off by dead reckoning, and for 4 m of straight driving."""
-    from botlab.sim.world import polygon_world
-    return polygon_world([(-5.0, -5.0), (5.0, -5.0), (5.0, 5.0), (-5.0, 5.0)], "open").with_start(0.0, 0.0, 0.0)
 
 
 # ---------------------------------------------------------------- calibrate
@@ -260,15 +254,6 @@ def calibrate(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------- step-test
-
-def step_config(config: Config, forward: bool, value: float) -> Config:
-    """The simulated robot's configuration for a step of ``value`` (m/s forward, else rad/s):
-    the velocity controller's limits raised to the step's size."""
-    vc = config.velocity_controller
-    return config.replace(velocity_controller={
-        "max_forward_speed": max(vc.max_forward_speed, abs(value) if forward else 0.0),
-        "max_turn_speed": max(vc.max_turn_speed, 0.0 if forward else abs(value))})
-
 
 def step_test(args: argparse.Namespace) -> int:
     from botlab.control import plots

@@ -8,7 +8,8 @@ import json
 import os
 from pathlib import Path
 
-from botlab.cli.common import add_json, config_from_args, emit, progress
+from botlab.cli.common import add_json, config_from_args, emit
+from botlab.progress import progress
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_open
 

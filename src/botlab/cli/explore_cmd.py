@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from botlab.cli.common import add_json, config_from_args, emit, parse_pose, progress
+from botlab.cli.common import add_json, config_from_args, emit, parse_pose
+from botlab.progress import progress
 from botlab.errors import BotlabError
 
 

@@ -14,7 +14,8 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-from botlab.cli.common import add_json, emit, progress
+from botlab.cli.common import add_json, emit
+from botlab.progress import progress
 from botlab.errors import BotlabError
 from botlab.runtime import registry
 from botlab.runtime.bus import UDPM

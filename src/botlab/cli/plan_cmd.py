@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from botlab.cli.common import add_json, config_from_args, emit, parse_pose, progress
+from botlab.cli.common import add_json, config_from_args, emit, parse_pose
+from botlab.progress import progress
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_path
 

@@ -7,7 +7,8 @@ import argparse
 import shlex
 from pathlib import Path
 
-from botlab.cli.common import add_json, config_from_args, emit, progress
+from botlab.cli.common import add_json, config_from_args, emit
+from botlab.progress import progress
 from botlab.errors import BotlabError
 
 

@@ -16,10 +16,12 @@ import math
 import sys
 import time
 
-from botlab.cli.common import add_json, config_from_args, emit, progress
+from botlab.cli.common import add_json, config_from_args, emit
+from botlab.progress import progress
 from botlab.errors import BotlabError
+from botlab.missions.drive import path_length, read_waypoints, waypoint_path
 from botlab.messages import channels
-from botlab.geometry import between, compose, wrap_angle
+from botlab.geometry import compose, wrap_angle
 from botlab.runtime.bus import UDPM
 
 Pose = tuple[float, float, float]
@@ -75,29 +77,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _through(start: Pose, points: list[tuple[float, float]]) -> list[Pose]:
-    """A path from ``start`` through ``points``; each theta faces the next pose."""
-    seq = [start[:2]]
-    for p in points:
-        if math.dist(p, seq[-1]) > 1e-6:   # a tour repeated starts where it ended
-            seq.append(p)
-    return [(x, y, math.atan2(seq[i + 1][1] - y, seq[i + 1][0] - x) if i + 1 < len(seq) else start[2])
-            for i, (x, y) in enumerate(seq)]
-
-
-def waypoint_path(world_start: Pose, points: list[tuple[float, float]], laps: int):
-    """A path maker for :class:`PathRunNode`: world-frame ``points`` (``laps`` times) carried into
-    the odometry frame, which starts where the robot starts."""
-    def make(odo_start: Pose) -> list[Pose]:
-        local = [between(world_start, (x, y, 0.0)) for x, y in points * laps]
-        return _through(odo_start, [compose(odo_start, p)[:2] for p in local])
-    return make
-
-
-def _path_length(path: list[Pose]) -> float:
-    return sum(math.dist(a[:2], b[:2]) for a, b in zip(path, path[1:]))
-
-
 def run(args: argparse.Namespace) -> int:
     from botlab.control.motion_controller_node import MotionControllerNode
     from botlab.control.path_run_node import PathRunNode
@@ -134,13 +113,12 @@ def run(args: argparse.Namespace) -> int:
             raise BotlabError(f"world {world.name} has no tour: use --drive path:FILE")
         make_path = waypoint_path(world.start, list(world.tour), args.laps)
     elif drive.startswith("path:"):
-        from botlab.missions.drive import read_waypoints
         make_path = waypoint_path(world.start, read_waypoints(drive[5:]), 1)
 
     mc = config.motion_controller
     if make_path is not None:
         path = make_path((0.0, 0.0, 0.0))
-        expected = (_path_length(path) / mc.max_forward_speed * 1.5
+        expected = (path_length(path) / mc.max_forward_speed * 1.5
                     + len(path) * math.pi / mc.max_turn_speed + 5.0)
     else:
         expected = args.duration or 30.0

@@ -22,6 +22,15 @@ from botlab.messages import channels
 from botlab.geometry import wrap_angle
 from botlab.runtime.node import Node
 
+
+def step_config(config: Config, forward: bool, value: float) -> Config:
+    """The simulated robot's configuration for a step of ``value`` (m/s forward, else rad/s):
+    the velocity controller's limits raised to the step's size."""
+    vc = config.velocity_controller
+    return config.replace(velocity_controller={
+        "max_forward_speed": max(vc.max_forward_speed, abs(value) if forward else 0.0),
+        "max_turn_speed": max(vc.max_turn_speed, 0.0 if forward else abs(value))})
+
 PERIOD_S = 0.05
 
 

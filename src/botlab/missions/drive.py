@@ -18,6 +18,7 @@ from botlab.config import Config
 from botlab.control.motion_controller_node import MotionControllerNode
 from botlab.control.path_run_node import PathRunNode
 from botlab.errors import BotlabError
+from botlab.geometry import between, compose
 from botlab.messages import channels
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
@@ -69,8 +70,6 @@ def drive_in_sim(config: Config, world: World, make_paths: list[Callable[[Pose],
 def record_tour(config: Config, world: World, laps: int, log: str | Path, seed: int = 0) -> DriveRun:
     """``laps`` of the world's tour (``botlab sim --drive tour --laps N --log LOG``), recording
     the lab's log channels to ``log``; raises RuntimeError if the drive did not finish."""
-    from botlab.cli.sim_cmd import waypoint_path
-
     if not world.tour:
         raise ValueError(f"world {world.name} has no tour")
     drive = drive_in_sim(config, world, [waypoint_path(world.start, list(world.tour), laps)], seed=seed,
@@ -78,6 +77,30 @@ def record_tour(config: Config, world: World, laps: int, log: str | Path, seed: 
     if not drive.finished:
         raise RuntimeError(f"the {world.name} tour did not finish in {drive.sim_s:.0f} s")
     return drive
+
+
+def through(start: Pose, points: list[tuple[float, float]]) -> list[Pose]:
+    """A path from ``start`` through ``points``; each theta faces the next pose."""
+    seq = [start[:2]]
+    for p in points:
+        if math.dist(p, seq[-1]) > 1e-6:   # a tour repeated starts where it ended
+            seq.append(p)
+    return [(x, y, math.atan2(seq[i + 1][1] - y, seq[i + 1][0] - x) if i + 1 < len(seq) else start[2])
+            for i, (x, y) in enumerate(seq)]
+
+
+def waypoint_path(world_start: Pose, points: list[tuple[float, float]], laps: int):
+    """A path maker for :class:`PathRunNode`: world-frame ``points`` (``laps`` times) carried into
+    the odometry frame, which starts where the robot starts."""
+    def make(odo_start: Pose) -> list[Pose]:
+        local = [between(world_start, (x, y, 0.0)) for x, y in points * laps]
+        return through(odo_start, [compose(odo_start, p)[:2] for p in local])
+    return make
+
+
+def path_length(path: list[Pose]) -> float:
+    """Length (m) of the polyline through the poses."""
+    return sum(math.dist(a[:2], b[:2]) for a, b in zip(path, path[1:]))
 
 
 def read_waypoints(path: str | Path) -> list[tuple[float, float]]:

@@ -14,11 +14,10 @@ from dataclasses import fields
 import numpy as np
 
 import mbot_lcm_msgs as msgs
-from botlab.cli.control_cmd import open_world, step_config
 from botlab.control import plots
 from botlab.control.calibration import DIRECTIONS, WHEELS
 from botlab.control.calibration_sweep_node import CalibrationSweepNode
-from botlab.control.step_test_node import StepTestNode, speeds_from_poses
+from botlab.control.step_test_node import StepTestNode, speeds_from_poses, step_config
 from botlab.control.umbmark import square_path
 from botlab.messages import channels
 from botlab.geometry import wrap_angle
@@ -89,7 +88,7 @@ def pid_table(ctx: Context) -> list[Item]:
 def _step(ctx: Context, forward: bool, value: float, hold: float) -> StepTestNode:
     cfg = step_config(ctx.config, forward, value)
     node = StepTestNode(cfg, value if forward else 0.0, 0.0 if forward else value, hold_s=hold)
-    run_lockstep([SimNode(cfg, open_world(), seed=ctx.seed), node], lambda: node.done, node.duration_s + 10)
+    run_lockstep([SimNode(cfg, load_world("open"), seed=ctx.seed), node], lambda: node.done, node.duration_s + 10)
     return node
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 import mbot_lcm_msgs as msgs
-from botlab.cli.plot_cmd import plot_map_paths, read_log
+from botlab.report.plots import plot_map_paths, read_log
 from botlab.messages import channels
 from botlab.missions.explore import build_mission, run_mission
 from botlab.missions.localize import known_map, run_localization

@@ -3,8 +3,8 @@ particle-filter update times, the particle cloud around the square, and the SLAM
 
 The recordings are made here (:func:`botlab.missions.drive.drive_in_sim`, the drive of
 ``botlab sim --drive tour``) and replayed through the SLAM node with
-:func:`botlab.cli.slam_cmd.slam_on_log` (what ``botlab slam LOG`` runs); the pictures are the
-SLAM engineer's (:func:`botlab.cli.plot_cmd.plot_map_paths`, :func:`plot_pose_error`).
+:func:`botlab.slam.replay.slam_on_log` (what ``botlab slam LOG`` runs); the pictures are the
+SLAM engineer's (:func:`botlab.report.plots.plot_map_paths`, :func:`plot_pose_error`).
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import numpy as np
 from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
 import mbot_lcm_msgs as msgs
-from botlab.cli.plot_cmd import plot_map_paths, plot_pose_error, read_log
-from botlab.cli.slam_cmd import slam_on_log
+from botlab.report.plots import plot_map_paths, plot_pose_error, read_log
+from botlab.slam.replay import slam_on_log
 from botlab.control.umbmark import square_path
 from botlab.messages import channels
 from botlab.geometry import wrap_angle

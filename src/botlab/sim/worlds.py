@@ -5,6 +5,7 @@
 - ``obstacle_arena``: an arena with two box obstacles, laid out like the lab's
   ``obstacle_slam_10mx10m_5cm`` (the robot starts near its bottom corner, facing +x).
 - ``hexagon``: a hexagonal arena about 3.4 m across, like ``convex_10mx10m_5cm``.
+- ``open``: an empty 10 m room, the robot in its middle (for driving tests that need room).
 - ``square``: a 2.5 m room around a central block for the 1 m square course of
   ``drive_square`` ((0, 0) -> (1, 0) -> (1, 1) -> (0, 1)), with two corner boxes that break the
   room's symmetry for localization.
@@ -63,6 +64,14 @@ def square() -> World:
     return polygon_world(outline, "square", boxes=boxes, tour=tour)
 
 
+def open_room() -> World:
+    """``open``: an empty 10 m x 10 m room with the robot in its middle, room for squares either
+    way that wander off by dead reckoning, and for 4 m of straight driving; its tour is a 2 m
+    square."""
+    tour = ((0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0), (0.0, 0.0))
+    return polygon_world([(-5.0, -5.0), (5.0, -5.0), (5.0, 5.0), (-5.0, 5.0)], "open", tour=tour)
+
+
 def maze() -> World:
     return generate_maze(*DEFAULT_MAZE_SIZE, seed=0, name="maze")
 
@@ -72,6 +81,7 @@ BUILTIN: dict[str, Callable[[], World]] = {
     "obstacle_arena": obstacle_arena,
     "hexagon": hexagon,
     "square": square,
+    "open": open_room,
 }
 
 _MAZE_SPEC = re.compile(r"^maze:(-?\d+)(?::(\d+)x(\d+))?$")

@@ -12,7 +12,6 @@ the last ray), which is what the particle filter scores for every particle.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

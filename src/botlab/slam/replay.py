@@ -1,0 +1,171 @@
+"""SLAM on a log as fast as possible: the log replayed in lockstep (its own clock, no waiting)
+into the SLAM node, the node's outputs recorded to a log and the final map written as a lab
+``.map`` (``botlab slam LOG``).
+
+When the log holds ``TRUE_POSE`` (after ``remap``), the RMS position and heading errors of
+``SLAM_POSE`` and of ``ODOMETRY`` against it are reported, each pose compared with the true pose
+interpolated at its own time; the odometry is first put in the true frame at its first pose
+(odometry starts wherever its own zero is).
+
+A log without ``ODOMETRY`` but with the 2017 Maebot's ``MAEBOT_ENCODERS`` gets odometry computed
+from those encoder totals (the lab's odometry equations, the Maebot's geometry).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+import mbot_lcm_msgs as msgs
+from botlab.config import Config
+from botlab.control.odometry import odometry_step
+from botlab.errors import BotlabError
+from botlab.maps.files import save_grid
+from botlab.maps.grid import OccupancyGrid
+from botlab.messages import channels, pose_msg
+from botlab.progress import progress
+from botlab.runtime.lcmlog import LogReader
+from botlab.runtime.lockstep import LockstepRunner
+from botlab.runtime.node import Node
+from botlab.runtime.recorder import LogRecorder, LogReplay
+from botlab.slam.pose_error import align_to, pose_errors, rms
+from botlab.slam.slam import MAPPING_ONLY
+from botlab.slam.slam_node import SlamNode
+
+# The 2017 Maebot (its team's code): wheel base, wheel circumference / ticks per wheel turn.
+MAEBOT_WHEEL_BASE = 0.08
+MAEBOT_METERS_PER_TICK = 0.100528 / 1200
+
+OUTPUTS = (channels.SLAM_POSE, channels.SLAM_PARTICLES, channels.SLAM_MAP, channels.SLAM_STATUS)
+
+
+class MaebotOdometry(Node):
+    """MAEBOT_ENCODERS (encoder totals) -> ODOMETRY, starting at (0, 0, 0)."""
+
+    name = "maebot_odometry"
+
+    def __init__(self, wheel_base: float = MAEBOT_WHEEL_BASE,
+                 meters_per_tick: float = MAEBOT_METERS_PER_TICK) -> None:
+        super().__init__()
+        self.wheel_base, self.meters_per_tick = wheel_base, meters_per_tick
+        self.pose = (0.0, 0.0, 0.0)
+        self._last: tuple[int, int] | None = None
+        self.subscribe(channels.MAEBOT_ENCODERS, msgs.maebot_encoder_t, self._on_encoders)
+
+    def _on_encoders(self, msg) -> None:
+        ticks = (msg.left_ticks_total, msg.right_ticks_total)
+        if self._last is not None:
+            dl = (ticks[0] - self._last[0]) * self.meters_per_tick
+            dr = (ticks[1] - self._last[1]) * self.meters_per_tick
+            self.pose = odometry_step(*self.pose, dl, dr, self.wheel_base)
+        self._last = ticks
+        self.publish(channels.ODOMETRY, pose_msg(msg.utime, *self.pose, t=msgs.odometry_t))
+
+
+class _PoseCollector(Node):
+    """Keeps every pose seen on a few channels, for the error report."""
+
+    name = "pose_collector"
+
+    def __init__(self, chans: tuple[str, ...]) -> None:
+        super().__init__()
+        self.poses: dict[str, list[tuple[int, float, float, float]]] = {c: [] for c in chans}
+        for c in chans:
+            self.subscribe(c, msgs.pose_xyt_t, lambda m, c=c: self.poses[c].append((m.utime, m.x, m.y, m.theta)))
+
+    def arrays(self, channel: str) -> tuple[np.ndarray, np.ndarray]:
+        a = np.array(self.poses[channel], dtype=np.float64).reshape(-1, 4)
+        return a[:, 0].astype(np.int64), a[:, 1:]
+
+
+def _scan_log(path: Path, remap: dict[str, str]) -> tuple[dict[str, int], str | None]:
+    reader = LogReader(path)
+    counts: dict[str, int] = {}
+    for ev in reader:
+        ch = remap.get(ev.channel, ev.channel)
+        counts[ch] = counts.get(ch, 0) + 1
+    return counts, reader.problem()
+
+
+def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: str | None = None,
+                grid: OccupancyGrid | None = None, num_particles: int | None = None,
+                global_localization: bool | None = None, remap: dict[str, str] | None = None,
+                log_particles: bool = False) -> dict:
+    """Replay the log at ``path`` into the SLAM node as fast as possible (a progress bar on
+    stderr); write the final map to ``out_map`` and the outputs (SLAM_POSE, SLAM_MAP,
+    SLAM_STATUS, with ``log_particles`` SLAM_PARTICLES, and ODOMETRY and TRUE_POSE) to
+    ``out_log``. Returns the summary ``botlab slam --json`` prints: scans, wall seconds, speed
+    against real time and, with TRUE_POSE in the log, the RMS errors of SLAM_POSE and ODOMETRY."""
+    mode = mode or config.slam.mode
+    remap = remap or {}
+    if grid is not None and mode != "localization-only":
+        raise BotlabError("--map is for --mode localization-only")
+    counts, problem = _scan_log(path, remap)
+    if channels.LIDAR not in counts:
+        raise BotlabError(f"{path}: no {channels.LIDAR} channel (have {', '.join(sorted(counts)) or 'none'}); "
+                          f"rename the lidar's with --remap NAME=LIDAR")
+    pose_channel = config.slam.mapping_pose_channel
+    nodes: list[Node] = []
+    if mode == MAPPING_ONLY:
+        if pose_channel not in counts:
+            raise BotlabError(f"{path}: mapping-only mode needs poses on {pose_channel} "
+                              f"(set slam.mapping_pose_channel, or --remap NAME={pose_channel})")
+    elif channels.ODOMETRY not in counts:
+        if channels.MAEBOT_ENCODERS not in counts:
+            raise BotlabError(f"{path}: mode {mode} needs {channels.ODOMETRY} (or {channels.MAEBOT_ENCODERS})")
+        nodes.append(MaebotOdometry())
+    keep = [c for c in counts if c not in OUTPUTS
+            or (mode == MAPPING_ONLY and c == pose_channel)]
+    replay = LogReplay(path, remap=remap, channels=keep)
+    slam = SlamNode(config, mode=mode, map=grid, num_particles=num_particles,
+                    global_localization=global_localization)
+    recorded = [c for c in OUTPUTS if c != channels.SLAM_PARTICLES or log_particles]
+    recorder = LogRecorder(out_log, recorded + [channels.ODOMETRY, channels.TRUE_POSE])
+    collector = _PoseCollector((channels.SLAM_POSE, channels.ODOMETRY, channels.TRUE_POSE))
+    nodes += [slam, collector, recorder]
+    first = replay.first_timestamp()
+    runner = LockstepRunner([replay, *nodes], start_utime=first or 0)
+    total = sum(counts[c] for c in keep)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    with progress(total=total, desc="slam", unit="msg") as bar:
+        seen = 0
+        while not replay.done and runner.step():
+            if replay.count - seen >= 200:
+                bar.update(replay.count - seen)
+                seen = replay.count
+        bar.update(replay.count - seen)
+    log_span = (runner.utime - (first or 0)) / 1e6
+    slam.publish_map(runner.utime)  # the final map, into the output log
+    runner.bus.handle_pending()
+    runner.stop()
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    save_grid(slam.slam.grid, out_map)
+    pf = slam.slam.filter
+    result = {
+        "log": str(path), "mode": mode, "particles": pf.n if pf else 0,
+        "scans": slam.slam.scans, "dropped_scans": slam.slam.dropped_scans,
+        "log_duration_s": log_span, "wall_s": wall,
+        "speed_x_realtime": log_span / wall if wall > 0 else None,
+        # CPU seconds of this process: what the run costs on a machine shared with others
+        "cpu_s": cpu, "speed_x_realtime_cpu": log_span / cpu if cpu > 0 else None,
+        "map": str(out_map), "out_log": str(out_log),
+        "occupied_cells": int(slam.slam.grid.occupied().sum()),
+        "log_problem": problem,
+    }
+    if collector.poses[channels.TRUE_POSE] and collector.poses[channels.SLAM_POSE]:
+        tt, tp = collector.arrays(channels.TRUE_POSE)
+        st, sp = collector.arrays(channels.SLAM_POSE)
+        _, e_xy, e_th = pose_errors(st, sp, tt, tp)
+        result["slam_rms_position_m"] = rms(e_xy)
+        result["slam_rms_heading_deg"] = math.degrees(rms(e_th)) if e_th.size else None
+        result["slam_max_position_m"] = float(e_xy.max()) if e_xy.size else None
+        result["compared_poses"] = int(e_xy.size)
+        if collector.poses[channels.ODOMETRY]:
+            ot, op = collector.arrays(channels.ODOMETRY)
+            _, o_xy, o_th = pose_errors(ot, align_to(ot, op, tt, tp), tt, tp)
+            result["odometry_rms_position_m"] = rms(o_xy)
+            result["odometry_rms_heading_deg"] = math.degrees(rms(o_th)) if o_th.size else None
+    return result
