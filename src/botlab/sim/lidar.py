@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -91,10 +92,12 @@ def noise_bound(config: Config, true_range):
 
 
 @njit(cache=True)
-def cast_ray(walls, normals, ox, oy, res, x, y, angle, max_dist):
-    """Distance (m) from (x, y) along ``angle`` (rad, CCW) to the first wall cell, or -1 when
-    none is within ``max_dist``; and |cos| of the angle between the ray and the wall's normal.
-    Outside the grid is wall; a ray starting inside a wall hits at 0."""
+def cast_ray(world, x, y, angle, max_dist):
+    """Distance (m) from (x, y) along ``angle`` (rad, CCW) to the first wall cell of ``world``
+    (:class:`~botlab.sim.world.WorldArrays`), or -1 when none is within ``max_dist``; and |cos|
+    of the angle between the ray and the wall's normal. Outside the grid is wall; a ray starting
+    inside a wall hits at 0."""
+    walls, normals, ox, oy, res = world.walls, world.normals, world.ox, world.oy, world.res
     h, w = walls.shape
     dx = math.cos(angle)
     dy = math.sin(angle)
@@ -147,9 +150,9 @@ def cast_ray(walls, normals, ox, oy, res, x, y, angle, max_dist):
 
 
 @njit(cache=True)
-def _cast_many(walls, normals, ox, oy, res, xs, ys, angles, max_dist, out_d, out_c):
+def _cast_many(world, xs, ys, angles, max_dist, out_d, out_c):
     for i in range(len(angles)):
-        out_d[i], out_c[i] = cast_ray(walls, normals, ox, oy, res, xs[i], ys[i], angles[i], max_dist)
+        out_d[i], out_c[i] = cast_ray(world, xs[i], ys[i], angles[i], max_dist)
 
 
 def cast_rays(world: World, x, y, angles, max_dist: float = 12.0) -> tuple[np.ndarray, np.ndarray]:
@@ -160,8 +163,7 @@ def cast_rays(world: World, x, y, angles, max_dist: float = 12.0) -> tuple[np.nd
     ys = np.broadcast_to(np.asarray(y, dtype=np.float64), angles.shape).copy()
     d = np.empty(angles.shape)
     c = np.empty(angles.shape)
-    _cast_many(world._walls_u8, world.wall_normals, world.origin_x, world.origin_y,
-               world.resolution, xs, ys, angles, float(max_dist), d, c)
+    _cast_many(world.arrays, xs, ys, angles, float(max_dist), d, c)
     return d, c
 
 
@@ -174,11 +176,34 @@ def new_state(config: Config) -> np.ndarray:
     return s
 
 
-def buffers(config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Two scan buffers (the turn being filled, the turn done): ranges, thetas, times, intensities."""
+class Lidar(NamedTuple):
+    """The lidar as its kernel takes it: ``state`` and ``params`` vectors and two scan buffers
+    (the turn being filled, the turn done) of ranges, thetas, times and intensities."""
+
+    state: np.ndarray
+    params: np.ndarray
+    ranges: np.ndarray
+    thetas: np.ndarray
+    times: np.ndarray
+    intensities: np.ndarray
+
+
+class Span(NamedTuple):
+    """One firmware period for the kernels: [t0, t1) s after ``utime0`` us, in sub-steps of
+    ``h`` s whose poses are the rows of ``hist``."""
+
+    t0: float
+    t1: float
+    h: float
+    utime0: int
+    hist: np.ndarray
+
+
+def new_lidar(config: Config) -> Lidar:
+    """The lidar at power-on (:func:`new_state`, :func:`lidar_params`) with empty buffers."""
     cap = 2 * config.lidar.rays_per_scan + 16
-    return (np.zeros((2, cap), np.float32), np.zeros((2, cap), np.float32),
-            np.zeros((2, cap), np.int64), np.zeros((2, cap), np.float32))
+    return Lidar(new_state(config), lidar_params(config), np.zeros((2, cap), np.float32),
+                 np.zeros((2, cap), np.float32), np.zeros((2, cap), np.int64), np.zeros((2, cap), np.float32))
 
 
 @njit(cache=True)
@@ -196,10 +221,14 @@ def _finish_turn(ls, lp, normals, cursor):
 
 
 @njit(cache=True)
-def sample_rays(ls, lp, walls, wall_normals, ox, oy, res, hist, t0, h, t1, utime0, normals, uniforms,
-                cursor, buf_r, buf_th, buf_t, buf_i):
-    """Take every ray due in [t0, t1) s; ``hist[j]`` is the pose (x, y, unwrapped theta) at
-    ``t0 + j*h``. Rays go into the active buffer; a finished turn sets ``ls[DONE_*]``."""
+def sample_rays(lid, world, span, noise):
+    """Take every ray due in the span's [t0, t1) s; ``span.hist[j]`` is the pose (x, y, unwrapped
+    theta) at ``t0 + j*h``. Rays go into the active buffer; a finished turn sets ``DONE_*`` of
+    the lidar's state. ``noise`` is a :class:`~botlab.sim.noise.Noise`."""
+    ls, lp = lid.state, lid.params
+    buf_r, buf_th, buf_t, buf_i = lid.ranges, lid.thetas, lid.times, lid.intensities
+    t0, t1, h, utime0, hist = span.t0, span.t1, span.h, span.utime0, span.hist
+    normals, uniforms, cursor = noise.normals, noise.uniforms, noise.cursor
     n_sub = hist.shape[0] - 1
     two_pi = 2.0 * math.pi
     cap = buf_r.shape[1]
@@ -220,7 +249,7 @@ def sample_rays(ls, lp, walls, wall_normals, ox, oy, res, hist, t0, h, t1, utime
         a = min(max(a, 0.0), 6.283185)
         lx = x + lp[P_OFFSET_X] * math.cos(th)
         ly = y + lp[P_OFFSET_X] * math.sin(th)
-        d, cos_inc = cast_ray(walls, wall_normals, ox, oy, res, lx, ly, th - a, lp[P_MAX_RANGE])
+        d, cos_inc = cast_ray(world, lx, ly, th - a, lp[P_MAX_RANGE])
         z = truncated_normal(normals, cursor, lp[P_CLIP]) if lp[P_CLIP] > 0.0 else 0.0
         drop = lp[P_DROPOUT] > 0.0 and uniform(uniforms, cursor) < lp[P_DROPOUT]
         r = 0.0
@@ -239,13 +268,14 @@ def sample_rays(ls, lp, walls, wall_normals, ox, oy, res, hist, t0, h, t1, utime
         _finish_turn(ls, lp, normals, cursor)
 
 
-def take_scan(ls: np.ndarray, utime0: int, bufs) -> LidarScan | None:
+def take_scan(lid: Lidar, utime0: int) -> LidarScan | None:
     """The scan a finished turn left in its buffer (once), or None."""
+    ls = lid.state
     n = int(ls[DONE_COUNT])
     if n < 0:
         return None
     b = int(ls[DONE_BUF])
     ls[DONE_COUNT] = -1
-    r, th, t, i = bufs
+    r, th, t, i = lid.ranges, lid.thetas, lid.times, lid.intensities
     return LidarScan(utime0 + int(round(ls[DONE_END] * 1e6)), r[b, :n].copy(), th[b, :n].copy(),
                      t[b, :n].copy(), i[b, :n].copy())

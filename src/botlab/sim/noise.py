@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -17,8 +19,17 @@ BLOCK = 1 << 15
 RESERVE = 1 << 12  # draws left below which a block is refilled before a kernel call (a period uses ~200)
 
 
+class Noise(NamedTuple):
+    """A :class:`RandomStream`'s blocks and cursors as the kernels take them."""
+
+    normals: np.ndarray
+    uniforms: np.ndarray
+    cursor: np.ndarray
+
+
 class RandomStream:
-    """Blocks of standard normals and uniforms in [0, 1) from ``rng``, with their cursors."""
+    """Blocks of standard normals and uniforms in [0, 1) from ``rng``, with their cursors
+    (refilled in place, so that :attr:`arrays` stays valid)."""
 
     def __init__(self, rng: np.random.Generator) -> None:
         self.rng = rng
@@ -27,6 +38,7 @@ class RandomStream:
         self.cursor = np.zeros(2, np.int64)   # next normal, next uniform
         self._refill_normals()
         self._refill_uniforms()
+        self.arrays = Noise(self.normals, self.uniforms, self.cursor)
 
     def _refill_normals(self) -> None:
         self.normals[:] = self.rng.standard_normal(BLOCK)

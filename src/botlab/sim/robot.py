@@ -36,10 +36,10 @@ def arc_step(x, y, theta, v, w, h):
 
 
 @njit(cache=True)
-def move_disc(walls, clearance, ox, oy, res, radius, x, y, nx, ny):
+def move_disc(world, radius, x, y, nx, ny):
     """Take the step (x, y) -> (nx, ny) if the disc fits there, else stay: (x, y, blocked)."""
     if nx == x and ny == y:
         return x, y, False
-    if disc_is_free(walls, clearance, ox, oy, res, nx, ny, radius):
+    if disc_is_free(world, nx, ny, radius):
         return nx, ny, False
     return x, y, True

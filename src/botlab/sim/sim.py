@@ -116,10 +116,12 @@ def _slip(remaining, rate, duration, h, uniforms, cursor):
 
 
 @njit(cache=True)
-def _advance(s, p, duty_l, duty_r, t0, t1, n_sub, walls, clearance, wall_normals, ox, oy, res,
-             rn, ru, cur, hist, ls, lp, utime0, buf_r, buf_th, buf_t, buf_i):
-    """One firmware period [t0, t1) s of physics, sensors and lidar; updates ``s`` and ``ls``."""
-    h = (t1 - t0) / n_sub
+def _advance(s, p, duty_l, duty_r, span, world, noise, lid):
+    """One firmware period (:class:`~botlab.sim.lidar.Span`) of physics, sensors and lidar in
+    ``world`` (:class:`~botlab.sim.world.WorldArrays`); updates the state ``s`` and the lidar."""
+    t0, t1, h, hist = span.t0, span.t1, span.h, span.hist
+    n_sub = hist.shape[0] - 1
+    rn, ru, cur = noise.normals, noise.uniforms, noise.cursor
     alpha = 1.0 - math.exp(-h / p[P_TAU]) if p[P_TAU] > 0.0 else 1.0
     s[S_TH] = wrap(s[S_TH])
     x, y, th = s[S_X], s[S_Y], s[S_TH]
@@ -148,13 +150,12 @@ def _advance(s, p, duty_l, duty_r, t0, t1, n_sub, walls, clearance, wall_normals
         v_r = s[S_WR] * p[P_RADIUS_R] * grip_r
         v = 0.5 * (v_l + v_r)
         nx, ny, nth = arc_step(x, y, th, v, (v_r - v_l) / p[P_BASE], h)
-        x2, y2, blocked = move_disc(walls, clearance, ox, oy, res, p[P_BODY_RADIUS], x, y, nx, ny)
+        x2, y2, blocked = move_disc(world, p[P_BODY_RADIUS], x, y, nx, ny)
         if blocked:
             if s[S_TOUCH] == 0.0:
                 s[S_COLLISIONS] += 1.0
             s[S_TOUCH] = 1.0
-        elif s[S_TOUCH] != 0.0 and disc_is_free(walls, clearance, ox, oy, res, x2, y2,
-                                                 p[P_BODY_RADIUS] + CONTACT_MARGIN):
+        elif s[S_TOUCH] != 0.0 and disc_is_free(world, x2, y2, p[P_BODY_RADIUS] + CONTACT_MARGIN):
             s[S_TOUCH] = 0.0   # a contact ends once the robot is clear of the wall, not at a bounce
         moved = math.hypot(x2 - x, y2 - y) / h
         s[S_V] = moved if v >= 0.0 else -moved
@@ -177,8 +178,7 @@ def _advance(s, p, duty_l, duty_r, t0, t1, n_sub, walls, clearance, wall_normals
     s[S_GLITCH_R] += glitch_step(ru, cur, p[P_GLITCH_P], int(p[P_GLITCH_TICKS]))
     s[S_TICKS_L] = encoder_reading(s[S_CL], s[S_GLITCH_L], p[P_ENC_POL_L])
     s[S_TICKS_R] = encoder_reading(s[S_CR], s[S_GLITCH_R], p[P_ENC_POL_R])
-    lidar.sample_rays(ls, lp, walls, wall_normals, ox, oy, res, hist, t0, h, t1, utime0, rn, ru, cur,
-                      buf_r, buf_th, buf_t, buf_i)
+    lidar.sample_rays(lid, world, span, noise)
 
 
 class Sim:
@@ -194,12 +194,8 @@ class Sim:
         self._max_step_us = int(0.5 * config.lidar.scan_period * 1e6)
         self._params = _params(config)
         self._radii = (float(self._params[P_RADIUS_L]), float(self._params[P_RADIUS_R]))
-        self._lidar_params = lidar.lidar_params(config)
         self._physics_rate = config.sim.physics_rate_hz
         self._hist = np.zeros((2, 3))
-        self._bufs = lidar.buffers(config)
-        self._grid = (world._walls_u8, world.clearance_bound, world.wall_normals,
-                      float(world.origin_x), float(world.origin_y), float(world.resolution))
         self.reset(seed)
 
     def reset(self, seed: int | None = None, pose: tuple[float, float, float] | None = None,
@@ -213,7 +209,7 @@ class Sim:
         x, y = self.world.place(x, y, self.config.robot.radius)
         self._state = np.zeros(STATE_SIZE)
         self._state[S_X], self._state[S_Y], self._state[S_TH] = x, y, wrap(theta)
-        self._lidar_state = lidar.new_state(self.config)
+        self._lidar = lidar.new_lidar(self.config)
         self.start_utime = int(utime)
         self.utime = int(utime)
         return self._reading(None)
@@ -231,15 +227,11 @@ class Sim:
         n_sub = max(1, math.ceil(dt_us * 1e-6 * self._physics_rate - 1e-9))
         if n_sub + 1 > self._hist.shape[0]:
             self._hist = np.zeros((n_sub + 1, 3))
-        walls, clearance, wall_normals, ox, oy, res = self._grid
-        r, th, t, i = self._bufs
-        noise = self._noise
-        noise.ensure()
-        _advance(self._state, self._params, float(left_duty), float(right_duty), t0, t1, n_sub,
-                 walls, clearance, wall_normals, ox, oy, res, noise.normals, noise.uniforms,
-                 noise.cursor, self._hist[:n_sub + 1], self._lidar_state, self._lidar_params,
-                 self.start_utime, r, th, t, i)
-        return self._reading(lidar.take_scan(self._lidar_state, self.start_utime, self._bufs))
+        self._noise.ensure()
+        span = lidar.Span(t0, t1, (t1 - t0) / n_sub, self.start_utime, self._hist[:n_sub + 1])
+        _advance(self._state, self._params, float(left_duty), float(right_duty), span,
+                 self.world.arrays, self._noise.arrays, self._lidar)
+        return self._reading(lidar.take_scan(self._lidar, self.start_utime))
 
     def _reading(self, scan: LidarScan | None) -> SimReading:
         v = self._state.tolist()

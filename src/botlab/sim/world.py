@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 from functools import cached_property
 from pathlib import Path
 
@@ -162,16 +163,17 @@ class World:
         return n
 
     @cached_property
-    def _walls_u8(self) -> np.ndarray:
-        a = self.walls.astype(np.uint8)
-        a.setflags(write=False)
-        return a
+    def arrays(self) -> "WorldArrays":
+        """The world as the simulator's kernels take it (read-only arrays, floats)."""
+        walls = self.walls.astype(np.uint8)
+        walls.setflags(write=False)
+        return WorldArrays(walls, self.clearance_bound, self.wall_normals, float(self.origin_x),
+                           float(self.origin_y), float(self.resolution))
 
     def disc_is_free(self, x: float, y: float, radius: float) -> bool:
         """Exactly whether a disc of ``radius`` m centred at (x, y) overlaps no wall cell
         (touching counts as free)."""
-        return bool(disc_is_free(self._walls_u8, self.clearance_bound, self.origin_x, self.origin_y,
-                                 self.resolution, float(x), float(y), float(radius)))
+        return bool(disc_is_free(self.arrays, float(x), float(y), float(radius)))
 
     def place(self, x: float, y: float, radius: float) -> tuple[float, float]:
         """(x, y) if a disc of ``radius`` fits there, else the nearest cell centre where one fits
@@ -216,11 +218,24 @@ class World:
         return OccupancyGrid(self.origin_x, self.origin_y, self.resolution, cells)
 
 
+class WorldArrays(NamedTuple):
+    """A world for the kernels: ``walls`` (h, w) uint8, ``clearance`` (:attr:`World.clearance_bound`),
+    ``normals`` (:attr:`World.wall_normals`), the grid's origin and cell size (m)."""
+
+    walls: np.ndarray
+    clearance: np.ndarray
+    normals: np.ndarray
+    ox: float
+    oy: float
+    res: float
+
+
 @njit(cache=True)
-def disc_is_free(walls, clearance, ox, oy, res, x, y, r) -> bool:
+def disc_is_free(world, x, y, r) -> bool:
     """Exact disc-vs-grid test: no wall cell (a closed square) strictly closer than ``r`` to
-    (x, y); outside the grid is wall. ``clearance`` (:attr:`World.clearance_bound`) skips the
-    exact search away from walls."""
+    (x, y) in ``world`` (:class:`WorldArrays`); outside the grid is wall. The clearance bound
+    skips the exact search away from walls."""
+    walls, clearance, ox, oy, res = world.walls, world.clearance, world.ox, world.oy, world.res
     h, w = walls.shape
     fx = (x - ox) / res
     fy = (y - oy) / res
