@@ -89,3 +89,81 @@ def test_the_floor_imports_only_the_floor():
         for path in sorted((SRC / pkg).rglob("*.py")):
             above = {m.split(".")[1] for m in _imports(path) if m.count(".") >= 1} - floor
             assert not above, f"{path.relative_to(SRC)} imports {sorted(above)}"
+
+
+# What each package may import (docs/architecture.md): arrows point down only.
+FLOOR_PACKAGES = {"errors", "fileio", "progress", "config", "geometry", "maps"}
+ALLOWED = {
+    "errors": set(), "fileio": {"errors"}, "progress": set(), "config": {"errors"},
+    "geometry": set(), "maps": {"errors", "fileio"},
+    "messages": {"geometry"},
+    "runtime": {"config", "errors"},
+    "control": FLOOR_PACKAGES | {"messages", "runtime"},
+    "planning": FLOOR_PACKAGES | {"messages", "runtime"},
+    "slam": FLOOR_PACKAGES | {"messages", "runtime", "control"},
+    "sim": FLOOR_PACKAGES | {"messages", "runtime", "control"},
+    "missions": FLOOR_PACKAGES | {"messages", "runtime", "control", "planning", "slam", "sim"},
+    "bridges": FLOOR_PACKAGES | {"messages", "runtime", "control", "sim"},
+    "gui": FLOOR_PACKAGES | {"messages", "runtime", "planning"},
+    "bench": FLOOR_PACKAGES | {"messages", "runtime", "control", "planning", "slam", "sim", "missions", "bridges"},
+    "report": FLOOR_PACKAGES | {"messages", "runtime", "control", "planning", "slam", "sim", "missions",
+                                "bridges", "bench"},
+}
+
+
+def test_every_import_points_down():
+    wrong = []
+    for path in sorted(SRC.rglob("*.py")):
+        pkg = _package(path)
+        if pkg in ("cli", "__main__", "__init__"):
+            continue
+        assert pkg in ALLOWED, f"{pkg}: a new package needs its place in ALLOWED and docs/architecture.md"
+        for m in _imports(path):
+            target = m.split(".")[1] if "." in m else None
+            if target and target != pkg and target not in ALLOWED[pkg]:
+                wrong.append(f"{path.relative_to(SRC)} imports {m}")
+    assert wrong == []
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(SRC.parent).with_suffix("")
+    parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+    return ".".join(parts)
+
+
+def test_no_module_import_cycles():
+    import ast
+
+    modules = {_module_name(p): p for p in SRC.rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        deps = set()
+        for node in ast.parse(path.read_text()).body:   # module level: what runs at import
+            targets = []
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                targets = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            deps.update(t for t in targets if t in modules and t != name)
+        graph[name] = deps
+    # a package's __init__ importing its own modules is no cycle of concern; a module importing
+    # its package's __init__ back is what we look for, with everything else
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(n: str) -> None:
+        state[n] = 1
+        stack.append(n)
+        for d in graph[n]:
+            if state.get(d) == 1:
+                cycle = stack[stack.index(d):] + [d]
+                if not all(c == d or c.startswith(d + ".") for c in cycle):
+                    raise AssertionError("import cycle: " + " -> ".join(cycle))
+            elif d not in state:
+                visit(d)
+        stack.pop()
+        state[n] = 2
+
+    for n in sorted(graph):
+        if n not in state:
+            visit(n)
