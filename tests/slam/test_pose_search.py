@@ -27,17 +27,18 @@ def body_scan(world, pose, rays: int = 360) -> MovingLaserScan:
     return MovingLaserScan(np.zeros(n), np.zeros(n), angles[ok], d[ok], np.zeros(n, np.int64))
 
 
-def search_for(world_name: str):
+def search_for(world_name: str, sensor_model: str = "likelihood-field"):
     world = load_world(world_name)
     grid = known_map(world)
-    sensor = SensorModel.from_config(default_config().slam)
+    sensor = SensorModel.from_config(default_config().replace(slam={"sensor_model": sensor_model}).slam)
     return world, PoseSearch(grid, sensor)
 
 
+@pytest.mark.parametrize("sensor_model", ["likelihood-field", "endpoint"])
 @pytest.mark.parametrize("world_name,pose", [("obstacle_arena", (0.3, 0.6, 2.0)),
                                              ("maze:3:4x4", (0.25, 0.25, -0.7))])
-def test_search_finds_the_true_pose_among_all_places(world_name, pose):
-    world, search = search_for(world_name)
+def test_search_finds_the_true_pose_among_all_places(world_name, pose, sensor_model):
+    world, search = search_for(world_name, sensor_model)
     history = ScanHistory()
     history.add(body_scan(world, pose), (0.0, 0.0, 0.0))
     x, y = history.relative_to((0.0, 0.0, 0.0))

@@ -98,9 +98,12 @@ class ScanHistory:
 
 
 def _rays(sensor: SensorModel, x: np.ndarray, y: np.ndarray) -> Rays:
+    """The window's points as rays from the robot (the end-point model looks one cell before
+    and after each end point along its ray: the direction from the robot to the point)."""
     cpm = sensor.field.cells_per_meter
-    z = np.zeros(x.size, np.float32)
-    return Rays((x * cpm).astype(np.float32), (y * cpm).astype(np.float32), z, z)
+    r = np.maximum(np.hypot(x, y), 1e-9)
+    return Rays((x * cpm).astype(np.float32), (y * cpm).astype(np.float32),
+                (x / r).astype(np.float32), (y / r).astype(np.float32))
 
 
 class PoseSearch:

@@ -227,7 +227,7 @@ class SensorModel:
                     ct.astype(f32), st.astype(f32))
 
     def log_likelihood(self, x, y, theta, rays: Rays) -> np.ndarray:
-        """Log-likelihood (or the endpoint model's ``log(1 + score)``) of each pose (arrays, m, rad)."""
+        """Log-likelihood (the end-point model: its score / 127) of each pose (arrays, m, rad)."""
         f = self.field
         x = np.ascontiguousarray(x, np.float64)
         out = np.empty(x.size, dtype=np.float64)
