@@ -18,7 +18,7 @@ from botlab.planning.astar import path_message
 from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.recorder import LogRecorder
-from botlab.sim.node import SimNode
+from botlab.sim.sim_node import SimNode
 from botlab.sim.worlds import load_world
 from botlab.slam.slam_node import SlamNode
 from gui_helpers import screenshot, serve

@@ -14,7 +14,7 @@ from botlab.control.motion_controller_node import MotionControllerNode
 from botlab.messages import channels
 from botlab.planning.astar import path_message
 from botlab.runtime.node import Node
-from botlab.sim.node import SimNode
+from botlab.sim.sim_node import SimNode
 from botlab.sim.worlds import load_world
 from botlab.slam.slam_node import SlamNode
 from gui_helpers import screenshot, serve

@@ -14,7 +14,7 @@ from botlab.missions.explore import build_mission
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.sim.faults import apply_preset, install_faults
-from botlab.sim.node import SimNode
+from botlab.sim.sim_node import SimNode
 from botlab.sim.worlds import load_world
 from botlab.maps.grid import OccupancyGrid
 

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from sim_geometry import PILLAR, true_distance
 
 from botlab.config import default_config
-from botlab.messages import lidar_ccw_angles
+from botlab.messages import lidar_ccw_angles, lidar_msg
 from botlab.sim.lidar import cast_rays, noise_bound
 from botlab.sim.sim import Sim
 
@@ -109,7 +109,7 @@ def test_scan_timing_angles_and_fields(room):
         assert np.all((s.thetas >= 0) & (s.thetas < 2 * math.pi))
         assert s.times[-1] <= s.utime <= published                         # utime: end of turn
         assert np.array_equal(s.intensities > 0, s.ranges > 0)
-        m = s.to_msg()
+        m = lidar_msg(s.utime, s.ranges, s.thetas, s.times, s.intensities)
         assert m.num_ranges == len(m.ranges) == len(m.thetas) == len(m.times) == len(m.intensities)
     gaps = np.diff([s.times[0] for s in scans]) * 1e-6
     assert np.all(np.abs(gaps - CONFIG.lidar.scan_period) < 0.02)

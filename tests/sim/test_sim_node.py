@@ -16,7 +16,7 @@ from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.realtime import RealtimeRunner
 from botlab.runtime.recorder import LogRecorder
-from botlab.sim.node import SimNode
+from botlab.sim.sim_node import SimNode
 from botlab.sim.worlds import load_world
 
 CONFIG = default_config()

@@ -44,7 +44,7 @@ def _node_lockstep(config: Config, world, seconds: float) -> float:
     import mbot_lcm_msgs as msgs
     from botlab.messages import channels
     from botlab.runtime.lockstep import LockstepRunner
-    from botlab.sim.node import SimNode
+    from botlab.sim.sim_node import SimNode
 
     node = SimNode(config, world, 0)
     runner = LockstepRunner([node])

@@ -29,7 +29,7 @@ from botlab.messages import channels, pose_msg
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.sim.lidar import cast_rays
-from botlab.sim.node import SimNode
+from botlab.sim.sim_node import SimNode
 from botlab.sim.world import World, polygon_world
 from botlab.sim.worlds import load_world
 

@@ -89,7 +89,7 @@ class _Robot:
         self.args, self.config = args, config
         self.sim_node = None
         if not args.url:
-            from botlab.sim.node import SimNode
+            from botlab.sim.sim_node import SimNode
             from botlab.sim.worlds import load_world
             if world is None:
                 world = load_world(args.world)

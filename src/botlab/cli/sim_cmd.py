@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from botlab.runtime.lockstep import LockstepRunner
     from botlab.runtime.realtime import RealtimeRunner
     from botlab.runtime.recorder import LogRecorder
-    from botlab.sim.node import SimNode
+    from botlab.sim.sim_node import SimNode
     from botlab.sim.worlds import load_world
 
     config = config_from_args(args)

@@ -82,6 +82,20 @@ def pose_msg(utime: int, x: float, y: float, theta: float, t: type = msgs.pose_x
     return m
 
 
+def lidar_msg(utime: int, ranges, thetas_cw, times, intensities=None):
+    """A ``lidar_t`` from arrays: ranges (m), the robot's clockwise thetas (rad), per-ray times
+    (us) and intensities (1 each when left out)."""
+    m = msgs.lidar_t()
+    m.utime = int(utime)
+    m.num_ranges = len(ranges)
+    m.ranges = np.asarray(ranges, dtype=np.float32).tolist()
+    m.thetas = np.asarray(thetas_cw, dtype=np.float32).tolist()
+    m.times = np.asarray(times, dtype=np.int64).tolist()
+    m.intensities = (np.ones(len(ranges), np.float32) if intensities is None
+                     else np.asarray(intensities, dtype=np.float32)).tolist()
+    return m
+
+
 # particles_t after its fingerprint: int64 utime, int32 n, then n particle_t (pose, parent, weight).
 PARTICLE_DTYPE = np.dtype([("utime", ">i8"), ("x", ">f4"), ("y", ">f4"), ("theta", ">f4"),
                            ("putime", ">i8"), ("px", ">f4"), ("py", ">f4"), ("ptheta", ">f4"),

@@ -23,7 +23,7 @@ from botlab.messages import channels
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder
-from botlab.sim.node import SimNode
+from botlab.sim.sim_node import SimNode
 from botlab.sim.world import World
 
 Pose = tuple[float, float, float]

@@ -25,7 +25,7 @@ from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder
-from botlab.sim.node import SimNode
+from botlab.sim.sim_node import SimNode
 from botlab.sim.world import World
 from botlab.maps.files import render_png
 from botlab.slam.slam_node import SlamNode

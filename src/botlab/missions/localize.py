@@ -20,7 +20,7 @@ from botlab.missions.explore import TruthMonitor
 from botlab.planning.wander_node import WanderNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
-from botlab.sim.node import SimNode
+from botlab.sim.sim_node import SimNode
 from botlab.sim.world import World
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.slam_node import SlamNode

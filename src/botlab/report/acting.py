@@ -32,7 +32,7 @@ from botlab.report.common import (
     run_lockstep,
     save,
 )
-from botlab.sim.node import SimNode
+from botlab.sim.sim_node import SimNode
 from botlab.sim.worlds import load_world
 
 # The lab report's steps: (speed, seconds held).

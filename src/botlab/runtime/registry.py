@@ -14,7 +14,7 @@ from botlab.runtime.node import Node
 
 NODES: dict[str, str] = {
     "motion_controller": "botlab.control.motion_controller_node:MotionControllerNode",
-    "sim": "botlab.sim.node:SimNode",
+    "sim": "botlab.sim.sim_node:SimNode",
     "slam": "botlab.slam.slam_node:SlamNode",
     "exploration": "botlab.planning.exploration_node:ExplorationNode",
     "motion_planner": "botlab.planning.motion_planner_node:MotionPlannerNode",

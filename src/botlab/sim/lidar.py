@@ -29,7 +29,6 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.sim.noise import normal, truncated_normal, uniform
 from botlab.sim.world import World
@@ -54,16 +53,6 @@ class LidarScan:
     thetas: np.ndarray
     times: np.ndarray
     intensities: np.ndarray
-
-    def to_msg(self) -> msgs.lidar_t:
-        m = msgs.lidar_t()
-        m.utime = int(self.utime)
-        m.num_ranges = len(self.ranges)
-        m.ranges = self.ranges.tolist()
-        m.thetas = self.thetas.tolist()
-        m.times = self.times.tolist()
-        m.intensities = self.intensities.tolist()
-        return m
 
 
 def lidar_params(config: Config) -> np.ndarray:

@@ -19,13 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-import mbot_lcm_msgs as msgs
 from botlab.config import Config
-from botlab.control.odometry import odometry_step
+from botlab.control.maebot_odometry_node import MaebotOdometry
 from botlab.errors import BotlabError
 from botlab.maps.files import save_grid
 from botlab.maps.grid import OccupancyGrid
-from botlab.messages import channels, pose_msg
+from botlab.messages import CHANNEL_TYPES, channels
 from botlab.progress import progress
 from botlab.runtime.lcmlog import LogReader
 from botlab.runtime.lockstep import LockstepRunner
@@ -35,34 +34,7 @@ from botlab.slam.pose_error import align_to, pose_errors, rms
 from botlab.slam.slam import MAPPING_ONLY
 from botlab.slam.slam_node import SlamNode
 
-# The 2017 Maebot (its team's code): wheel base, wheel circumference / ticks per wheel turn.
-MAEBOT_WHEEL_BASE = 0.08
-MAEBOT_METERS_PER_TICK = 0.100528 / 1200
-
 OUTPUTS = (channels.SLAM_POSE, channels.SLAM_PARTICLES, channels.SLAM_MAP, channels.SLAM_STATUS)
-
-
-class MaebotOdometry(Node):
-    """MAEBOT_ENCODERS (encoder totals) -> ODOMETRY, starting at (0, 0, 0)."""
-
-    name = "maebot_odometry"
-
-    def __init__(self, wheel_base: float = MAEBOT_WHEEL_BASE,
-                 meters_per_tick: float = MAEBOT_METERS_PER_TICK) -> None:
-        super().__init__()
-        self.wheel_base, self.meters_per_tick = wheel_base, meters_per_tick
-        self.pose = (0.0, 0.0, 0.0)
-        self._last: tuple[int, int] | None = None
-        self.subscribe(channels.MAEBOT_ENCODERS, msgs.maebot_encoder_t, self._on_encoders)
-
-    def _on_encoders(self, msg) -> None:
-        ticks = (msg.left_ticks_total, msg.right_ticks_total)
-        if self._last is not None:
-            dl = (ticks[0] - self._last[0]) * self.meters_per_tick
-            dr = (ticks[1] - self._last[1]) * self.meters_per_tick
-            self.pose = odometry_step(*self.pose, dl, dr, self.wheel_base)
-        self._last = ticks
-        self.publish(channels.ODOMETRY, pose_msg(msg.utime, *self.pose, t=msgs.odometry_t))
 
 
 class _PoseCollector(Node):
@@ -74,7 +46,7 @@ class _PoseCollector(Node):
         super().__init__()
         self.poses: dict[str, list[tuple[int, float, float, float]]] = {c: [] for c in chans}
         for c in chans:
-            self.subscribe(c, msgs.pose_xyt_t, lambda m, c=c: self.poses[c].append((m.utime, m.x, m.y, m.theta)))
+            self.subscribe(c, CHANNEL_TYPES[c], lambda m, c=c: self.poses[c].append((m.utime, m.x, m.y, m.theta)))
 
     def arrays(self, channel: str) -> tuple[np.ndarray, np.ndarray]:
         a = np.array(self.poses[channel], dtype=np.float64).reshape(-1, 4)

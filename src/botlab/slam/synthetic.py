@@ -14,8 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-import mbot_lcm_msgs as msgs
-from botlab.messages import lidar_cw_angles
+from botlab.messages import lidar_cw_angles, lidar_msg
 from botlab.maps.grid import OccupancyGrid
 
 OCCUPIED = 100
@@ -99,11 +98,5 @@ def scan_msg(grid: OccupancyGrid, pose, num_rays: int = 290, utime: int = 0,
     ranges = cast_rays(grid, pose, angles)
     if noise > 0:
         ranges = ranges + noise * (rng or np.random.default_rng(0)).standard_normal(num_rays)
-    m = msgs.lidar_t()
-    m.utime = int(utime)
-    m.num_ranges = num_rays
-    m.ranges = ranges.astype(np.float32).tolist()
-    m.thetas = lidar_cw_angles(angles).astype(np.float32).tolist()
-    m.times = (int(utime) + np.arange(num_rays) * (period_us // num_rays)).tolist()
-    m.intensities = [1.0] * num_rays
-    return m
+    times = int(utime) + np.arange(num_rays) * (period_us // num_rays)
+    return lidar_msg(utime, ranges, lidar_cw_angles(angles), times)

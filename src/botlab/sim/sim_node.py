@@ -14,7 +14,7 @@ from __future__ import annotations
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.control.firmware import Firmware
-from botlab.messages import channels, pose_msg
+from botlab.messages import channels, lidar_msg, pose_msg
 from botlab.runtime.node import Node
 from botlab.sim.sim import Sim, SimReading
 from botlab.sim.world import World
@@ -69,7 +69,9 @@ class SimNode(Node):
             self.reading = self.sim.step(*self._duty, dt=step_s)
             if self.reading.scan is not None:
                 self.scans += 1
-                self.publish(channels.LIDAR, self.reading.scan.to_msg())
+                scan = self.reading.scan
+                self.publish(channels.LIDAR, lidar_msg(scan.utime, scan.ranges, scan.thetas, scan.times,
+                                                       scan.intensities))
         r = self.reading
         self._duty = self.firmware.step(utime, r.left_ticks, r.right_ticks, r.gyro[2])
         self._publish_readings(utime, r)
