@@ -2,16 +2,30 @@
 
 from __future__ import annotations
 
+import tomllib
+
 import pytest
 
 from botlab.cli import main
-from botlab.config import ConfigError, default_config, load_config
+from botlab.config import DEFAULT_FILE, ConfigError, default_config, load_config
 
 
-def test_defaults_load():
-    cfg = default_config()
-    assert cfg.robot.max_forward_speed == 0.8 and cfg.robot.max_turn_speed == 2.5
-    assert cfg.slam.hit_odds == 3 and cfg.slam.miss_odds == 1
+def test_the_toml_is_the_one_source_of_defaults():
+    """Every key of default.toml is a field of the configuration and every field is in the file,
+    with the file's value: no default lives elsewhere."""
+    data = tomllib.loads(DEFAULT_FILE.read_text())
+    cfg = default_config().to_dict()
+    assert set(data) == set(cfg)
+    for section, values in data.items():
+        assert set(values) == set(cfg[section]), section
+        for key, value in values.items():
+            assert cfg[section][key] == value, f"{section}.{key}"
+
+
+def test_a_config_written_out_reads_back_the_same(tmp_path):
+    f = tmp_path / "all.toml"
+    f.write_text(default_config().replace(slam={"num_particles": 321}).to_toml())
+    assert load_config(f) == default_config().replace(slam={"num_particles": 321})
 
 
 def test_user_file_then_overrides(tmp_path):

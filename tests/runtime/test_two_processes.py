@@ -1,4 +1,7 @@
-"""Two processes on udpm with ttl=0: one publishes, the other (``botlab log record``) receives."""
+"""Two processes on udpm with ttl=0: one publishes, the other (``botlab log record``) receives.
+
+On a port of its own (not the robot's 7667), so that a robot stack running on this machine cannot
+cross-talk with the test."""
 
 from __future__ import annotations
 
@@ -22,16 +25,17 @@ PUBLISHER = textwrap.dedent("""
             self.n += 1
             self.publish("BOTLAB_TEST_POSE", messages.pose_msg(utime, self.n, 0, 0))
 
-    RealtimeRunner([Pub()], url="udpm://239.255.76.67:7667?ttl=0").run(60.0)
+    RealtimeRunner([Pub()], url="{url}").run(60.0)
 """)
+URL = "udpm://239.255.76.67:7677?ttl=0"
 
 
 def test_publisher_and_recorder_in_separate_processes(tmp_path):
     out = tmp_path / "rx.log"
     recorder = subprocess.Popen(
         [sys.executable, "-m", "botlab", "log", "record", str(out), "--channels", "BOTLAB_TEST_POSE",
-         "--duration", "6.0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    publisher = subprocess.Popen([sys.executable, "-c", PUBLISHER], stderr=subprocess.PIPE)
+         "--duration", "6.0", "--url", URL], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    publisher = subprocess.Popen([sys.executable, "-c", PUBLISHER.format(url=URL)], stderr=subprocess.PIPE)
     # The publisher runs until stopped, so the recording window lies wholly inside its run
     # however long either process takes to start on a loaded machine.
     try:
