@@ -16,8 +16,8 @@ than that bound). Dropouts read 0, as on the A1: no wall within ``max_range``, a
 than ``min_range``, a wall hit at more than ``grazing_dropout_angle`` from its normal, and at
 random with ``dropout_probability``.
 
-The ray caster is a grid traversal (Amanatides and Woo, "A Fast Voxel Traversal Algorithm for
-Ray Tracing", 1987) in a Numba kernel; one call casts all the rays of a firmware period.
+The ray caster is the grid traversal of :mod:`botlab.maps.raycast` in a Numba kernel; one call
+casts all the rays of a firmware period.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from botlab.config import Config
+from botlab.maps.raycast import first_wall
 from botlab.sim.noise import normal, truncated_normal, uniform
 from botlab.sim.world import World
 
@@ -86,56 +87,21 @@ def cast_ray(world, x, y, angle, max_dist):
     (:class:`~botlab.sim.world.WorldArrays`), or -1 when none is within ``max_dist``; and |cos|
     of the angle between the ray and the wall's normal. Outside the grid is wall; a ray starting
     inside a wall hits at 0."""
-    walls, normals, ox, oy, res = world.walls, world.normals, world.ox, world.oy, world.res
-    h, w = walls.shape
-    dx = math.cos(angle)
-    dy = math.sin(angle)
-    fx = (x - ox) / res
-    fy = (y - oy) / res
-    cx = int(math.floor(fx))
-    cy = int(math.floor(fy))
-    if cx < 0 or cy < 0 or cx >= w or cy >= h or walls[cy, cx]:
+    t, px, py, face_x, step, _ = first_wall(world.walls, world.ox, world.oy, world.res, x, y, angle,
+                                            max_dist, True)
+    if t < 0.0:
+        return -1.0, 0.0
+    if step == 0:
         return 0.0, 1.0
-    inf = 1e300
-    sx = 0
-    tmx = inf
-    tdx = inf
-    if dx > 1e-12:
-        sx, tmx, tdx = 1, (cx + 1 - fx) / dx, 1.0 / dx
-    elif dx < -1e-12:
-        sx, tmx, tdx = -1, (fx - cx) / -dx, -1.0 / dx
-    sy = 0
-    tmy = inf
-    tdy = inf
-    if dy > 1e-12:
-        sy, tmy, tdy = 1, (cy + 1 - fy) / dy, 1.0 / dy
-    elif dy < -1e-12:
-        sy, tmy, tdy = -1, (fy - cy) / -dy, -1.0 / dy
-    max_t = max_dist / res
-    while True:
-        px, py = cx, cy
-        if tmx < tmy:
-            t = tmx
-            cx += sx
-            tmx += tdx
-            face_x = True
+    # the wall's normal seen from the free cell the ray came from (a thin wall has two)
+    nx = world.normals[py, px, 0]
+    ny = world.normals[py, px, 1]
+    if nx == 0.0 and ny == 0.0:
+        if face_x:
+            nx = -float(step)
         else:
-            t = tmy
-            cy += sy
-            tmy += tdy
-            face_x = False
-        if t > max_t:
-            return -1.0, 0.0
-        if cx < 0 or cy < 0 or cx >= w or cy >= h or walls[cy, cx]:
-            # the wall's normal seen from the free cell the ray came from (a thin wall has two)
-            nx = normals[py, px, 0]
-            ny = normals[py, px, 1]
-            if nx == 0.0 and ny == 0.0:
-                if face_x:
-                    nx = -float(sx)
-                else:
-                    ny = -float(sy)
-            return t * res, abs(dx * nx + dy * ny)
+            ny = -float(step)
+    return t * world.res, abs(math.cos(angle) * nx + math.sin(angle) * ny)
 
 
 @njit(cache=True)

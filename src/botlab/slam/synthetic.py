@@ -1,9 +1,8 @@
 """Synthetic arenas and ideal lidar scans of them, for the SLAM tests and benchmarks.
 
 ``arena_grid`` draws walls and box obstacles into an occupancy grid (occupied +100, free -100);
-``cast_rays`` follows rays from a pose by grid traversal (Amanatides and Woo, "A fast voxel
-traversal algorithm", 1987) to the first occupied cell, and ends them on the line through that
-cell's centre: a map built from scans puts each surface inside the cells its rays hit, so
+``cast_rays`` follows rays from a pose by grid traversal (:mod:`botlab.maps.raycast`) to the
+first occupied cell, and ends them on the line through that cell's centre: a map built from scans puts each surface inside the cells its rays hit, so
 synthetic surfaces run through cell centres, not along cell edges.
 """
 
@@ -16,6 +15,7 @@ from numba import njit
 
 from botlab.messages import lidar_cw_angles, lidar_msg
 from botlab.maps.grid import OccupancyGrid
+from botlab.maps.raycast import first_wall
 
 OCCUPIED = 100
 FREE = -100
@@ -43,42 +43,11 @@ def arena_grid(width: int = 200, height: int = 200, meters_per_cell: float = 0.0
 
 
 @njit(cache=True)
-def _cast(cells, ox, oy, mpc, x, y, angles, max_range, out):
-    height, width = cells.shape
+def _cast(walls, ox, oy, mpc, x, y, angles, max_range, out):
     for k in range(angles.size):
-        dxw = math.cos(angles[k])
-        dyw = math.sin(angles[k])
-        fx = (x - ox) / mpc
-        fy = (y - oy) / mpc
-        cx = int(math.floor(fx))
-        cy = int(math.floor(fy))
-        step_x = 1 if dxw > 0 else -1
-        step_y = 1 if dyw > 0 else -1
-        t_dx = abs(1.0 / dxw) if dxw != 0 else 1e30
-        t_dy = abs(1.0 / dyw) if dyw != 0 else 1e30
-        t_x = ((cx + 1 - fx) if dxw > 0 else (fx - cx)) * t_dx
-        t_y = ((cy + 1 - fy) if dyw > 0 else (fy - cy)) * t_dy
-        t = 0.0
-        half = 0.0  # half the crossing of the cell entered last, along the axis it was entered by
-        limit = max_range / mpc
-        out[k] = max_range
-        while t < limit:
-            if 0 <= cx < width and 0 <= cy < height:
-                if cells[cy, cx] > 0:
-                    out[k] = min(max_range, (t + half) * mpc)
-                    break
-            else:
-                break
-            if t_x < t_y:
-                t = t_x
-                t_x += t_dx
-                cx += step_x
-                half = 0.5 * t_dx
-            else:
-                t = t_y
-                t_y += t_dy
-                cy += step_y
-                half = 0.5 * t_dy
+        hit, _, _, _, _, td = first_wall(walls, ox, oy, mpc, x, y, angles[k], max_range, False)
+        # end on the centre line of the cell hit, across the axis the ray entered it by
+        out[k] = max_range if hit < 0.0 else min(max_range, (hit + 0.5 * td) * mpc)
 
 
 def cast_rays(grid: OccupancyGrid, pose, angles, max_range: float = 12.0) -> np.ndarray:
@@ -86,7 +55,7 @@ def cast_rays(grid: OccupancyGrid, pose, angles, max_range: float = 12.0) -> np.
     the centre line of the first occupied cell; ``max_range`` where none is met."""
     a = np.asarray(angles, dtype=np.float64) + float(pose[2])
     out = np.empty(a.size)
-    _cast(grid.cells, float(grid.origin_x), float(grid.origin_y), float(grid.meters_per_cell),
+    _cast(grid.cells > 0, float(grid.origin_x), float(grid.origin_y), float(grid.meters_per_cell),
           float(pose[0]), float(pose[1]), a, float(max_range), out)
     return out
 

@@ -1,0 +1,72 @@
+"""Ray casting on a grid: the one traversal the simulated lidar and the synthetic scans use.
+
+A grid traversal (Amanatides and Woo, "A Fast Voxel Traversal Algorithm for Ray Tracing", 1987)
+from a point along a direction, cell by cell, to the first wall cell (a nonzero entry of
+``walls``, rows y, columns x, cells of ``res`` m from the origin ``(ox, oy)``).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+NO_HIT = -1.0
+
+
+@njit(cache=True)
+def first_wall(walls, ox, oy, res, x, y, angle, max_dist, outside_is_wall):
+    """Trace from (x, y) m along ``angle`` (rad, CCW). Returns ``(t, px, py, face_x, step, td)``:
+    ``t`` the distance in cells to where the ray enters the first wall cell (0 when (x, y) lies
+    in one; :data:`NO_HIT` when none lies within ``max_dist`` m, or the ray leaves the grid and
+    ``outside_is_wall`` is false), ``(px, py)`` the free cell it came from, ``face_x`` whether
+    it crossed a vertical cell edge (x) or a horizontal one (y), ``step`` its direction along
+    that axis (+-1) and ``td`` the ray's length in cells per cell along that axis."""
+    h, w = walls.shape
+    dx = math.cos(angle)
+    dy = math.sin(angle)
+    fx = (x - ox) / res
+    fy = (y - oy) / res
+    cx = int(math.floor(fx))
+    cy = int(math.floor(fy))
+    if cx < 0 or cy < 0 or cx >= w or cy >= h:
+        return (0.0 if outside_is_wall else NO_HIT), cx, cy, True, 0, 0.0
+    if walls[cy, cx]:
+        return 0.0, cx, cy, True, 0, 0.0
+    inf = 1e300
+    sx = 0
+    tmx = inf
+    tdx = inf
+    if dx > 1e-12:
+        sx, tmx, tdx = 1, (cx + 1 - fx) / dx, 1.0 / dx
+    elif dx < -1e-12:
+        sx, tmx, tdx = -1, (fx - cx) / -dx, -1.0 / dx
+    sy = 0
+    tmy = inf
+    tdy = inf
+    if dy > 1e-12:
+        sy, tmy, tdy = 1, (cy + 1 - fy) / dy, 1.0 / dy
+    elif dy < -1e-12:
+        sy, tmy, tdy = -1, (fy - cy) / -dy, -1.0 / dy
+    max_t = max_dist / res
+    while True:
+        px, py = cx, cy
+        if tmx < tmy:
+            t = tmx
+            cx += sx
+            tmx += tdx
+            face_x = True
+        else:
+            t = tmy
+            cy += sy
+            tmy += tdy
+            face_x = False
+        if t > max_t:
+            return NO_HIT, px, py, face_x, 0, 0.0
+        outside = cx < 0 or cy < 0 or cx >= w or cy >= h
+        if outside and not outside_is_wall:
+            return NO_HIT, px, py, face_x, 0, 0.0
+        if outside or walls[cy, cx]:
+            if face_x:
+                return t, px, py, True, sx, tdx
+            return t, px, py, False, sy, tdy
