@@ -175,3 +175,76 @@ def test_pose_error_against_interpolated_truth():
     hub.update()
     assert hub.pose_error[channels.SLAM_POSE] == pytest.approx(0.3, abs=1e-6)
     assert hub.pose_error[channels.SLAM_POSE + "_theta"] == pytest.approx(0.1, abs=1e-6)
+
+
+def _status(utime, state, status):
+    s = msgs.exploration_status_t()
+    s.utime, s.state, s.status = utime, state, status
+    return s.encode()
+
+
+@pytest.mark.parametrize("sequence, expected", [
+    # A mission that completes: every state it passed through is complete (green), none gold.
+    ([(0, 0), (1, 0), (2, 0), (3, 1)], {"0": 1, "1": 1, "2": 1, "3": 1}),
+    # One that fails while exploring: that state failed, the failure red.
+    ([(0, 0), (1, 0), (4, 2)], {"0": 1, "1": 2, "4": 2}),
+    # Still exploring: in progress.
+    ([(0, 0), (1, 0), (1, 0)], {"0": 1, "1": 0}),
+])
+def test_exploration_list_after_each_state(sequence, expected):
+    hub = Hub(CFG)
+    for i, (state, status) in enumerate(sequence):
+        hub.ingest(channels.EXPLORATION_STATUS, _status(i, state, status))
+    hub.update()
+    header, _ = frame(hub, ClientView())
+    assert header["exploration"]["states"] == expected and header["exploration"]["available"]
+
+
+def test_no_exploration_node_means_no_exploration_buttons():
+    hub = Hub(CFG)
+    hub.ingest(channels.TRUE_POSE, pose_msg(0, 0, 0, 0).encode())
+    hub.update()
+    assert frame(hub, ClientView())[0]["exploration"]["available"] is False
+
+
+def _cmd(utime, v, w):
+    m = msgs.mbot_motor_command_t()
+    m.utime, m.trans_v, m.angular_v = utime, v, w
+    return m.encode()
+
+
+def test_plot_series_keep_every_sample_and_their_gaps():
+    hub = Hub(CFG)
+    times = [0, 100_000, 200_000, 3_000_000, 3_100_000]  # a 2.8 s gap
+    for u in times:
+        hub.ingest(channels.MBOT_MOTOR_COMMAND, _cmd(u, 0.1 * u / 1e6, -0.2))
+    hub.update()
+    view = ClientView()
+    header, blobs = frame(hub, view)
+    v = blobs["series.cmd_v"].reshape(-1, 2)
+    np.testing.assert_allclose(v[:, 0], np.array(times) / 1e6, atol=1e-6)  # every sample, stamps kept
+    np.testing.assert_allclose(blobs["series.cmd_w"].reshape(-1, 2)[:, 1], -0.2, atol=1e-6)
+    assert header["clock"] == {"t0": 0, "utime": 3_100_000}
+    hub.ingest(channels.MBOT_MOTOR_COMMAND, _cmd(3_200_000, 0.3, 0))
+    hub.update()
+    header, blobs = frame(hub, view)  # only what is new
+    assert header["series"]["cmd_v"] == {"from": 5, "count": 1, "reset": False}
+
+
+def test_collision_and_stuck_alerts():
+    hub = Hub(CFG)
+    hub.ingest(channels.SLAM_MAP, grid_msg().encode())  # a wall along x = -2.0 .. -1.9
+    hub.ingest(channels.SLAM_POSE, pose_msg(0, -1.5, 0.0, 0.0).encode())
+    hub.update()
+    assert hub.alerts == []
+    for i in range(21):  # 2 s commanded forward, pressed against the wall, not moving
+        u = 1_000_000 + i * 100_000
+        hub.ingest(channels.MBOT_MOTOR_COMMAND, _cmd(u, -0.2, 0.0))
+        hub.ingest(channels.SLAM_POSE, pose_msg(u, -1.88, 0.0, 0.0).encode())
+    hub.update()
+    kinds = {a["kind"] for a in hub.alerts}
+    assert kinds == {"collision", "stuck"}, hub.alerts
+    hub.ingest(channels.MBOT_MOTOR_COMMAND, _cmd(3_200_000, 0.0, 0.0))
+    hub.ingest(channels.SLAM_POSE, pose_msg(3_200_000, -1.5, 0.0, 0.0).encode())
+    hub.update()
+    assert hub.alerts == []

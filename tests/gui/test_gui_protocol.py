@@ -98,3 +98,32 @@ def test_any_json_is_accepted_or_refused_cleanly(value, kind):
         except ProtocolError:
             continue
         assert msg.type in SCHEMAS
+
+
+def test_deep_nesting_is_refused_before_parsing():
+    # 40 KB of brackets: json.loads would exhaust the recursion limit (a RecursionError).
+    deep = '{"type":' + "[" * 20_000 + "]" * 20_000 + "}"
+    with pytest.raises(ProtocolError, match="nested 20001 deep"):
+        parse_client_message(deep, LIMIT)
+    with pytest.raises(ProtocolError, match="nested"):
+        parse_client_message('{"type":' + "[" * 30_000, LIMIT)  # unbalanced too
+    # Brackets inside strings do not count.
+    msg = parse_client_message(json.dumps({"type": "save_map", "name": "[[[[[[[[" + '\\"{{{{'}), LIMIT)
+    assert msg.type == "save_map"
+
+
+@given(st.recursive(st.none() | st.booleans() | st.integers() | st.text(max_size=5),
+                    lambda c: st.lists(c, max_size=3) | st.dictionaries(st.text(max_size=3), c, max_size=3),
+                    max_leaves=30))
+@settings(max_examples=200)
+def test_nesting_depth_matches_the_parsed_value(value):
+    from botlab.gui.protocol import nesting_depth
+
+    def depth(v):
+        if isinstance(v, list):
+            return 1 + max((depth(x) for x in v), default=0)
+        if isinstance(v, dict):
+            return 1 + max((depth(x) for x in v.values()), default=0)
+        return 0
+
+    assert nesting_depth(json.dumps(value)) == depth(value)

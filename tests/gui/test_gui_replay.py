@@ -51,7 +51,8 @@ def test_seek_shows_the_state_at_that_time(log):
     hub.update()
     header, _ = decode_frame(hub.frame(view))
     assert header["reset"] and header["poses"][channels.TRUE_POSE][1] == pytest.approx(0.75, abs=1e-6)
-    assert header["exploration"]["states"] == {"1": 0, "2": 0}
+    # Exploring, left for returning home, is done: complete (green), no longer in progress.
+    assert header["exploration"]["states"] == {"1": 1, "2": 0}
     player.seek(1.0)
     hub.update()
     header, _ = decode_frame(hub.frame(view))

@@ -267,3 +267,97 @@ def _tiny_log(tmp_path):
         for i in range(20):
             w.write(channels.TRUE_POSE, pose_msg(i * 100_000, i * 0.1, 0, 0).encode(), i * 100_000)
     return path
+
+
+def test_dns_rebinding_host_and_foreign_origin_are_refused_on_loopback(live_gui, caplog):
+    """A page on evil.example whose name is re-bound to 127.0.0.1 reaches the server with
+    Host = Origin = evil.example:PORT: refused, on the page and on the WebSocket."""
+    lg = live_gui([FakeRobot()])
+    port = lg.gui.server.port
+    base, ws = f"http://127.0.0.1:{port}/", f"ws://127.0.0.1:{port}/ws"
+    evil = f"evil.example:{port}"
+
+    async def go():
+        out = {}
+        async with aiohttp.ClientSession() as s:
+            async with s.get(base, headers={"Host": evil}) as r:
+                out["page_rebound"] = r.status
+            async with s.get(base + "static/gui.js", headers={"Host": evil}) as r:
+                out["static_rebound"] = r.status
+            async with s.get(base) as r:
+                out["page"] = r.status
+                out["headers"] = dict(r.headers)
+            async with s.get(base, headers={"Host": f"localhost:{port}"}) as r:
+                out["localhost"] = r.status
+            for name, kw in {"ws_rebound": {"headers": {"Host": evil}, "origin": f"http://{evil}"},
+                             "ws_foreign_origin": {"origin": "http://evil.example"},
+                             "ws_null_origin": {"origin": "null"},
+                             "ws_other_port": {"origin": f"http://127.0.0.1:{port + 1}"}}.items():
+                try:
+                    async with s.ws_connect(ws, **kw):
+                        out[name] = 101
+                except aiohttp.WSServerHandshakeError as exc:
+                    out[name] = exc.status
+            async with s.ws_connect(ws, origin=f"http://127.0.0.1:{port}") as conn:
+                out["ws_same_origin"] = json.loads((await conn.receive(timeout=5)).data)["type"]
+        return out
+
+    with caplog.at_level(logging.WARNING, logger="botlab.gui"):
+        out = run(go())
+    assert out["page_rebound"] == out["static_rebound"] == 403
+    assert out["ws_rebound"] == out["ws_foreign_origin"] == out["ws_null_origin"] == out["ws_other_port"] == 403
+    assert out["page"] == out["localhost"] == 200 and out["ws_same_origin"] == "hello"
+    h = out["headers"]
+    assert "frame-ancestors 'none'" in h["Content-Security-Policy"] and h["X-Frame-Options"] == "DENY"
+    assert any("evil.example" in r.getMessage() for r in caplog.records)
+
+
+def test_host_rules():
+    from botlab.gui.server import host_allowed
+    names = {"robot", "robot.local"}
+    for host in ("127.0.0.1:8000", "localhost:8000", "[::1]:8000", "127.0.0.2", "LOCALHOST"):
+        assert host_allowed(host, "127.0.0.1", names), host
+    for host in ("evil.example:8000", "robot:8000", "192.168.1.5:8000", "", "[::1"):
+        assert not host_allowed(host, "127.0.0.1", names), host
+    # Served on all addresses (with a token): addresses and this machine's names, not others.
+    for host in ("192.168.1.5:8000", "[fe80::1]:8000", "robot.local:8000", "localhost"):
+        assert host_allowed(host, "0.0.0.0", names), host
+    assert not host_allowed("evil.example:8000", "0.0.0.0", names)
+
+
+def test_deeply_nested_and_oversized_messages_answer_a_protocol_error(live_gui, caplog):
+    lg = live_gui([FakeRobot()])
+    deep = '{"type":' + "[" * 20_000 + "]" * 20_000 + "}"  # 40 KB, under the 64 KB limit
+    big = json.dumps({"type": "stop", "pad": "x" * 70_000})  # over the limit, under 4x
+
+    async def go():
+        async with aiohttp.ClientSession() as s, s.ws_connect(ws_url(lg.gui)) as ws:
+            await hello_and_frames(ws, 1)
+            replies = []
+            for junk in (deep, big):
+                await ws.send_str(junk)
+                while True:
+                    m = await ws.receive(timeout=10)
+                    assert m.type in (aiohttp.WSMsgType.TEXT, aiohttp.WSMsgType.BINARY), m
+                    if m.type == aiohttp.WSMsgType.TEXT:
+                        replies.append(json.loads(m.data))
+                        break
+            return replies, await request(ws, {"type": "stop", "id": 3})
+
+    with caplog.at_level(logging.DEBUG, logger="botlab.gui"):
+        (nested, oversized), good = run(go())
+    assert not nested["ok"] and "nested 20001 deep" in nested["message"]
+    assert not oversized["ok"] and "over the limit" in oversized["message"]
+    assert good["ok"]  # the connection was kept
+    assert not [r for r in caplog.records if r.exc_info or r.levelno >= logging.ERROR]
+
+
+def test_token_url_names_the_machine_not_the_any_address(tmp_path):
+    from botlab.gui.server import public_address
+    gui = start_in_thread(default_config(), log_path=_tiny_log(tmp_path), host="0.0.0.0", port=0)
+    try:
+        host = gui.url.split("//")[1].split(":")[0]
+        assert host != "0.0.0.0" and host == public_address("0.0.0.0") and f"?token={gui.token}" in gui.url
+    finally:
+        gui.stop()
+    assert public_address("192.168.7.7") == "192.168.7.7"

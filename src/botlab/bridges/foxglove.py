@@ -1,5 +1,7 @@
-"""LCM logs (a recorded run: its input and output logs) as one MCAP file with Foxglove's schemas, to open in Foxglove or
-Lichtblick: maps as ``foxglove.Grid``, scans as ``foxglove.LaserScan``, poses as
+"""LCM messages in Foxglove's schemas, to open in Foxglove or Lichtblick: written as one MCAP
+file (:func:`export_mcap`, a recorded run: its input and output logs), or served live over the
+Foxglove WebSocket protocol (:func:`start_live` and :class:`FoxgloveBridge`, a node that feeds
+a bus to it). Maps as ``foxglove.Grid``, scans as ``foxglove.LaserScan``, poses as
 ``foxglove.PoseInFrame``, particles as ``foxglove.PosesInFrame`` plus a ``foxglove.PointCloud``
 with their weights, paths as ``foxglove.PosesInFrame``, and the robot's frame on ``/tf``.
 
@@ -14,13 +16,19 @@ spacing; empty bins and no-return rays are NaN). Grids: RGBA fields (occupied bl
 white, unknown transparent) and the ``log_odds`` as int8. Log times and message times are the
 LCM event time and each message's ``utime``.
 
+Live, the server serves on 127.0.0.1 unless told otherwise, as the GUI does; every channel
+seen on the bus (or in the log) becomes a topic as soon as its first message arrives.
+
 Needs the optional ``foxglove-sdk`` (``pip install 'botlab[viewers]'``).
 """
 
 from __future__ import annotations
 
 import heapq
+import logging
 import struct
+import threading
+import time
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -32,11 +40,19 @@ from botlab import messages
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_path
 from botlab.messages import channels
+from botlab.runtime.bus import Bus
 from botlab.runtime.lcmlog import LogReader, log_info
 from botlab.maps.grid import OccupancyGrid
+from botlab.runtime.node import Node
+
+log = logging.getLogger("botlab.foxglove")
 
 MAP_FRAME, BASE_FRAME = "map", "base_link"
 FRAME_SOURCES = (channels.SLAM_POSE, channels.TRUE_POSE, channels.ODOMETRY)
+# The LCM types that have a Foxglove schema here (others are counted as skipped, not decoded).
+_CONVERTED = (msgs.lidar_t, msgs.pose_xyt_t, msgs.odometry_t, msgs.occupancy_grid_t, msgs.particles_t,
+              msgs.robot_path_t)
+DEFAULT_PORT = 8765  # Foxglove's own default
 
 
 def _sdk():
@@ -45,30 +61,74 @@ def _sdk():
         import foxglove.channels
         import foxglove.messages
     except ImportError:
-        raise BotlabError("MCAP export needs foxglove-sdk: pip install 'botlab[viewers]'") from None
+        raise BotlabError("Foxglove export and serving need foxglove-sdk: pip install 'botlab[viewers]'") from None
     return foxglove
 
 
-class McapExporter:
-    """Writes Foxglove messages to one MCAP file; one channel per topic, created on first use."""
+class FoxgloveWriter:
+    """Turns LCM messages into Foxglove messages logged to a Foxglove context (whose sinks, an
+    MCAP file or a WebSocket server, take them); one channel per topic, created on first use.
+    Thread-safe: a live bus may deliver from several threads."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, frame_source: str | None = None) -> None:
         fg = _sdk()
         self.fg, self.fm = fg, fg.messages
         self.ctx = fg.Context()
-        self.writer = fg.open_mcap(path, allow_overwrite=True, context=self.ctx)
+        # The pose channel placing base_link; without one given, the best of FRAME_SOURCES seen.
+        self.frame_source = frame_source
+        self._frame_given = frame_source is not None
         self.channels: dict[str, object] = {}
         self.counts: Counter = Counter()
+        self.skipped: Counter = Counter()
+        self._lock = threading.Lock()
 
     def log(self, topic: str, kind: str, msg, log_ns: int) -> None:
-        ch = self.channels.get(topic)
-        if ch is None:
-            ch = self.channels[topic] = getattr(self.fg.channels, f"{kind}Channel")(topic, context=self.ctx)
+        with self._lock:
+            ch = self.channels.get(topic)
+            if ch is None:
+                ch = self.channels[topic] = getattr(self.fg.channels, f"{kind}Channel")(topic, context=self.ctx)
+            self.counts[topic] += 1
         ch.log(msg, log_time=int(log_ns))
-        self.counts[topic] += 1
 
-    def close(self) -> None:
-        self.writer.close()
+    def event(self, channel: str, data: bytes, log_ns: int) -> bool:
+        """Log one LCM message (dispatched by its type) on ``/CHANNEL``; False when skipped
+        (an unknown type, or a message that does not decode)."""
+        t = messages.type_for(data, channel)
+        topic = "/" + channel
+        try:
+            m = t.decode(data) if t in _CONVERTED else None
+        except (ValueError, struct.error):
+            m = None
+        if m is None:
+            self.skipped[channel] += 1
+            return False
+        if t is msgs.lidar_t:
+            self.log(topic, "LaserScan", self.laser_scan(m), log_ns)
+        elif t in (msgs.pose_xyt_t, msgs.odometry_t):
+            self.log(topic, "PoseInFrame", self.pose_in_frame(m), log_ns)
+            if self._better_frame_source(channel):
+                self.frame_source = channel
+            if channel == self.frame_source:
+                self.log("/tf", "FrameTransform", self.transform(m), log_ns)
+        elif t is msgs.occupancy_grid_t:
+            cells = np.asarray(m.cells, np.int8).reshape(m.height, m.width)
+            g = OccupancyGrid(m.origin_x, m.origin_y, m.meters_per_cell, cells)
+            self.log(topic, "Grid", self.grid(g, m.utime), log_ns)
+        elif t is msgs.particles_t:
+            utime, rec = messages.decode_particles(data)
+            self.log(topic, "PosesInFrame", self.poses_array(utime, rec["x"], rec["y"], rec["theta"]), log_ns)
+            self.log(topic + "/weights", "PointCloud", self.particle_cloud(utime, rec), log_ns)
+        elif t is msgs.robot_path_t:
+            self.log(topic, "PosesInFrame", self.poses_in_frame(m.utime, m.path), log_ns)
+        else:
+            self.skipped[channel] += 1
+            return False
+        return True
+
+    def _better_frame_source(self, channel: str) -> bool:
+        if self._frame_given or channel not in FRAME_SOURCES:
+            return False
+        return self.frame_source is None or FRAME_SOURCES.index(channel) < FRAME_SOURCES.index(self.frame_source)
 
     # ----- conversions ------------------------------------------------------------------------
 
@@ -106,16 +166,31 @@ class McapExporter:
                        row_stride=5 * grid.width, cell_stride=5, fields=fields, data=grid_bytes(grid))
 
     def poses_in_frame(self, utime: int, poses):
-        return self.fm.PosesInFrame(timestamp=self.stamp(utime), frame_id=MAP_FRAME,
-                                    poses=[self.pose(p.x, p.y, p.theta) for p in poses])
+        return self.poses_array(utime, [p.x for p in poses], [p.y for p in poses], [p.theta for p in poses])
 
-    def particle_cloud(self, m: msgs.particles_t):
+    def poses_array(self, utime: int, x, y, theta):
+        return self.fm.PosesInFrame(timestamp=self.stamp(utime), frame_id=MAP_FRAME,
+                                    poses=[self.pose(*p) for p in zip(x, y, theta)])
+
+    def particle_cloud(self, utime: int, rec: np.ndarray):
+        """Particles (a :func:`botlab.messages.decode_particles` record array) as x, y, weight points."""
         fm = self.fm
         f32 = fm.PackedElementFieldNumericType.Float32
-        pts = np.array([(p.pose.x, p.pose.y, p.weight) for p in m.particles], np.float32).reshape(-1, 3)
+        pts = np.column_stack([rec["x"], rec["y"], rec["weight"]]).astype(np.float32)
         fields = [fm.PackedElementField(name=n, offset=4 * k, type=f32) for k, n in enumerate(("x", "y", "weight"))]
-        return fm.PointCloud(timestamp=self.stamp(m.utime), frame_id=MAP_FRAME, pose=self.pose(0, 0, 0),
+        return fm.PointCloud(timestamp=self.stamp(utime), frame_id=MAP_FRAME, pose=self.pose(0, 0, 0),
                              point_stride=12, fields=fields, data=pts.astype("<f4").tobytes())
+
+
+class McapExporter(FoxgloveWriter):
+    """A :class:`FoxgloveWriter` into one MCAP file."""
+
+    def __init__(self, path: Path, frame_source: str | None = None) -> None:
+        super().__init__(frame_source)
+        self.writer = self.fg.open_mcap(path, allow_overwrite=True, context=self.ctx)
+
+    def close(self) -> None:
+        self.writer.close()
 
 
 def even_scan(thetas_cw: np.ndarray, ranges: np.ndarray) -> tuple[float, float, np.ndarray]:
@@ -184,10 +259,9 @@ def export_mcap(logs, out: str | Path, map_file: str | Path | None = None,
     types, owner = _channels(logs)
     source = _frame_source(types, frame_source)
     streams = [_owned(r, owner) for r in readers]
-    skipped: Counter = Counter()
     first_ns: int | None = None
     with atomic_path(out) as tmp:
-        ex = McapExporter(tmp)
+        ex = McapExporter(tmp, source)
         try:
             for ev in heapq.merge(*streams, key=lambda e: e.timestamp):
                 ns = ev.timestamp * 1000
@@ -197,36 +271,86 @@ def export_mcap(logs, out: str | Path, map_file: str | Path | None = None,
                         ex.log("/map", "Grid", ex.grid(static_map, ev.timestamp), ns)
                 if progress:
                     progress(len(ev.data))
-                t = messages.type_for(ev.data, ev.channel)
-                topic = "/" + ev.channel
-                try:
-                    m = t.decode(ev.data) if t is not None else None
-                except (ValueError, struct.error):
-                    m = None
-                if m is None:
-                    skipped[ev.channel] += 1
-                elif t is msgs.lidar_t:
-                    ex.log(topic, "LaserScan", ex.laser_scan(m), ns)
-                elif t in (msgs.pose_xyt_t, msgs.odometry_t):
-                    ex.log(topic, "PoseInFrame", ex.pose_in_frame(m), ns)
-                    if ev.channel == source:
-                        ex.log("/tf", "FrameTransform", ex.transform(m), ns)
-                elif t is msgs.occupancy_grid_t:
-                    cells = np.asarray(m.cells, np.int8).reshape(m.height, m.width)
-                    g = OccupancyGrid(m.origin_x, m.origin_y, m.meters_per_cell, cells)
-                    ex.log(topic, "Grid", ex.grid(g, m.utime), ns)
-                elif t is msgs.particles_t:
-                    ex.log(topic, "PosesInFrame", ex.poses_in_frame(m.utime, [p.pose for p in m.particles]), ns)
-                    ex.log(topic + "/weights", "PointCloud", ex.particle_cloud(m), ns)
-                elif t is msgs.robot_path_t:
-                    ex.log(topic, "PosesInFrame", ex.poses_in_frame(m.utime, m.path), ns)
-                else:
-                    skipped[ev.channel] += 1
+                ex.event(ev.channel, ev.data, ns)
         finally:
             ex.close()
         if first_ns is None:
             problems = "; ".join(r.problem() for r in readers if r.error)
             raise BotlabError(f"{', '.join(map(str, logs))}: no events" + (f" ({problems})" if problems else ""))
+    skipped = ex.skipped
     return {"logs": [str(p) for p in logs], "out": str(out), "frame_source": source,
             "topics": dict(sorted(ex.counts.items())), "skipped": dict(sorted(skipped.items())),
             "warning": "; ".join(r.problem() for r in readers if r.error) or None}
+
+
+# ----- live: the Foxglove WebSocket protocol -------------------------------------------------
+
+class LiveServer:
+    """A Foxglove WebSocket server (``ws://HOST:PORT``) and the writer that feeds it."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT, frame_source: str | None = None) -> None:
+        self.writer = FoxgloveWriter(frame_source)
+        try:
+            self.server = self.writer.fg.start_server(name="botlab", host=host, port=port,
+                                                      context=self.writer.ctx)
+        except Exception as exc:  # the SDK raises its own error types for a busy port
+            raise BotlabError(f"foxglove: cannot serve on {host}:{port}: {exc}") from None
+        self.host = host
+        self.port = int(self.server.port)
+
+    @property
+    def url(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"ws://{host}:{self.port}"
+
+    def stop(self) -> None:
+        self.server.stop()
+
+    def __enter__(self) -> "LiveServer":
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        self.stop()
+
+
+class FoxgloveBridge(Node):
+    """Feeds every message on the bus to a :class:`FoxgloveWriter`, stamped with the runtime's
+    clock (simulated time in a lockstep run)."""
+
+    name = "foxglove"
+
+    def __init__(self, writer: FoxgloveWriter) -> None:
+        super().__init__()
+        self.writer = writer
+
+    def attach(self, bus: Bus, clock, call_at=None) -> None:
+        super().attach(bus, clock, call_at)
+        bus.subscribe_raw(".*", self._on_message)
+
+    def _on_message(self, channel: str, data: bytes) -> None:
+        try:
+            self.writer.event(channel, data, self.now() * 1000)
+        except Exception:  # a bad message costs that message, never the bus
+            log.exception("foxglove: could not convert a %s message", channel)
+
+
+def play_log(writer: FoxgloveWriter, path: str | Path, speed: float = 1.0,
+             remap: dict[str, str] | None = None, stop: threading.Event | None = None) -> int:
+    """Feed a log to ``writer`` at ``speed`` times its own pace (log time as each message's
+    log time); returns the messages sent. ``stop`` ends it early."""
+    remap = remap or {}
+    reader = LogReader(Path(path))
+    t_log0 = t_wall0 = None
+    sent = 0
+    for ev in reader:
+        if t_log0 is None:
+            t_log0, t_wall0 = ev.timestamp, time.monotonic()
+        wait = t_wall0 + (ev.timestamp - t_log0) / 1e6 / speed - time.monotonic()
+        if wait > 0 and (stop.wait(wait) if stop is not None else time.sleep(wait)):
+            break
+        if stop is not None and stop.is_set():
+            break
+        sent += writer.event(remap.get(ev.channel, ev.channel), ev.data, ev.timestamp * 1000)
+    if t_log0 is None:
+        raise BotlabError(f"{path}: the log holds no events" + (f" ({reader.problem()})" if reader.error else ""))
+    return sent

@@ -29,6 +29,7 @@ COMMAND_MODULES = (
     "botlab.cli.control_cmd",
     "botlab.cli.sim_cmd",
     "botlab.cli.gui_cmd",
+    "botlab.cli.foxglove_cmd",
     "botlab.cli.plan_cmd",
     "botlab.cli.evaluate_cmd",
     "botlab.cli.explore_cmd",

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from botlab.cli.common import add_json, config_from_args, emit, parse_pose
+from botlab.cli.foxglove_cmd import add_foxglove_options, start_foxglove
 from botlab.progress import progress
 from botlab.errors import BotlabError
 
@@ -28,6 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", default="explore_out", help="output folder (default explore_out)")
     p.add_argument("--no-log", action="store_true", help="do not record the run's LCM log")
     p.add_argument("--gui", action="store_true", help="watch (and steer) the run in the browser, paced to real time")
+    add_foxglove_options(p)
     add_json(p)
     p.set_defaults(func=run)
 
@@ -57,12 +59,16 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     mission = build_mission(config, world, args.seed, out, record=not args.no_log)
     stepper = None
-    gui = None
+    gui = foxglove = None
     if args.gui:
         from botlab.gui.server import start_in_thread
-        from botlab.runtime.pacing import PacedRunner
 
         gui = start_in_thread(config, runner=mission.runner)
+    if args.foxglove:
+        foxglove = start_foxglove(mission.runner, args.foxglove_port)
+    if args.gui or args.foxglove:
+        from botlab.runtime.pacing import PacedRunner
+
         paced = PacedRunner(mission.runner)
         stepper = lambda m, s: paced.run(s)  # noqa: E731
     bar = progress(total=args.time_limit, desc=f"explore {world.name}", unit="sim s")
@@ -78,5 +84,7 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
         if gui is not None:
             gui.stop()
+        if foxglove is not None:
+            foxglove.stop()
     emit(args, summary, _text)
     return 0 if mission_succeeded(summary, config.exploration.home_tolerance) else 1

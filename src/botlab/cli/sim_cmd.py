@@ -17,6 +17,7 @@ import sys
 import time
 
 from botlab.cli.common import add_json, config_from_args, emit
+from botlab.cli.foxglove_cmd import add_foxglove_options, start_foxglove
 from botlab.progress import progress
 from botlab.errors import BotlabError
 from botlab.missions.drive import path_length, read_waypoints, waypoint_path
@@ -73,6 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--url", default=UDPM, help=f"LCM URL with --realtime (default {UDPM})")
     p.add_argument("--gui", action="store_true",
                    help="watch and drive it in the browser (adds SLAM and the motion controller; paced to real time)")
+    add_foxglove_options(p)
     add_json(p)
     p.set_defaults(func=run)
 
@@ -144,16 +146,22 @@ def run(args: argparse.Namespace) -> int:
 
             runner.run(limit, stop=stop)
             published = runner.bus.published
-        elif args.gui:
-            from botlab.gui.server import start_in_thread
+        elif args.gui or args.foxglove:
+            import contextlib
+
             from botlab.runtime.pacing import PacedRunner
             from botlab.slam.slam_node import SlamNode
 
             if runner_node is None:
                 nodes.append(MotionControllerNode(config))
             runner = LockstepRunner([*nodes, SlamNode(config, mode="full")])
-            with start_in_thread(config, runner=runner) as gui:
-                print(f"botlab: GUI at {gui.url}", file=sys.stderr, flush=True)
+            with contextlib.ExitStack() as viewers:
+                if args.gui:
+                    from botlab.gui.server import start_in_thread
+                    gui = viewers.enter_context(start_in_thread(config, runner=runner))
+                    print(f"botlab: GUI at {gui.url}", file=sys.stderr, flush=True)
+                if args.foxglove:
+                    viewers.enter_context(start_foxglove(runner, args.foxglove_port))
                 PacedRunner(runner).run(args.duration, stop=done)
             runner.stop()
             published = runner.bus.published

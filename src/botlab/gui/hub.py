@@ -9,6 +9,12 @@ trace points. :meth:`Hub.frame` then builds one client's frame from the slots th
 not seen yet, so a slow client simply gets the newest state when it is ready (stale frames are
 never queued).
 
+Time series for the plots (commanded and measured speeds, pose errors) are kept for the last
+:data:`SERIES_WINDOW_S` seconds and sent as traces are (only what a client has not seen), in
+seconds from the hub's time origin (``clock.t0``, the first stamp since the last reset).
+Alerts: a *collision* when the map puts an occupied cell inside the robot's disc at its pose,
+*stuck* when the robot was commanded to move for :data:`STUCK_S` seconds and did not.
+
 Frames: poses are map-frame metres and radians (theta CCW); the laser is drawn from the pose it
 was taken at, each ray from the pose at that ray's time (interpolated in the pose history),
 with the robot's clockwise lidar angles turned counter-clockwise by
@@ -54,6 +60,17 @@ TRACE_MIN_STEP = 0.005  # m: a trace point is kept when the robot moved this far
 TRACE_MIN_TURN = 0.05   # rad: ... or turned this much
 PENDING_MAX = 20_000    # raw pose messages buffered between updates
 OPTIONAL_LAYERS = ("distance",)  # layers a client gets only once it asks to draw them
+SERIES_CHANNELS = (channels.MBOT_MOTOR_COMMAND, channels.MBOT_WHEEL_SPEEDS)  # every message kept
+# Plot series: (name, unit); pose errors against TRUE_POSE are taken at each estimate's time.
+SERIES = (("cmd_v", "m/s"), ("cmd_w", "rad/s"), ("meas_v", "m/s"), ("meas_w", "rad/s"),
+          ("err_SLAM_POSE", "m"), ("err_ODOMETRY", "m"))
+SERIES_WINDOW_S = 60.0  # s of each plot series kept (and refilled after a replay jump)
+SERIES_MAX = 20_000     # points kept per series
+STUCK_S = 1.5           # s commanded to move without moving: "stuck"
+STUCK_MOVE = 0.01       # m ... moved less than this
+STUCK_TURN = 0.05       # rad ... and turned less than this
+MOVING_V, MOVING_W = 0.02, 0.1  # m/s, rad/s: a command at least this large asks for motion
+ALERT_POSE_ORDER = (channels.TRUE_POSE, channels.SLAM_POSE, channels.ODOMETRY)
 
 
 def decode_poses(datas: list[bytes]) -> np.ndarray:
@@ -76,6 +93,23 @@ def decode_poses_mask(datas: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
     return out, ok
 
 
+def occupied_distance(grid: OccupancyGrid, x: float, y: float, reach: float) -> float:
+    """Distance (m) from (x, y) to the nearest occupied cell centre within ``reach`` (inf when
+    none): a window of the grid, not the whole map."""
+    mpc = grid.meters_per_cell
+    k = int(math.ceil(reach / mpc)) + 1
+    cx, cy = grid.world_to_cell(x, y)
+    x0, x1 = max(cx - k, 0), min(cx + k + 1, grid.width)
+    y0, y1 = max(cy - k, 0), min(cy + k + 1, grid.height)
+    if x0 >= x1 or y0 >= y1:
+        return math.inf
+    ys, xs = np.nonzero(grid.cells[y0:y1, x0:x1] > 0)
+    if not len(xs):
+        return math.inf
+    wx, wy = grid.cell_to_world(xs + x0, ys + y0)
+    return float(np.min(np.hypot(wx - x, wy - y)))
+
+
 @dataclass
 class Slot:
     """One versioned piece of a frame: JSON metadata plus named arrays."""
@@ -89,19 +123,52 @@ class Slot:
         self.meta, self.blobs = meta, blobs or {}
 
 
-class Trace:
-    """A growing, thinned polyline of one pose channel; points are numbered from 0 since the
-    last clear so that a client asks for "everything after point n"."""
+class Points:
+    """A growing array of 2-d points numbered from 0 since the last clear, so that a client
+    asks for "everything after point n"; beyond ``limit`` the oldest half is dropped at once."""
 
-    def __init__(self) -> None:
+    def __init__(self, limit: int) -> None:
         self.points = np.zeros((1024, 2), np.float32)
         self.n = 0          # points held
         self.base = 0       # number of the first held point
-        self._last: tuple[float, float, float, float, float] | None = None  # x, y, theta, s, a
+        self.limit = limit
 
     @property
     def end(self) -> int:
         return self.base + self.n
+
+    def append(self, new: np.ndarray) -> None:
+        new = np.asarray(new, np.float32).reshape(-1, 2)
+        if not len(new):
+            return
+        if self.n + len(new) > self.limit:
+            drop = min(self.n + len(new) - self.limit // 2, self.n)
+            self.points[: self.n - drop] = self.points[drop: self.n]
+            self.n -= drop
+            self.base += drop
+            if len(new) > self.limit - self.n:
+                skip = len(new) - (self.limit - self.n)
+                new = new[skip:]
+                self.base += skip
+        while self.n + len(new) > len(self.points):
+            grown = np.zeros((len(self.points) * 2, 2), np.float32)
+            grown[: self.n] = self.points[: self.n]
+            self.points = grown
+        self.points[self.n: self.n + len(new)] = new
+        self.n += len(new)
+
+    def since(self, cursor: int) -> tuple[int, np.ndarray]:
+        """(number of the first point returned, points after ``cursor``)."""
+        start = max(cursor, self.base)
+        return start, self.points[start - self.base: self.n]
+
+
+class Trace(Points):
+    """A growing, thinned polyline of one pose channel."""
+
+    def __init__(self) -> None:
+        super().__init__(TRACE_MAX)
+        self._last: tuple[float, float, float, float, float] | None = None  # x, y, theta, s, a
 
     def add(self, poses: np.ndarray) -> None:
         """Append the poses (rows utime, x, y, theta) at which the path length travelled grew
@@ -118,30 +185,8 @@ class Trace:
                (ab != np.concatenate([[np.floor(a0 / TRACE_MIN_TURN)], ab[:-1]]))
         keep[0] |= first
         self._last = (x[-1], y[-1], th[-1], s[-1], a[-1])
-        if not keep.any():
-            return
-        new = poses[keep][:, 1:3].astype(np.float32)
-        if self.n + len(new) > TRACE_MAX:
-            # Full: drop the oldest half at once (not one point per update).
-            drop = min(self.n + len(new) - TRACE_MAX // 2, self.n)
-            self.points[: self.n - drop] = self.points[drop: self.n]
-            self.n -= drop
-            self.base += drop
-            if len(new) > TRACE_MAX - self.n:
-                skip = len(new) - (TRACE_MAX - self.n)
-                new = new[skip:]
-                self.base += skip
-        while self.n + len(new) > len(self.points):
-            grown = np.zeros((len(self.points) * 2, 2), np.float32)
-            grown[: self.n] = self.points[: self.n]
-            self.points = grown
-        self.points[self.n: self.n + len(new)] = new
-        self.n += len(new)
-
-    def since(self, cursor: int) -> tuple[int, np.ndarray]:
-        """(number of the first point returned, points after ``cursor``)."""
-        start = max(cursor, self.base)
-        return start, self.points[start - self.base: self.n]
+        if keep.any():
+            self.append(poses[keep][:, 1:3])
 
 
 @dataclass
@@ -152,6 +197,7 @@ class ClientView:
     epoch: int = -1
     versions: dict[str, int] = field(default_factory=dict)
     cursors: dict[str, int] = field(default_factory=dict)
+    series: dict[str, int] = field(default_factory=dict)
     seq_seen: int = -1
     hidden: set[str] = field(default_factory=lambda: set(OPTIONAL_LAYERS))
 
@@ -173,7 +219,8 @@ class Hub:
         self._lock = threading.Lock()
         self._latest: dict[str, bytes] = {}
         self._seq: dict[str, int] = {}
-        self._pending: dict[str, deque[bytes]] = {ch: deque(maxlen=PENDING_MAX) for ch in TRACE_CHANNELS}
+        self._pending: dict[str, deque[bytes]] = {ch: deque(maxlen=PENDING_MAX)
+                                                  for ch in TRACE_CHANNELS + SERIES_CHANNELS}
         self._pending_status: deque[bytes] = deque(maxlen=1000)
         self._done: dict[str, int] = {}       # sequence number last processed, per channel
         self.slots = {name: Slot() for name in ("map", "distance", "frontiers", "lidar",
@@ -184,6 +231,12 @@ class Hub:
         self.grid: OccupancyGrid | None = None
         self.exploration: dict[int, int] = {}   # state -> status, as the lab's list shows them
         self.exploration_last: dict[str, int] | None = None
+        self.exploration_seen = False     # an exploration node is on the bus
+        self.series = {name: Points(SERIES_MAX) for name, _unit in SERIES}
+        self.t0: int | None = None        # the time origin of the series (utime)
+        self.t_last: int | None = None    # the latest stamp seen (utime)
+        self.alerts: list[dict[str, str]] = []
+        self._moving_since: int | None = None  # utime since which motion has been commanded
         self.command: list[float] | None = None
         self.wheels: list[float] | None = None
         self.pose_error: dict[str, float] | None = None
@@ -225,6 +278,10 @@ class Hub:
         self.grid = None
         self.exploration.clear()
         self.exploration_last = None
+        self.exploration_seen = False
+        self.series = {name: Points(SERIES_MAX) for name, _unit in SERIES}
+        self.t0 = self.t_last = self._moving_since = None
+        self.alerts = []
         self.command = self.wheels = self.pose_error = None
         self.seq += 1
 
@@ -258,30 +315,59 @@ class Hub:
             self._pending_status.clear()
         if not new and not pending and not statuses:
             return False
-        for ch, datas in pending.items():
-            poses = decode_poses(datas)
-            if len(poses) < len(datas):
-                self.decode_errors[ch] = self.decode_errors.get(ch, 0) + len(datas) - len(poses)
-            self._add_poses(ch, poses)
+        for ch in TRACE_CHANNELS:  # TRUE_POSE first: the errors of the others need it
+            if ch in pending:
+                poses = decode_poses(pending[ch])
+                if len(poses) < len(pending[ch]):
+                    self.decode_errors[ch] = self.decode_errors.get(ch, 0) + len(pending[ch]) - len(poses)
+                self._add_poses(ch, poses)
+        for data in pending.get(channels.MBOT_MOTOR_COMMAND, ()):
+            self._on_command(data)
+        for data in pending.get(channels.MBOT_WHEEL_SPEEDS, ()):
+            self._on_wheels(data)
         for data in statuses:
             st = self._decode(channels.EXPLORATION_STATUS, msgs.exploration_status_t, data)
             if st is not None and 0 <= st.state < len(EXPLORATION_STATES):
-                if st.state == 0 and any(k > 0 for k in self.exploration):
-                    self.exploration.clear()  # back to initializing: a new mission's list
-                self.exploration[int(st.state)] = int(st.status)
-                self.exploration_last = {"utime": int(st.utime), "state": int(st.state),
-                                         "status": int(st.status)}
+                self._on_exploration(int(st.utime), int(st.state), int(st.status))
         handlers = {
             channels.SLAM_MAP: self._on_map, channels.LIDAR: self._on_lidar,
             channels.SLAM_PARTICLES: self._on_particles, channels.CONTROLLER_PATH: self._on_path,
-            channels.MBOT_MOTOR_COMMAND: self._on_command, channels.MBOT_WHEEL_SPEEDS: self._on_wheels,
         }
         for ch, handler in handlers.items():
             if ch in new:
                 handler(new[ch])
         self._update_pose_error()
+        self._update_alerts()
         self.seq += 1
         return True
+
+    def _on_exploration(self, utime: int, state: int, status: int) -> None:
+        """The lab's state list: each state the mission passed through keeps its colour; one
+        left for a later state is done (complete), unless the mission failed in it."""
+        if state == 0 and any(k > 0 for k in self.exploration):
+            self.exploration.clear()  # back to initializing: a new mission's list
+        for k, st in self.exploration.items():
+            if k != state and st == 0:
+                self.exploration[k] = 2 if state == 4 and k == self._exploration_state() else 1
+        self.exploration[state] = status
+        self.exploration_seen = True
+        self.exploration_last = {"utime": utime, "state": state, "status": status}
+
+    def _exploration_state(self) -> int | None:
+        return None if self.exploration_last is None else self.exploration_last["state"]
+
+    def _stamp(self, utime: int) -> float:
+        """Seconds from the series' time origin (set by the first stamp since the reset)."""
+        if self.t0 is None:
+            self.t0 = int(utime)
+        self.t_last = int(utime) if self.t_last is None else max(self.t_last, int(utime))
+        return (int(utime) - self.t0) / 1e6
+
+    def _add_series(self, name: str, t: np.ndarray, v: np.ndarray) -> None:
+        """Append samples (t in s from the origin); older than the window before the newest
+        are dropped (a replay jump hands the whole history)."""
+        keep = t >= t.max(initial=-np.inf) - SERIES_WINDOW_S
+        self.series[name].append(np.column_stack([t[keep], v[keep]]))
 
     def _decode(self, channel: str, msg_type: type, data: bytes):
         try:
@@ -302,6 +388,16 @@ class Hub:
         self.history[ch] = hist
         u, x, y, th = poses[-1]
         self.poses[ch] = [int(u), float(x), float(y), float(th)]
+        self._stamp(poses[0, 0])
+        self._stamp(u)
+        truth = self.history[channels.TRUE_POSE]
+        if ch != channels.TRUE_POSE and len(truth) and "err_" + ch in self.series:
+            inside = (poses[:, 0] >= truth[0, 0]) & (poses[:, 0] <= truth[-1, 0])
+            p = poses[inside]
+            if len(p):
+                err = np.hypot(p[:, 1] - np.interp(p[:, 0], truth[:, 0], truth[:, 1]),
+                               p[:, 2] - np.interp(p[:, 0], truth[:, 0], truth[:, 2]))
+                self._add_series("err_" + ch, (p[:, 0] - self.t0) / 1e6, err)
 
     def pose(self, channel: str) -> tuple[float, float, float] | None:
         """The latest pose on ``channel`` (x, y, theta), or None."""
@@ -393,16 +489,57 @@ class Hub:
 
     def _on_command(self, data: bytes) -> None:
         m = self._decode(channels.MBOT_MOTOR_COMMAND, msgs.mbot_motor_command_t, data)
-        if m is not None:
-            self.command = [int(m.utime), float(m.trans_v), float(m.angular_v)]
+        if m is None or not (math.isfinite(m.trans_v) and math.isfinite(m.angular_v)):
+            return
+        self.command = [int(m.utime), float(m.trans_v), float(m.angular_v)]
+        t = np.array([self._stamp(m.utime)])
+        self._add_series("cmd_v", t, np.array([m.trans_v]))
+        self._add_series("cmd_w", t, np.array([m.angular_v]))
+        moving = abs(m.trans_v) >= MOVING_V or abs(m.angular_v) >= MOVING_W
+        if not moving:
+            self._moving_since = None
+        elif self._moving_since is None:
+            self._moving_since = int(m.utime)
 
     def _on_wheels(self, data: bytes) -> None:
         m = self._decode(channels.MBOT_WHEEL_SPEEDS, msgs.mbot_wheel_speeds_t, data)
-        if m is not None:
-            b = self.config.robot.wheel_base
-            v = (m.left_speed + m.right_speed) / 2
-            w = (m.right_speed - m.left_speed) / b
-            self.wheels = [int(m.utime), float(v), float(w), float(m.left_speed), float(m.right_speed)]
+        if m is None or not (math.isfinite(m.left_speed) and math.isfinite(m.right_speed)):
+            return
+        b = self.config.robot.wheel_base
+        v = (m.left_speed + m.right_speed) / 2
+        w = (m.right_speed - m.left_speed) / b
+        self.wheels = [int(m.utime), float(v), float(w), float(m.left_speed), float(m.right_speed)]
+        t = np.array([self._stamp(m.utime)])
+        self._add_series("meas_v", t, np.array([v]))
+        self._add_series("meas_w", t, np.array([w]))
+
+    def _update_alerts(self) -> None:
+        """Collision: an occupied map cell's centre inside the robot's disc at its pose (the
+        map's frame: SLAM_POSE first). Stuck: motion commanded for ``STUCK_S`` s and the robot
+        (TRUE_POSE, else SLAM_POSE, else ODOMETRY) moved less than ``STUCK_MOVE`` and turned
+        less than ``STUCK_TURN`` meanwhile."""
+        alerts = []
+        radius = self.config.robot.radius
+        src = next((ch for ch in LASER_POSE_ORDER if ch in self.poses), None)
+        if self.grid is not None and src is not None:
+            d = occupied_distance(self.grid, *self.pose(src)[:2], radius)
+            if d < radius:
+                alerts.append({"kind": "collision", "pose": src,
+                               "message": f"collision: a wall {d * 100:.0f} cm from the robot's centre "
+                                          f"(radius {radius * 100:.0f} cm)"})
+        src = next((ch for ch in ALERT_POSE_ORDER if len(self.history[ch])), None)
+        if self._moving_since is not None and src is not None and self.command is not None:
+            hist = self.history[src]
+            now = hist[-1, 0]
+            if now - self._moving_since >= STUCK_S * 1e6 and now - self.command[0] < 0.5e6:
+                recent = hist[hist[:, 0] >= now - STUCK_S * 1e6]
+                moved = float(np.hypot(*(recent[:, 1:3].max(0) - recent[:, 1:3].min(0))))
+                turned = float(np.ptp(np.unwrap(recent[:, 3])))
+                if len(recent) > 1 and moved < STUCK_MOVE and turned < STUCK_TURN:
+                    alerts.append({"kind": "stuck", "pose": src,
+                                   "message": f"robot stuck: commanded to move for {STUCK_S:g} s, "
+                                              f"moved {moved * 100:.1f} cm ({src})"})
+        self.alerts = alerts
 
     def _update_pose_error(self) -> None:
         """Distance and heading error of each estimate against TRUE_POSE at the estimate's
@@ -431,7 +568,7 @@ class Hub:
         header: dict[str, Any] = {"type": "frame", "seq": self.seq}
         if view.epoch != self.epoch:
             header["reset"] = True
-            view.epoch, view.versions, view.cursors = self.epoch, {}, {}
+            view.epoch, view.versions, view.cursors, view.series = self.epoch, {}, {}, {}
         blobs: dict[str, np.ndarray] = {}
         layers = {}
         for name, slot in self.slots.items():
@@ -448,9 +585,19 @@ class Hub:
                 traces[ch] = {"from": start, "count": int(len(pts)), "reset": start != cursor}
                 blobs[f"trace.{ch}"] = pts
                 view.cursors[ch] = trace.end
-        header.update(layers=layers, traces=traces, poses=self.poses,
+        series = {}
+        for name, pts in self.series.items():
+            cursor = view.series.get(name, 0)
+            if pts.end != cursor:
+                start, arr = pts.since(cursor)
+                series[name] = {"from": start, "count": int(len(arr)), "reset": start != cursor}
+                blobs[f"series.{name}"] = arr
+                view.series[name] = pts.end
+        header.update(layers=layers, traces=traces, series=series, poses=self.poses,
                       exploration={"states": {str(k): v for k, v in self.exploration.items()},
-                                   "last": self.exploration_last},
+                                   "last": self.exploration_last,
+                                   "available": self.exploration_seen},
+                      clock={"t0": self.t0, "utime": self.t_last}, alerts=self.alerts,
                       command=self.command, wheels=self.wheels, pose_error=self.pose_error,
                       **self.extra)
         view.seq_seen = self.seq

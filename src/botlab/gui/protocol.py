@@ -8,13 +8,16 @@ arrays without copying. Replies to the page's requests are small JSON text messa
 
 Page -> server: JSON text messages, each an object with a ``type`` and exactly the fields that
 type takes (:data:`SCHEMAS`). Anything else -- not JSON, too large, an unknown type or field, a
-value of the wrong type or out of range -- is refused with a :class:`ProtocolError`.
+value of the wrong type or out of range, nested deeper than :data:`MAX_DEPTH` -- is refused
+with a :class:`ProtocolError` (never a crash of the parser: depth is measured before JSON is
+parsed, so a deeply nested message cannot exhaust the recursion limit).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 import struct
 from dataclasses import dataclass
 from typing import Any
@@ -22,6 +25,9 @@ from typing import Any
 import numpy as np
 
 MAGIC = b"BLG1"
+# Page messages are flat objects; allow a little room, refuse anything deeper before parsing.
+MAX_DEPTH = 4
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
 # The dtypes a blob may have (what the page maps onto typed arrays).
 DTYPES = {"f4": np.dtype("<f4"), "i1": np.dtype("i1"), "u1": np.dtype("u1"), "i4": np.dtype("<i4")}
 
@@ -124,9 +130,16 @@ def parse_client_message(data: str | bytes, max_bytes: int) -> ClientMessage:
     if size > max_bytes:
         raise ProtocolError(f"message of {size} bytes is over the limit of {max_bytes}")
     try:
-        obj = json.loads(data)
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise ProtocolError(f"not JSON ({exc})") from None
+        text = data.decode() if isinstance(data, bytes) else data
+    except UnicodeDecodeError as exc:
+        raise ProtocolError(f"not UTF-8 ({exc})") from None
+    depth = nesting_depth(text)
+    if depth > MAX_DEPTH:
+        raise ProtocolError(f"message nested {depth} deep, over the limit of {MAX_DEPTH}")
+    try:
+        obj = json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise ProtocolError(f"not JSON ({str(exc)[:80]})") from None
     if not isinstance(obj, dict):
         raise ProtocolError("a message must be a JSON object")
     kind = obj.get("type")
@@ -148,6 +161,16 @@ def parse_client_message(data: str | bytes, max_bytes: int) -> ClientMessage:
             raise ProtocolError(f"{kind}: missing field {name!r}")
         fields[name] = _check(kind, name, spec, obj[name])
     return ClientMessage(kind, fields, msg_id)
+
+
+def nesting_depth(text: str) -> int:
+    """The deepest nesting of ``[`` and ``{`` in JSON ``text``, brackets inside strings not
+    counted (one vectorised pass; unbalanced text gives some depth and fails to parse later)."""
+    stripped = _STRING.sub('""', text).encode()
+    codes = np.frombuffer(stripped, np.uint8)
+    step = (np.isin(codes, (ord("["), ord("{"))).astype(np.int32)
+            - np.isin(codes, (ord("]"), ord("}"))).astype(np.int32))
+    return int(np.cumsum(step).max(initial=0))
 
 
 def _check(kind: str, name: str, spec: Field, value: Any) -> Any:

@@ -2,8 +2,10 @@
 
 :class:`LogIndex` reads the log once into per-channel arrays indexed by time (the pose channels
 decoded into arrays at once), so that a jump costs a binary search per channel: the hub is
-reset, given the whole pose history up to the new time, and the last message of every other
-channel before it (all exploration statuses before it, since the state list accumulates them).
+reset, given the whole pose history up to the new time (ground truth first, so that the pose
+errors can be taken), the plots' messages of the window before it (so that the plots are full
+again), and the last message of every other channel before it (all exploration statuses
+before it, since the state list accumulates them).
 Playing feeds the hub the events between the old and the new time as the wall clock advances.
 """
 
@@ -13,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from botlab.gui.hub import SUBSCRIBED, TRACE_CHANNELS, Hub, decode_poses_mask
+from botlab.gui.hub import SERIES_CHANNELS, SERIES_WINDOW_S, SUBSCRIBED, TRACE_CHANNELS, Hub, decode_poses_mask
 from botlab.messages import channels
 from botlab.runtime.lcmlog import LogError, LogReader
 
@@ -84,7 +86,9 @@ class ReplayPlayer:
         self.t = int(min(max(idx.start + t_s * 1e6, idx.start), idx.end))
         hub = self.hub
         hub.reset()
-        for ch, times in idx.times.items():
+        order = sorted(idx.times, key=lambda ch: TRACE_CHANNELS.index(ch) if ch in TRACE_CHANNELS else 99)
+        for ch in order:
+            times = idx.times[ch]
             n = int(np.searchsorted(times, self.t, side="right"))
             self._next[ch] = n
             if ch in idx.poses:
@@ -92,6 +96,10 @@ class ReplayPlayer:
                 hub.set_poses(ch, idx.poses[ch][:k])
             elif ch == channels.EXPLORATION_STATUS:
                 for data in idx.datas[ch][:n]:
+                    hub.ingest(ch, data)
+            elif ch in SERIES_CHANNELS:
+                m = int(np.searchsorted(times, self.t - SERIES_WINDOW_S * 1e6, side="left"))
+                for data in idx.datas[ch][m:n]:
                     hub.ingest(ch, data)
             elif n:
                 hub.ingest(ch, idx.datas[ch][n - 1])

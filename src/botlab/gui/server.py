@@ -9,7 +9,11 @@ Start it with :func:`start_in_thread` (it serves from its own thread and event l
 - on a log: ``start_in_thread(config, log=path)`` replays it (play, pause, speed, jump).
 
 It serves on ``config.gui.host`` (127.0.0.1 by default). On any other address it requires a
-token (printed by ``botlab gui``, part of :attr:`GuiHandle.url`). Every message from a page is
+token (printed by ``botlab gui``, part of :attr:`GuiHandle.url`, with the machine's own address
+when it serves on all of them). Every request and WebSocket upgrade has its ``Host`` and
+``Origin`` checked (:func:`host_allowed`): on loopback only loopback names, so that a web page
+whose name is re-bound to 127.0.0.1 (DNS rebinding) cannot reach the robot; pages carry a CSP
+with ``frame-ancestors 'none'`` and ``X-Frame-Options: DENY``. Every message from a page is
 validated (:mod:`botlab.gui.protocol`); a refused one is answered, logged and otherwise ignored.
 Each browser gets frames at the update rate from its own sender task, newest state only, so a
 slow or vanished browser delays no one else and never the bus.
@@ -25,6 +29,7 @@ import ipaddress
 import json
 import logging
 import secrets
+import socket
 import threading
 from collections import deque
 from dataclasses import dataclass, field
@@ -58,13 +63,73 @@ REFUSALS_LOGGED = 5       # per browser; further refusals are counted and logged
 PLAN_POSE_ORDER = (channels.SLAM_POSE, channels.ODOMETRY, channels.TRUE_POSE)
 
 
+SECURITY_HEADERS = {
+    "Content-Security-Policy": ("default-src 'self'; img-src 'self' data:; connect-src 'self'; "
+                                "object-src 'none'; base-uri 'none'; form-action 'none'; "
+                                "frame-ancestors 'none'"),
+    "X-Frame-Options": "DENY",
+    "X-Content-Type-Options": "nosniff",
+    "Referrer-Policy": "no-referrer",   # the token may be in the URL
+}
+
+
 def is_loopback(host: str) -> bool:
     if host == "localhost":
         return True
     try:
-        return ipaddress.ip_address(host).is_loopback
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
     except ValueError:
         return False
+
+
+def _is_ip(host: str) -> bool:
+    try:
+        ipaddress.ip_address(host.strip("[]"))
+    except ValueError:
+        return False
+    return True
+
+
+def local_names() -> set[str]:
+    """This machine's own names (host name, its FQDN and ``.local`` name), lower case."""
+    name = socket.gethostname().lower()
+    names = {name, name + ".local"}
+    with contextlib.suppress(OSError):
+        names.add(socket.getfqdn().lower())
+    return names
+
+
+def host_allowed(host_header: str, serve_host: str, names: set[str]) -> bool:
+    """Whether a request's ``Host`` (``name[:port]``) names this server. On loopback only
+    loopback names (``localhost``, 127.x, ::1); served elsewhere also any IP literal (an
+    address cannot be re-bound by a DNS answer), the served name and ``names``."""
+    try:
+        host = urlsplit("//" + host_header).hostname if host_header else None
+    except ValueError:  # a malformed name ("[::1")
+        return False
+    if not host:
+        return False
+    if is_loopback(host):
+        return True
+    if is_loopback(serve_host):
+        return False
+    return _is_ip(host) or host == serve_host.lower() or host in names
+
+
+def public_address(host: str) -> str:
+    """The address another machine reaches this one at when serving on ``host``: ``host``
+    itself unless it is the any-address, then the address of the default route's interface
+    (no packet is sent), else the host name's."""
+    if host not in ("0.0.0.0", "::", ""):
+        return host
+    family = socket.AF_INET6 if host == "::" else socket.AF_INET
+    probe = "2001:db8::1" if family == socket.AF_INET6 else "192.0.2.1"
+    with contextlib.suppress(OSError), socket.socket(family, socket.SOCK_DGRAM) as s:
+        s.connect((probe, 9))
+        return s.getsockname()[0]
+    with contextlib.suppress(OSError):
+        return socket.gethostbyname(socket.gethostname())
+    return socket.gethostname()
 
 
 @dataclass(eq=False)
@@ -103,6 +168,7 @@ class GuiServer:
         if token is None and not is_loopback(self.host):
             token = secrets.token_urlsafe(18)
         self.token = token
+        self._names = local_names()
         self.save_dir = Path(config.gui.save_dir if save_dir is None else save_dir)
         self.clients: set[Client] = set()
         self.refused_total = 0
@@ -115,11 +181,13 @@ class GuiServer:
 
     @property
     def url(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
+        """The URL to open: on the any-address, with this machine's own address."""
+        host = public_address(self.host)
+        host = f"[{host}]" if ":" in host else host
         return f"http://{host}:{self.port}/" + (f"?token={self.token}" if self.token else "")
 
     async def start(self) -> None:
-        app = web.Application(middlewares=[self._auth])
+        app = web.Application(middlewares=[self._guard, self._auth])
         app.router.add_get("/", self._index)
         app.router.add_get("/ws", self._websocket)
         app.router.add_static("/static/", STATIC, show_index=False, follow_symlinks=False)
@@ -170,6 +238,27 @@ class GuiServer:
     # ----- HTTP ----------------------------------------------------------------------------
 
     @web.middleware
+    async def _guard(self, request: web.Request, handler):
+        """Host and Origin on every request; the security headers on every answer."""
+        origin = request.headers.get("Origin")
+        why = None
+        if not host_allowed(request.headers.get("Host", ""), self.host, self._names):
+            why = f"host {request.headers.get('Host', '')[:80]!r} is not this server's"
+        elif origin is not None and not self._origin_ok(request):
+            why = f"cross-origin request from {origin[:80]!r}"
+        if why is not None:
+            log.warning("gui: refused %s %s from %s: %s", request.method, request.path, request.remote, why)
+            raise web.HTTPForbidden(text=f"botlab gui: {why}\n", headers=SECURITY_HEADERS)
+        try:
+            resp = await handler(request)
+        except web.HTTPException as exc:
+            exc.headers.update(SECURITY_HEADERS)
+            raise
+        if not resp.prepared:  # a WebSocket has sent its headers already
+            resp.headers.update(SECURITY_HEADERS)
+        return resp
+
+    @web.middleware
     async def _auth(self, request: web.Request, handler):
         if self.token:
             given = request.query.get("token") or request.cookies.get(COOKIE, "")
@@ -186,14 +275,18 @@ class GuiServer:
         return resp
 
     def _origin_ok(self, request: web.Request) -> bool:
-        """A page from another site must not drive the robot through a visitor's browser."""
+        """A page from another site must not drive the robot through a visitor's browser: the
+        Origin, when sent, is this very server (same scheme-less host and port as Host)."""
         origin = request.headers.get("Origin")
-        return origin is None or urlsplit(origin).netloc == request.host
+        if origin is None:
+            return True
+        try:
+            parts = urlsplit(origin)
+        except ValueError:
+            return False
+        return parts.scheme in ("http", "https") and parts.netloc.lower() == request.host.lower()
 
     async def _websocket(self, request: web.Request) -> web.StreamResponse:
-        if not self._origin_ok(request):
-            log.warning("gui: refused a WebSocket from origin %s", request.headers.get("Origin"))
-            raise web.HTTPForbidden(text="botlab gui: cross-origin WebSocket refused\n")
         if len(self.clients) >= self.config.gui.max_clients:
             log.warning("gui: refused a browser from %s: %d connected (gui.max_clients)",
                         request.remote, len(self.clients))
@@ -331,8 +424,9 @@ class GuiServer:
             self._replay_control(client, msg)
 
     async def _plan(self, client: Client, msg: ClientMessage) -> None:
-        """A* from the robot's pose to the click on the latest map; without a map, the goal
-        goes out on BOTGUI_GOAL for whichever planner listens."""
+        """A* from the robot's pose (or, inside the clearance, from the nearest cell out of it)
+        to the click on the latest map; without a map, the goal goes out on BOTGUI_GOAL for
+        whichever planner listens."""
         goal = (msg["x"], msg["y"], 0.0)
         grid = self.hub.grid
         if grid is None:
@@ -359,8 +453,10 @@ class GuiServer:
                      path=[[p.x, p.y, p.theta] for p in plan.path.path], source=source)
 
     def _plan_blocking(self, grid, version, start, goal):
+        """A* on ``grid``; a robot inside its clearance (pushed, or parked by a wall) first
+        backs out to the nearest passable cell (``exploration.start_escape_radius``)."""
         self._planner.set_map(grid, version)
-        return self._planner.plan(start, goal)
+        return self._planner.plan_escaping(start, goal, self.config.exploration.start_escape_radius)
 
     def _replay_control(self, client: Client, msg: ClientMessage) -> None:
         if self.replay is None:
