@@ -46,6 +46,13 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
 ARTIFACTS = Path(__file__).resolve().parents[2] / "artifacts" / "gui"
 
 
+def new_page(browser, viewport: dict, csp: bool = False):
+    """A page in a fresh context. Playwright's ``wait_for_function`` evaluates its predicate as
+    a string, which the GUI's Content-Security-Policy (no eval) forbids: tests that wait on the
+    page bypass the CSP unless ``csp``; the CSP itself is tested with ``csp=True``."""
+    return browser.new_context(viewport=viewport, bypass_csp=not csp).new_page()
+
+
 def screenshot(page, name: str) -> Path:
     """Save a screenshot of ``page`` as a test artefact (artifacts/gui/NAME.png)."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)

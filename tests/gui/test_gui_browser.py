@@ -14,14 +14,14 @@ from botlab.config import default_config
 from botlab.control.motion_controller_node import MotionControllerNode
 from botlab.gui.server import start_in_thread
 from botlab.messages import channels
-from botlab.planning.astar import path_message
+from botlab.planning.astar import Planner, path_message
 from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.recorder import LogRecorder
 from botlab.sim.sim_node import SimNode
 from botlab.sim.worlds import load_world
 from botlab.slam.slam_node import SlamNode
-from gui_helpers import screenshot, serve
+from gui_helpers import new_page, screenshot, serve
 
 pytestmark = pytest.mark.browser
 WORLD = "square"  # a 2.5 m room round a central block, the robot at (0, 0) facing +x
@@ -53,7 +53,7 @@ def stack(tmp_path_factory):
 @pytest.fixture(scope="module")
 def page(stack, playwright_chromium):
     browser = playwright_chromium()
-    pg = browser.new_page(viewport=VIEWPORT)
+    pg = new_page(browser, VIEWPORT)
     errors = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
     pg.goto(stack.gui.url)
@@ -115,6 +115,44 @@ def test_click_on_the_map_drives_the_robot_there(stack, page):
     assert page.evaluate("botgui.state.particles.length / 4") == default_config().slam.num_particles
     page.wait_for_timeout(300)
     screenshot(page, "click_to_drive")
+
+
+def test_particles_visible_with_every_trace_on(stack, page):
+    """SLAM's particles cluster under the robot glyphs: with all three traces (and their
+    glyphs) drawn, switching the particle layer off must still change many pixels, in the
+    particles' own colour, and the legend counts them."""
+    for ch in (channels.TRUE_POSE, channels.ODOMETRY, channels.SLAM_POSE):
+        assert page.is_checked(f"#trace-{ch}")
+    # Zoomed in on the robot, as one looks at a particle cloud.
+    p = page.evaluate("botgui.state.poses.SLAM_POSE")
+    page.evaluate(f"() => {{ botgui.view.touched = true; botgui.view.scale = 1500; botgui.view.cx = {p[1]}; "
+                  f"botgui.view.cy = {p[2]}; }}")
+    snap = """() => { const c = document.getElementById('canvas');
+        return Array.from(c.getContext('2d').getImageData(0, 0, c.width, c.height).data); }"""
+    color = page.evaluate("botgui.colors.particle")
+    assert color.lower() not in ("#e02020", "#ff9900", "#3050e0")  # not ODOMETRY's red, nor a trace's
+    page.wait_for_timeout(300)
+    on = np.array(page.evaluate(snap), np.int16).reshape(-1, 4)[:, :3]
+    page.uncheck("#show-particles")
+    page.wait_for_timeout(150)
+    off = np.array(page.evaluate(snap), np.int16).reshape(-1, 4)[:, :3]
+    page.check("#show-particles")
+    changed = np.abs(on - off).sum(axis=1) > 60
+    # Purple where the particles are: red and blue well above green.
+    purple = changed & (on[:, 0] - on[:, 1] > 40) & (on[:, 2] - on[:, 1] > 40)
+    screenshot(page, "particles_zoomed")
+    page.click("#fit")
+    assert purple.sum() > 100, (int(changed.sum()), int(purple.sum()))
+    assert page.evaluate("botgui.state.particles.length / 4") == default_config().slam.num_particles
+
+
+def test_plots_show_axes_units_and_legends(stack, page):
+    axes = page.evaluate("botgui.plotAxes")
+    for pid, unit in (("plot-v", "m/s"), ("plot-w", "rad/s"), ("plot-error", "m")):
+        a = axes[pid]
+        assert a["unit"] == unit and not a.get("empty"), a
+        assert a["xticks"] == [0, -5, -10, -15, -20] and len(a["yticks"]) >= 3 and a["lines"] >= 1, a
+    assert axes["plot-error"]["legend"] == ["SLAM", "odometry"]
 
 
 def test_keys_drive_the_robot(stack, page):
@@ -196,7 +234,7 @@ def tour_log(tmp_path_factory):
 def test_replay_slider_moves_the_robot(tour_log, playwright_chromium):
     gui = start_in_thread(default_config(), log_path=tour_log, port=0)
     try:
-        page = playwright_chromium().new_page(viewport=VIEWPORT)
+        page = new_page(playwright_chromium(), VIEWPORT)
         page.goto(gui.url)
         page.wait_for_function("botgui.ready && botgui.state.replay && botgui.state.poses.TRUE_POSE",
                                timeout=20_000)
@@ -219,3 +257,39 @@ def test_replay_slider_moves_the_robot(tour_log, playwright_chromium):
         page.wait_for_function("botgui.state.replay.playing && botgui.state.replay.t > 0.5", timeout=10_000)
     finally:
         gui.stop()
+
+
+def test_a_path_into_a_wall_shows_the_robot_stuck(stack, page):
+    """A shift-click path (odometry frame, no planning) through the wall: the robot presses on
+    it, and the page says so (a banner and a ring round the robot) until it is driven off."""
+    page.keyboard.press("Space")
+    page.wait_for_timeout(300)
+    x, y = page.evaluate("botgui.worldToClient(1.0, 0.0)")  # first to (1, 0), clear of the block
+    page.mouse.click(x, y)
+    wait_for(lambda: math.dist(true_pose(stack)[:2], (1.0, 0.0)) < 0.12, 40, "the robot at (1, 0)")
+    page.keyboard.press("Space")
+    page.wait_for_timeout(300)
+    here = true_pose(stack)
+    # Straight at the room's east wall (x = 1.75), to 0.6 m beyond it (in view).
+    page.evaluate(f"() => {{ Object.assign(botgui.view, {{touched: true, scale: 150, cx: 1.2, cy: {here[1]}}}); }}")
+    x, y = page.evaluate(f"botgui.worldToClient(2.35, {here[1]})")
+    page.keyboard.down("Shift")
+    page.mouse.click(x, y)
+    page.keyboard.up("Shift")
+    page.wait_for_function("!document.getElementById('alerts').hidden", timeout=30_000)
+    text = page.inner_text("#alerts")
+    assert "stuck" in text or "collision" in text, text
+    assert 1.75 - true_pose(stack)[0] < default_config().robot.radius + 0.03  # it is at the wall
+    screenshot(page, "stuck_at_wall")
+    page.keyboard.press("Space")
+    page.wait_for_function("!document.getElementById('alerts').textContent.includes('stuck')", timeout=10_000)
+    # Pressed on the wall, inside the planner's clearance: a click still drives it off.
+    hub = stack.gui.hub
+    planner = Planner.from_config(default_config())
+    planner.set_map(hub.grid)
+    inside = planner.check(*hub.pose(channels.SLAM_POSE)[:2], "start")[1]
+    x, y = page.evaluate("botgui.worldToClient(1.0, 0.0)")
+    page.mouse.click(x, y)
+    wait_for(lambda: math.dist(true_pose(stack)[:2], (1.0, 0.0)) < 0.12, 40, "the robot back at (1, 0)")
+    page.wait_for_function("document.getElementById('alerts').hidden", timeout=10_000)
+    print(f"started {inside or 'outside the clearance'}")

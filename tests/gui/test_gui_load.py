@@ -17,7 +17,7 @@ from botlab.runtime.node import Node
 from botlab.sim.sim_node import SimNode
 from botlab.sim.worlds import load_world
 from botlab.slam.slam_node import SlamNode
-from gui_helpers import screenshot, serve
+from gui_helpers import new_page, screenshot, serve
 
 # Five browsers and a simulation for a minute measure the machine as much as botlab: run it on
 # purpose (BOTLAB_LOAD_TEST=1), not in every test run on a shared machine.
@@ -53,7 +53,7 @@ def test_five_browsers_keep_nine_updates_a_second(playwright_chromium):
     try:
         pages = []
         for _ in range(BROWSERS):
-            page = playwright_chromium().new_page(viewport={"width": 1000, "height": 700})
+            page = new_page(playwright_chromium(), {"width": 1000, "height": 700})
             page.goto(lg.gui.url)
             pages.append(page)
         for page in pages:

@@ -516,8 +516,8 @@ class Hub:
     def _update_alerts(self) -> None:
         """Collision: an occupied map cell's centre inside the robot's disc at its pose (the
         map's frame: SLAM_POSE first). Stuck: motion commanded for ``STUCK_S`` s and the robot
-        (TRUE_POSE, else SLAM_POSE, else ODOMETRY) moved less than ``STUCK_MOVE`` and turned
-        less than ``STUCK_TURN`` meanwhile."""
+        (TRUE_POSE, else SLAM_POSE, else ODOMETRY) moved less than ``STUCK_MOVE`` meanwhile (or,
+        asked only to turn, turned less than ``STUCK_TURN``)."""
         alerts = []
         radius = self.config.robot.radius
         src = next((ch for ch in LASER_POSE_ORDER if ch in self.poses), None)
@@ -535,7 +535,9 @@ class Hub:
                 recent = hist[hist[:, 0] >= now - STUCK_S * 1e6]
                 moved = float(np.hypot(*(recent[:, 1:3].max(0) - recent[:, 1:3].min(0))))
                 turned = float(np.ptp(np.unwrap(recent[:, 3])))
-                if len(recent) > 1 and moved < STUCK_MOVE and turned < STUCK_TURN:
+                # Asked to drive: it did not go anywhere; asked only to turn: it did not turn.
+                blocked = moved < STUCK_MOVE if abs(self.command[1]) >= MOVING_V else turned < STUCK_TURN
+                if len(recent) > 1 and blocked:
                     alerts.append({"kind": "stuck", "pose": src,
                                    "message": f"robot stuck: commanded to move for {STUCK_S:g} s, "
                                               f"moved {moved * 100:.1f} cm ({src})"})

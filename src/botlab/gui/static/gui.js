@@ -563,7 +563,7 @@
       ctx.moveTo(r, 0); ctx.lineTo(-0.7 * r, 0.6 * r); ctx.lineTo(-0.7 * r, -0.6 * r); ctx.closePath();
       // See-through bodies: the particles under them stay visible.
       ctx.fillStyle = BODY[ch]; ctx.strokeStyle = COLORS[ch]; ctx.lineWidth = 2;
-      ctx.globalAlpha = 0.3; ctx.fill(); ctx.globalAlpha = 1; ctx.stroke();
+      ctx.globalAlpha = 0.15; ctx.fill(); ctx.globalAlpha = 1; ctx.stroke();
       ctx.restore();
     }
     for (const a of S.alerts) {
@@ -677,10 +677,11 @@
   }
 
   // ----- plots ---------------------------------------------------------------------------
-  // A 1-2-5 step giving about n intervals over span.
+  // A 1-2-2.5-5 step giving about n (at least 2) intervals over span.
   function niceStep(span, n) {
     const raw = span / n, p = Math.pow(10, Math.floor(Math.log10(raw)));
-    return [1, 2, 5, 10].map((k) => k * p).find((v) => v >= raw);
+    const step = [1, 2, 2.5, 5, 10].map((k) => k * p).find((v) => v >= raw);
+    return span / step < 2 ? step / 2 : step;
   }
 
   function drawPlots() {
@@ -705,7 +706,8 @@
     g.strokeRect(L + 0.5, T + 0.5, pw, ph);
     if (!have.length || now === null) {
       g.fillStyle = "#777"; g.textAlign = "center";
-      g.fillText("no data: " + [...new Set(spec.series.map((s) => s[4]))].join(", ") + " not on the bus", L + pw / 2, T + ph / 2 + 4);
+      const lines = ["no data on the bus", ...new Set(spec.series.map((s) => s[4]))];
+      lines.forEach((text, i) => g.fillText(text, L + pw / 2, T + ph / 2 - 6 * (lines.length - 1) + 12 * i + 3, pw - 4));
       g.textAlign = "left";
       axes.empty = true;
       return;
@@ -735,7 +737,7 @@
       const x = X(now - dt);
       g.beginPath(); g.moveTo(x, T); g.lineTo(x, T + ph); g.stroke();
       g.fillText(dt === 0 ? "now" : `-${dt} s`, x, h - 4);
-      axes.xticks.push(-dt);
+      axes.xticks.push(dt === 0 ? 0 : -dt);
     }
     g.textAlign = "left";
     if (spec.symmetric) { g.strokeStyle = "#aaa"; g.beginPath(); g.moveTo(L, Y(0)); g.lineTo(L + pw, Y(0)); g.stroke(); }
