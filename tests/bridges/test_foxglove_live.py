@@ -9,9 +9,11 @@ import asyncio
 import base64
 import json
 import math
+import re
 import struct
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -142,6 +144,13 @@ async def _receive(port: int, timeout: float = 60.0) -> tuple[str, dict, dict]:
                         subscribed[sub["id"]] = channels[sub["channelId"]]
                     if subs:
                         await ws.send_str(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                elif op["op"] == "status" and re.search(r"unknown channel", op.get("message", ""), re.I):
+                    # A channel advertised while it is being created can be refused for a
+                    # moment: ask again, as a viewer does.
+                    cid = int(re.search(r"(\d+)\s*$", op["message"]).group(1))
+                    await asyncio.sleep(0.2)
+                    await ws.send_str(json.dumps({"op": "subscribe",
+                                                  "subscriptions": [{"id": 100 + cid, "channelId": cid}]}))
             elif msg.type == aiohttp.WSMsgType.BINARY:
                 opcode, sub_id, log_ns = struct.unpack_from("<BIQ", msg.data)
                 assert opcode == 1  # message data
@@ -196,3 +205,49 @@ def test_foxglove_serves_map_scan_and_poses_of_a_live_simulation():
     assert math.hypot(p.get("x", 0.0), p.get("y", 0.0)) < 0.5  # near its start, (0, 0)
     tf = got["/tf"]
     assert tf["parent_frame_id"] == "map" and tf["child_frame_id"] == "base_link"
+
+
+@pytest.mark.slow
+def test_sim_with_foxglove_serves_its_own_simulation():
+    sim = _start("sim", "--drive", "tour", "--foxglove", "--foxglove-port", "0", "--duration", "60")
+    try:
+        line = ""
+        while "Foxglove at" not in line:
+            line = sim.stderr.readline()
+            assert line, "sim ended before serving"
+        url = line.split("Foxglove at ")[1].split()[0]
+        assert url.startswith("ws://127.0.0.1:")
+        _protocol, _info, got = asyncio.run(_receive(int(url.rsplit(":", 1)[1])))
+    finally:
+        sim.terminate()
+        sim.wait(timeout=20)
+    assert got["/SLAM_MAP"]["column_count"] > 10 and len(got["/LIDAR"]["ranges"]) > 100
+    assert got["/SLAM_POSE"]["frame_id"] == "map"
+
+
+def test_foxglove_plays_a_log(tmp_path):
+    """``--log``: a recorded run, played at 4x its pace, reaches a client as it plays."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gui"))
+    from gui_fake_robot import FakeRobot
+
+    from botlab.runtime.lockstep import LockstepRunner
+    from botlab.runtime.recorder import LogRecorder
+
+    log = tmp_path / "run.log"
+    runner = LockstepRunner([FakeRobot(pose=(0.0, -1.0, 0.0), num_particles=100), LogRecorder(log)])
+    runner.run_for(20.0)
+    runner.stop()
+    fox = _start("foxglove", "--log", str(log), "--speed", "4", "--port", "0", "--duration", "30", "--json")
+    try:
+        text = ""
+        while not text.rstrip().endswith("}"):
+            line = fox.stdout.readline()
+            assert line, fox.stderr.read()
+            text += line
+        _protocol, _info, got = asyncio.run(_receive(int(json.loads(text)["url"].rsplit(":", 1)[1]), 30))
+    finally:
+        fox.terminate()
+        fox.wait(timeout=20)
+    assert got["/SLAM_MAP"]["column_count"] == 100  # the fake robot's 5 m room at 0.05 m
+    assert got["/SLAM_POSE"]["pose"]["position"]["y"] == pytest.approx(-1.0, abs=0.05)
+    assert got["/tf"]["child_frame_id"] == "base_link"

@@ -6,6 +6,7 @@ its own Content-Security-Policy. Screenshots go to artifacts/gui/."""
 from __future__ import annotations
 
 import math
+import re
 import time
 from pathlib import Path
 
@@ -259,6 +260,8 @@ def test_small_window_keeps_plots_and_status_bar_in_view(live_gui, playwright_ch
     rgba = [float(v) for v in bg[bg.index("(") + 1:-1].split(",")]
     assert max(rgba[:3]) < 60 and rgba[3] > 0.5, bg
     assert page.evaluate("botgui.plotAxes['plot-v'].lines") >= 1
+    # Live, the status bar shows the bus time since the first message.
+    assert re.fullmatch(r"t \d+\.\d s", page.inner_text("#status-time")), page.inner_text("#status-time")
     screenshot(page, "small_window")
     assert not errors, errors
 
