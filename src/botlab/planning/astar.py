@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numba import njit
@@ -786,6 +786,40 @@ class Planner:
             why = (f"no path from ({sx:.3f}, {sy:.3f}) to ({gx:.3f}, {gy:.3f}) with "
                    f"{p.clearance:g} m clearance")
         return self._no_path(sx, sy, sth, utime, why, expanded)
+
+    def escape_start(self, pose, radius: float) -> tuple[float, float, float] | None:
+        """Where to plan from: ``pose`` itself, or, when the robot stands closer to a wall than
+        the clearance (SLAM noise, a tight turn, a push), the nearest passable known-free cell
+        centre within ``radius`` m; None when there is none."""
+        _cell, why = self.check(pose[0], pose[1], "start")
+        if not why:
+            return tuple(pose)
+        dg = self.distances
+        ok = dg.distances > self.params.threshold
+        if self.unknown_is_obstacle:
+            ok &= self.grid.cells < 0
+        ys, xs = np.nonzero(ok)
+        if len(xs) == 0:
+            return None
+        wx = (xs + 0.5) * dg.meters_per_cell + dg.origin_x
+        wy = (ys + 0.5) * dg.meters_per_cell + dg.origin_y
+        d2 = (wx - pose[0]) ** 2 + (wy - pose[1]) ** 2
+        i = int(np.argmin(d2))
+        if d2[i] > radius ** 2:
+            return None
+        return float(wx[i]), float(wy[i]), pose[2]
+
+    def plan_escaping(self, pose, goal, radius: float, utime: int = 0) -> Plan:
+        """:meth:`plan` from :meth:`escape_start`; a path planned from an escape cell starts at
+        ``pose`` (the robot first backs out of the clearance to that cell)."""
+        start = self.escape_start(pose, radius)
+        plan = self.plan(start if start is not None else pose, goal, utime)
+        if plan.found and start is not None and start[:2] != tuple(pose[:2]):
+            x, y = pose[0], pose[1]
+            first = plan.poses[0]
+            head = np.array([[x, y, math.atan2(first[1] - y, first[0] - x)]])
+            plan = replace(plan, poses=np.concatenate([head, plan.poses]))
+        return plan
 
     def plan_to_nearest(self, start, goals: np.ndarray, utime: int = 0) -> Plan:
         """Path from pose ``start`` to the cheapest-to-reach cell of the (h, w) boolean mask

@@ -135,26 +135,8 @@ class Exploration:
         self.bans.append((round(target.x, 3), round(target.y, 3), why))
 
     def planning_start(self, pose) -> tuple[float, float, float] | None:
-        """Where to plan from: the robot's pose, or, when it stands closer to a wall than the
-        clearance (SLAM noise, a tight turn), the nearest passable cell centre within
-        ``start_escape_radius``; None when there is none."""
-        _cell, why = self.planner.check(pose[0], pose[1], "start")
-        if not why:
-            return pose
-        dg = self.planner.distances
-        ok = dg.distances > self.planner.params.threshold
-        if self.planner.unknown_is_obstacle:
-            ok &= self.planner.grid.cells < 0
-        ys, xs = np.nonzero(ok)
-        if len(xs) == 0:
-            return None
-        wx = (xs + 0.5) * dg.meters_per_cell + dg.origin_x
-        wy = (ys + 0.5) * dg.meters_per_cell + dg.origin_y
-        d2 = (wx - pose[0]) ** 2 + (wy - pose[1]) ** 2
-        i = int(np.argmin(d2))
-        if d2[i] > self.cfg.start_escape_radius ** 2:
-            return None
-        return float(wx[i]), float(wy[i]), pose[2]
+        """Where to plan from (:meth:`Planner.escape_start` within ``start_escape_radius``)."""
+        return self.planner.escape_start(pose, self.cfg.start_escape_radius)
 
     @staticmethod
     def _from_pose(path: msgs.robot_path_t, pose) -> msgs.robot_path_t:
@@ -228,11 +210,7 @@ class Exploration:
 
     def _plan(self, pose, goal, utime: int):
         """A* from the robot's pose (or its escape cell) to ``goal``."""
-        start = self.planning_start(pose)
-        plan = self.planner.plan(start if start is not None else pose, goal, utime)
-        if plan.found:
-            plan.path = self._from_pose(plan.path, pose)
-        return plan
+        return self.planner.plan_escaping(pose, goal, self.cfg.start_escape_radius, utime)
 
     def _frontier_still_there(self, grid: OccupancyGrid, target: Target) -> bool:
         """Whether cells of the target's frontier are still frontier cells (free beside unknown)."""
