@@ -224,9 +224,12 @@ class ExplorationConfig:
     blacklist_radius: float
     progress_distance: float
     stuck_timeout: float
-    max_home_attempts: int
     settle_time: float
     start_escape_radius: float
+    plan_patience: float
+    home_clearance: float
+    ban_retries: int
+    retry_growth: float
 
 
 @dataclass(frozen=True)
@@ -458,6 +461,8 @@ _RULES.update({
     "motion_controller.pose_jump_distance": (0.0, None, True),
     "motion_controller.pose_jump_angle": (0.0, None, True),
     "faults.restart_downtime": (0.0, None, True), "faults.recovery_error": (0.0, None, True),
+    "exploration.plan_patience": (0.0, None, True), "exploration.home_clearance": (0.0, None, True),
+    "exploration.ban_retries": (0, None, False), "exploration.retry_growth": (0.0, None, True),
 })
 _CHOICES: dict[str, tuple[str, ...]] = {
     "motion_controller.mode": ("turn-straight", "smooth"),

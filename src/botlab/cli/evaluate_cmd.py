@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                "encoder_glitch, lidar_dropout, lidar_sector, range_outliers, gyro_bias, message_loss, "
                "message_delay, slam_restart, controller_restart, kidnap; join with + to combine.")
     p.add_argument("--worlds", required=True, metavar="SPEC",
-                   help="worlds: built-in names, maze:SEED[:WxH], maze:A-B[:WxH], map files")
+                   help="worlds: built-in names, maze:SEED[:WxH][:nearA-B], maze:A-B[:WxH][:nearA-B] (nearA-B: the robot starts A-B m from a wall), map files")
     p.add_argument("--seeds", default="0", metavar="SPEC", help="simulator seeds, e.g. 0-49 (default 0)")
     p.add_argument("--faults", default="none", metavar="SPEC", help="fault presets (default none)")
     p.add_argument("--mission", choices=("explore", "localize"), default="explore",

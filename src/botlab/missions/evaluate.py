@@ -40,7 +40,7 @@ Z95 = 1.959963984540054
 BOOTSTRAP_RESAMPLES = 2000
 
 _RANGE = re.compile(r"^(-?\d+)-(-?\d+)$")
-_MAZE_RANGE = re.compile(r"^maze:(\d+)-(\d+)((?::\d+x\d+)?)$")
+_MAZE_RANGE = re.compile(r"^maze:(\d+)-(\d+)((?::\d+x\d+)?(?::near\d*\.?\d+-\d*\.?\d+)?)$")
 
 
 # ----- specs -----------------------------------------------------------------------------------
@@ -70,8 +70,8 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def parse_worlds(text: str) -> list[str]:
-    """World specs: built-in names, ``maze:SEED[:WxH]``, map files, and ``maze:A-B[:WxH]``
-    (mazes A to B). Each is checked by building it."""
+    """World specs: built-in names, ``maze:SEED[:WxH][:nearA-B]``, map files, and
+    ``maze:A-B[:WxH][:nearA-B]`` (mazes A to B). Each is checked by building it."""
     from botlab.sim.worlds import load_world
 
     out: list[str] = []

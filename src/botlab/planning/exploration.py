@@ -6,14 +6,23 @@ latest SLAM map and pose and answers what to do:
 
 - **exploring**: the frontiers (:mod:`botlab.planning.frontiers`) are scored by the cost of the
   planned path to a passable cell near each (one Dijkstra cost-to-go field from the robot, not the
-  straight-line distance); the cheapest not on the blacklist becomes the target. The target is kept
+  straight-line distance); the cheapest not banned becomes the target. The target is kept
   until it is reached, its frontier disappears, or the map blocks its path (then re-planned). A
   target that cannot be planned to, or toward which the robot makes no progress, or whose frontier
-  is still there once the robot stands on it, goes on the blacklist instead of failing the mission.
-  When no reachable frontier is left, the robot goes home.
-- **returning home**: plan to the start pose; completed once the robot has come to rest within
-  ``home_arrival_distance`` of it by the SLAM pose (a rest farther away re-plans the last
-  stretch), leaving the rest of ``home_tolerance`` to SLAM's own error.
+  is still there once the robot stands on it, is banned instead of failing the mission. A ban
+  lapses once the map has learnt ``retry_growth`` m^2 more (a doorway seen, a spurious wall
+  cleared), ``ban_retries`` times per spot. When no reachable frontier is left (and no ban can
+  lapse), the robot goes home; the reason says how many frontiers are left and why.
+- **returning home**: plan to the start pose. A start inside the planning clearance (a robot put
+  down beside a wall) is normal: the plan goes to the nearest cell that meets the clearance and
+  the last straight stretch, from there to the start, keeps only ``home_clearance`` from walls
+  (the start's own cell excepted: the robot stood there). Completed once the robot has come to
+  rest within ``home_arrival_distance`` of the start by the SLAM pose (a rest farther away
+  re-plans the last stretch), leaving the rest of ``home_tolerance`` to SLAM's own error, and
+  only if the map there has no reachable frontier left (else it explores again).
+- a goal that cannot be planned to (a spurious return near home, a doubtful cell, a robot that
+  cannot plan from where it stands) stops the robot while the map settles and is tried again;
+  the mission fails only once that has lasted ``plan_patience`` s.
 - while SLAM says it is **lost**, the robot is stopped and the mission pauses; it resumes when
   SLAM is found again.
 """
@@ -21,7 +30,7 @@ latest SLAM map and pose and answers what to do:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
 import numpy as np
@@ -30,7 +39,7 @@ from scipy import ndimage
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.geometry import wrap_angle
-from botlab.planning.astar import Planner, path_message
+from botlab.planning.astar import Plan, Planner, path_message, segment_clear
 from botlab.planning.frontiers import find_frontiers
 from botlab.maps.grid import OccupancyGrid
 
@@ -71,6 +80,39 @@ class Target:
     reached_map: object = None  # the map version when the robot got there
 
 
+@dataclass
+class Ban:
+    """A banned target spot (m), why, the map's known area (m^2) when it was banned, and how
+    many times it was."""
+
+    x: float
+    y: float
+    why: str
+    known_m2: float
+    times: int = 1
+
+
+@dataclass
+class Choice:
+    """What :meth:`Exploration.choose_target` found: the target and its path (None: none), and
+    what is left: frontiers (count, metres), those whose every reachable spot is banned, those
+    with no reachable spot; ``why`` says why there is no target."""
+
+    target: Target | None = None
+    path: msgs.robot_path_t | None = None
+    frontiers: int = 0
+    length: float = 0.0
+    banned: int = 0
+    unreachable: int = 0
+    why: str = ""
+
+    def left(self) -> str:
+        if not self.frontiers:
+            return "no frontier left"
+        return (f"{self.frontiers} frontiers ({self.length:.2f} m) left: {self.banned} banned, "
+                f"{self.unreachable} unreachable")
+
+
 def stop_path(pose: tuple[float, float, float], utime: int) -> msgs.robot_path_t:
     """A one-pose path: the motion controller stops where it is."""
     return path_message(np.array([pose], dtype=float), utime)
@@ -85,6 +127,7 @@ class Exploration:
         # Resting closer than the motion controller's waypoint tolerance cannot be asked for.
         self.arrival = max(self.cfg.home_arrival_distance, config.motion_controller.goal_tolerance)
         self.planner = Planner.from_config(config, robot_radius=config.exploration.planning_clearance)
+        self.stretch_params = replace(self.planner.params, clearance=self.cfg.home_clearance)
         self.reset()
 
     def reset(self) -> None:
@@ -92,11 +135,12 @@ class Exploration:
         self.home: tuple[float, float, float] | None = None
         self.target: Target | None = None
         self.path: msgs.robot_path_t | None = None
-        self.blacklist: list[tuple[float, float]] = []
-        self.bans: list[tuple[float, float, str]] = []
+        self.bans: list[Ban] = []
+        self.left = ""                 # what exploration left when it turned home
         self.paused = False
         self.reason = ""
-        self._home_attempts = 0
+        self._waiting_since: int | None = None   # first failed plan toward the current goal
+        self._known_m2 = 0.0
         self._last_plan_utime = -(10**18)
         self._map_version: object = None
         self._rest_pose: tuple[float, float, float] | None = None
@@ -121,18 +165,46 @@ class Exploration:
             self.reason = reason
         return Decision(self.state, self.status(), path, reason)
 
+    def _lapsed(self, ban: Ban) -> bool:
+        """Whether a ban no longer holds: the map has grown by ``retry_growth`` since, and the
+        spot was banned at most ``ban_retries`` times."""
+        return (ban.times <= self.cfg.ban_retries
+                and self._known_m2 - ban.known_m2 >= self.cfg.retry_growth)
+
     def _allowed(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-        """Which world points lie farther than ``blacklist_radius`` from every banned target."""
+        """Which world points lie farther than ``blacklist_radius`` from every banned target
+        whose ban holds."""
         ok = np.ones(xs.shape, bool)
         r2 = self.cfg.blacklist_radius ** 2
-        for bx, by in self.blacklist:
-            ok &= (xs - bx) ** 2 + (ys - by) ** 2 > r2
+        for b in self.bans:
+            if not self._lapsed(b):
+                ok &= (xs - b.x) ** 2 + (ys - b.y) ** 2 > r2
         return ok
 
     def _ban(self, target: Target, why: str) -> None:
-        """Ban the target's spot; the rest of its frontier stays eligible."""
-        self.blacklist.append((target.x, target.y))
-        self.bans.append((round(target.x, 3), round(target.y, 3), why))
+        """Ban the target's spot (again, when a lapsed ban covers it); the rest of its frontier
+        stays eligible."""
+        r2 = self.cfg.blacklist_radius ** 2
+        for b in self.bans:
+            if self._lapsed(b) and (target.x - b.x) ** 2 + (target.y - b.y) ** 2 <= r2:
+                b.times, b.why, b.known_m2 = b.times + 1, why, self._known_m2
+                return
+        self.bans.append(Ban(round(target.x, 3), round(target.y, 3), why, self._known_m2))
+
+    def _wait(self, pose, utime: int, why: str) -> Decision:
+        """A goal cannot be planned to: stop (once) and let the map settle; fail once that has
+        lasted ``plan_patience`` s."""
+        if self._waiting_since is None:
+            self._waiting_since = utime
+            self._last_plan_utime = utime
+            return self._decision(self._send(stop_path(pose, utime), utime),
+                                  f"{why}; waiting for the map to settle")
+        waited = (utime - self._waiting_since) / 1e6
+        if waited > self.cfg.plan_patience:
+            self.state = State.FAILED_EXPLORATION
+            return self._decision(self._send(stop_path(pose, utime), utime),
+                                  f"gave up after {waited:.1f} s: {why}" + (f" ({self.left})" if self.left else ""))
+        return self._decision()
 
     def planning_start(self, pose) -> tuple[float, float, float] | None:
         """Where to plan from (:meth:`Planner.escape_start` within ``start_escape_radius``)."""
@@ -163,18 +235,19 @@ class Exploration:
 
     # ----- frontier choice ---------------------------------------------------------------
 
-    def choose_target(self, grid: OccupancyGrid, pose) -> tuple[Target | None, msgs.robot_path_t | None, int]:
-        """The cheapest-to-reach frontier target and its path; also how many frontiers exist."""
+    def choose_target(self, grid: OccupancyGrid, pose) -> Choice:
+        """The cheapest-to-reach frontier target and its path, and what is left."""
         frontiers = find_frontiers(grid, self.cfg.min_frontier_length)
         if not frontiers:
-            return None, None, 0
+            return Choice(why="no frontier")
+        n, length = len(frontiers), sum(f.length for f in frontiers)
         start = self.planning_start(pose)
         if start is None:
-            return None, None, len(frontiers)
+            return Choice(frontiers=n, length=length, why=self.planner.check(pose[0], pose[1], "start")[1])
         field_ = self.planner.cost_to_go(start)
         reachable = field_.reachable()
         if not reachable.any():
-            return None, None, len(frontiers)
+            return Choice(frontiers=n, length=length, unreachable=n, why="no reachable frontier")
         mpc = grid.meters_per_cell
         labels = np.zeros(grid.cells.shape, np.int32)
         for i, f in enumerate(frontiers, start=1):
@@ -186,13 +259,17 @@ class Exploration:
         ys, xs = np.nonzero(near)
         wx, wy = grid.cell_to_world(xs, ys)
         allowed = self._allowed(wx, wy)
+        near_any = np.bincount(nearest[ys, xs], minlength=n + 1)
         xs, ys, wx, wy = xs[allowed], ys[allowed], wx[allowed], wy[allowed]
         owner = nearest[ys, xs]
         cost = field_.cost[ys, xs]
         best: tuple[float, Target] | None = None
+        banned = unreachable = 0
         for i, f in enumerate(frontiers, start=1):
             mine = owner == i
             if not mine.any():
+                banned += bool(near_any[i])
+                unreachable += not near_any[i]
                 continue
             # Aim at the passable cell nearest the frontier's middle: from there the robot looks
             # into the unknown, not along the frontier past the corner that hides it.
@@ -203,10 +280,12 @@ class Exploration:
                 best = (float(cost[mine][j]), Target(float(wx[mine][j]), float(wy[mine][j]),
                                                      float(cost[mine][j]), np.column_stack((fx, fy))))
         if best is None:
-            return None, None, len(frontiers)
+            return Choice(frontiers=n, length=length, banned=banned, unreachable=unreachable,
+                          why="no reachable frontier")
         target = best[1]
         plan = self.planner.path_from_field(field_, start, (target.x, target.y, 0.0))
-        return target, (self._from_pose(plan.path, pose) if plan.found else None), len(frontiers)
+        return Choice(target, self._from_pose(plan.path, pose) if plan.found else None, n, length,
+                      banned, unreachable)
 
     def _plan(self, pose, goal, utime: int):
         """A* from the robot's pose (or its escape cell) to ``goal``."""
@@ -248,6 +327,7 @@ class Exploration:
         if new_map:
             self.planner.set_map(grid, map_version)
             self._map_version = map_version
+            self._known_m2 = float(np.count_nonzero(grid.cells)) * grid.meters_per_cell ** 2
         if self.state == State.INITIALIZING:
             self.home = pose
             self.state = State.EXPLORING_MAP
@@ -281,45 +361,97 @@ class Exploration:
                 self.target = None
             else:
                 return self._decision()
-        if utime - self._last_plan_utime < self.cfg.replan_period * 1e6 and self.path is not None \
-                and self.path.path_length > 1 and not changed:
+        moving = self.path is not None and self.path.path_length > 1
+        if utime - self._last_plan_utime < self.cfg.replan_period * 1e6 and not changed \
+                and (moving or self._waiting_since is not None):
             return self._decision()
+        return self._next_target(utime, grid, pose)
+
+    def _next_target(self, utime: int, grid: OccupancyGrid, pose) -> Decision:
+        """Head for the cheapest frontier target; home when none is left."""
         while True:
-            target, path, n_frontiers = self.choose_target(grid, pose)
-            if target is None:
+            choice = self.choose_target(grid, pose)
+            if choice.target is None and choice.why not in ("no frontier", "no reachable frontier"):
+                # the robot cannot plan from where it stands: that ends nothing yet
+                self._last_plan_utime = utime
+                return self._wait(pose, utime, f"cannot plan from here: {choice.why}")
+            self._waiting_since = None
+            if choice.target is None:
                 self.state = State.RETURNING_HOME
                 self.target = None
-                return self._return_home(utime, grid, pose, True,
-                                         f"no reachable frontier left ({n_frontiers} frontiers)")
-            if path is not None:
-                target.since_utime = target.progress_utime = utime
-                target.best_distance = math.hypot(pose[0] - target.x, pose[1] - target.y)
-                self.target = target
-                path.utime = utime
-                return self._decision(self._send(path, utime),
-                                      f"to a frontier at ({target.x:.2f}, {target.y:.2f})")
-            self._ban(target, "no path")
+                self.left = choice.left()
+                return self._return_home(utime, grid, pose, True, f"exploring done: {self.left}")
+            if choice.path is not None:
+                return self._go(choice, pose, utime)
+            self._ban(choice.target, "no path")
+
+    def _go(self, choice: Choice, pose, utime: int) -> Decision:
+        """Follow the path to the chosen frontier target."""
+        target, path = choice.target, choice.path
+        target.since_utime = target.progress_utime = utime
+        target.best_distance = math.hypot(pose[0] - target.x, pose[1] - target.y)
+        self.target = target
+        self.state = State.EXPLORING_MAP
+        path.utime = utime
+        return self._decision(self._send(path, utime), f"to a frontier at ({target.x:.2f}, {target.y:.2f})")
 
     def _return_home(self, utime: int, grid: OccupancyGrid, pose, changed: bool, reason: str = "") -> Decision:
         hx, hy, hth = self.home
         d = math.hypot(pose[0] - hx, pose[1] - hy)
         at_rest = self._at_rest(pose, utime)
         if d <= self.arrival and (at_rest or self.path is None or self.path.path_length <= 1):
-            # Done once the robot has come to rest at the end of the path home.
+            # Home, at rest: done, unless the map learnt since has a frontier to go to.
+            if changed:
+                choice = self.choose_target(grid, pose)
+                if choice.path is not None:
+                    return self._go(choice, pose, utime)
+                self.left = choice.left()
             self.state = State.COMPLETED_EXPLORATION
             return self._decision(self._send(stop_path(pose, utime), utime),
-                                  f"home, {d:.3f} m from the start")
+                                  f"home, {d:.3f} m from the start; {self.left or 'no frontier left'}")
         stale = self.path is None or self.path.path_length <= 1 or changed and self.planner.path_blocked(self.path)
         stopped_short = at_rest and d > self.arrival
+        if self._waiting_since is not None:
+            stale = changed or utime - self._last_plan_utime >= self.cfg.replan_period * 1e6
         if not (stale or stopped_short or reason):
             return self._decision()
-        plan = self._plan(pose, (hx, hy, hth), utime)
+        plan = self.plan_home(pose, utime)
+        self._last_plan_utime = utime
         if plan.found:
-            self._home_attempts = 0
+            self._waiting_since = None
             return self._decision(self._send(plan.path, utime), reason or "returning home")
-        self._home_attempts += 1
-        if self._home_attempts > self.cfg.max_home_attempts:
-            self.state = State.FAILED_EXPLORATION
-            return self._decision(self._send(stop_path(pose, utime), utime),
-                                  f"cannot plan home: {plan.reason}")
-        return self._decision(reason=f"cannot plan home yet: {plan.reason}")
+        return self._wait(pose, utime, f"cannot plan home: {plan.reason}")
+
+    def plan_home(self, pose, utime: int = 0) -> Plan:
+        """A path from ``pose`` to the start. When the start lies inside the planning clearance,
+        A* goes to the nearest cell that meets it (within ``start_escape_radius``), and a straight
+        last stretch, clear by ``home_clearance`` but for the start's own cell, goes on to the
+        start; a robot already that close drives the stretch from where it stands."""
+        home = self.home
+        plan = self._plan(pose, home, utime)
+        if plan.found or self.planner.check(home[0], home[1], "home")[1] == "":
+            return plan
+        near = self.planner.escape_start(home, self.cfg.start_escape_radius)
+        if near is None:
+            return plan
+        if math.hypot(pose[0] - home[0], pose[1] - home[1]) <= self.cfg.start_escape_radius \
+                and self._stretch_clear(home, pose):
+            head = np.array([[pose[0], pose[1], math.atan2(home[1] - pose[1], home[0] - pose[0])], home])
+            return Plan(head, utime, "", math.hypot(pose[0] - home[0], pose[1] - home[1]))
+        if not self._stretch_clear(home, near):
+            return replace(plan, reason=f"{plan.reason}; the last stretch from ({near[0]:.3f}, {near[1]:.3f}) "
+                                        f"is not clear by {self.cfg.home_clearance:g} m")
+        to_near = self._plan(pose, near, utime)
+        if not to_near.found:
+            return to_near
+        poses = to_near.poses.copy()
+        poses[-1, 2] = math.atan2(home[1] - poses[-1, 1], home[0] - poses[-1, 0])
+        return Plan(np.vstack([poses, [home]]), utime, "", to_near.cost + math.hypot(near[0] - home[0], near[1] - home[1]))
+
+    def _stretch_clear(self, home, other) -> bool:
+        """Whether the straight segment from ``home`` to ``other`` keeps ``home_clearance`` from
+        obstacles (home's own cell excepted)."""
+        dg = self.planner.distances
+        a = dg.world_to_cell(home[0], home[1])
+        b = dg.world_to_cell(other[0], other[1])
+        return segment_clear(dg.distances, a, b, self.stretch_params, skip_first=True)

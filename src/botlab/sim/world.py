@@ -190,12 +190,19 @@ class World:
 
     def reachable(self, radius: float = 0.0, start: tuple[float, float] | None = None) -> np.ndarray:
         """Free cells whose centre a disc of ``radius`` can reach from ``start`` (default the
-        world's start) moving through cells whose centre is at least ``radius`` from walls."""
+        world's start) moving through cells whose centre is at least ``radius`` from walls. A
+        start whose own cell is not such a cell (a robot put down against a wall) starts from the
+        nearest one within a cell."""
         sx, sy = self.start[:2] if start is None else start
         passable = ~self.walls if radius <= 0 else self.distance_grid >= radius
         cx, cy = self.world_to_cell(sx, sy)
-        if not (0 <= cx < self.width and 0 <= cy < self.height) or not passable[cy, cx]:
+        if not (0 <= cx < self.width and 0 <= cy < self.height) or self.walls[cy, cx]:
             return np.zeros_like(passable)
+        if not passable[cy, cx]:
+            dist, (iy, ix) = ndimage.distance_transform_edt(~passable, return_indices=True)
+            if dist[cy, cx] > 1.5:
+                return np.zeros_like(passable)
+            cx, cy = ix[cy, cx], iy[cy, cx]
         labels, _ = ndimage.label(passable)
         return labels == labels[cy, cx]
 

@@ -1,7 +1,9 @@
 """Built-in worlds by name, so that the lab's jobs need no data files.
 
 - ``maze``: a lab-like 5 x 5 maze of 0.6 m cells (``maze:0:5x5``); ``maze:SEED`` and
-  ``maze:SEED:WxH`` make others.
+  ``maze:SEED:WxH`` make others; ``maze:SEED[:WxH]:nearA-B`` starts the robot A to B m (drawn
+  from the seed) from the start cell's south or west wall instead of at the cell's centre,
+  inside the planners' clearance, as a robot put down by hand often is.
 - ``obstacle_arena``: an arena with two box obstacles, laid out like the lab's
   ``obstacle_slam_10mx10m_5cm`` (the robot starts near its bottom corner, facing +x).
 - ``hexagon``: a hexagonal arena about 3.4 m across, like ``convex_10mx10m_5cm``.
@@ -23,6 +25,8 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from botlab.maps.maze import MazeError, maze_layout
 from botlab.sim.world import World, WorldError, polygon_world
 
@@ -31,13 +35,28 @@ DEFAULT_MAZE_SIZE = (5, 5)
 
 
 def generate_maze(cols: int, rows: int, seed: int = 0, cell_size: float = 0.6,
-                  resolution: float = 0.025, loops: float = 0.1, name: str | None = None) -> World:
-    """A maze world (:func:`botlab.maps.maze.maze_layout`), the start cell's centre at (0, 0)."""
+                  resolution: float = 0.025, loops: float = 0.1, name: str | None = None,
+                  near_wall: tuple[float, float] | None = None) -> World:
+    """A maze world (:func:`botlab.maps.maze.maze_layout`), the start cell's centre at (0, 0).
+
+    ``near_wall=(a, b)``: the robot starts ``a`` to ``b`` m (uniform, drawn from ``seed``) from
+    the inner face of the start cell's south or west wall (also drawn), on the cell's midline,
+    with the maze's start heading."""
     try:
         m = maze_layout(cols, rows, seed, cell_size, resolution, loops)
     except MazeError as e:
         raise WorldError(str(e)) from None
-    return World(m.walls, m.origin, m.origin, m.resolution, (0.0, 0.0, m.start_theta),
+    start = (0.0, 0.0, m.start_theta)
+    if near_wall is not None:
+        a, b = near_wall
+        if not 0 < a <= b < cell_size / 2:
+            raise WorldError(f"maze near-wall start {a:g}-{b:g} m: expected 0 < A <= B < half a cell "
+                             f"({cell_size / 2:g} m)")
+        rng = np.random.default_rng([seed & 0xFFFFFFFF, 22])   # its own stream: the maze stays the same
+        face = -m.origin - resolution             # the start cell's walls' inner faces, from (0, 0)
+        offset = float(rng.uniform(a, b)) - face
+        start = (offset, 0.0, m.start_theta) if rng.integers(2) else (0.0, offset, m.start_theta)
+    return World(m.walls, m.origin, m.origin, m.resolution, start,
                  name or f"maze:{seed}:{cols}x{rows}", m.tour)
 
 
@@ -84,7 +103,7 @@ BUILTIN: dict[str, Callable[[], World]] = {
     "open": open_room,
 }
 
-_MAZE_SPEC = re.compile(r"^maze:(-?\d+)(?::(\d+)x(\d+))?$")
+_MAZE_SPEC = re.compile(r"^maze:(-?\d+)(?::(\d+)x(\d+))?(?::near(\d*\.?\d+)-(\d*\.?\d+))?$")
 
 
 def load_world(spec: str | Path) -> World:
@@ -95,9 +114,12 @@ def load_world(spec: str | Path) -> World:
     if text.startswith("maze:"):
         m = _MAZE_SPEC.match(text)
         if not m:
-            raise WorldError(f"world {text!r}: expected maze:SEED or maze:SEED:WxH (e.g. maze:3:6x4)")
+            raise WorldError(f"world {text!r}: expected maze:SEED[:WxH][:nearA-B] "
+                             "(e.g. maze:3:6x4, maze:3:near0.1-0.15)")
         cols, rows = (int(m.group(2)), int(m.group(3))) if m.group(2) else DEFAULT_MAZE_SIZE
-        return generate_maze(cols, rows, seed=int(m.group(1)))
+        near = (float(m.group(4)), float(m.group(5))) if m.group(4) else None
+        return generate_maze(cols, rows, seed=int(m.group(1)), near_wall=near,
+                             name=text if near else None)
     path = Path(text)
     if path.suffix.lower() in MAP_SUFFIXES or path.exists():
         return World.from_file(path)
