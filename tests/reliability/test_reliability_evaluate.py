@@ -20,6 +20,7 @@ SHORT_S = 3.0
 def test_seed_and_world_specs_expand():
     assert ev.parse_seeds("0-4,7,3,10-11") == [0, 1, 2, 3, 4, 7, 10, 11]
     assert ev.parse_worlds("maze:2-4:4x4,hexagon") == ["maze:2:4x4", "maze:3:4x4", "maze:4:4x4", "hexagon"]
+    assert ev.parse_worlds("maze:0-1:near0.1-0.15") == ["maze:0:near0.1-0.15", "maze:1:near0.1-0.15"]
     assert ev.parse_faults("none,slip+kidnap") == ["none", "slip+kidnap"]
 
 

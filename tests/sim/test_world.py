@@ -91,6 +91,24 @@ def test_maze_is_seeded():
     assert load_world("maze:4:6x6").walls.tolist() == a.walls.tolist()
 
 
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 10_000))
+def test_a_near_wall_maze_starts_the_robot_that_close_to_a_wall(seed):
+    w = load_world(f"maze:{seed}:3x3:near0.1-0.15")
+    plain = load_world(f"maze:{seed}:3x3")
+    assert np.array_equal(w.walls, plain.walls) and w.start[2] == plain.start[2]
+    x, y = w.start[:2]
+    assert x == 0.0 or y == 0.0
+    face = 0.3 - w.resolution / 2            # the start cell's south and west walls' inner faces
+    gap = min(x, y) + face
+    assert 0.1 <= gap <= 0.15
+    assert w.disc_is_free(x, y, ROBOT_RADIUS) and not w.disc_is_free(x, y, gap + 0.01)
+    assert w.reachable(ROBOT_RADIUS).sum() == plain.reachable(ROBOT_RADIUS).sum()
+    assert load_world(f"maze:{seed}:3x3:near0.1-0.15").start == w.start   # seeded
+    with pytest.raises(BotlabError, match="near-wall start"):
+        load_world(f"maze:{seed}:3x3:near0.2-0.4")
+
+
 def test_maze_walls_are_thin_and_cells_about_0_6_m():
     w = generate_maze(3, 2, seed=1)
     assert w.width * w.resolution == pytest.approx(3 * 0.6 + w.resolution)
