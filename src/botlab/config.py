@@ -122,6 +122,10 @@ class MotionControllerConfig:
     pose_jump_distance: float
     pose_jump_angle: float
     lookahead: float
+    slip_threshold: float
+    slip_window: float
+    slip_hold: float
+    slip_speed_scale: float
 
 
 @dataclass(frozen=True)
@@ -461,6 +465,8 @@ _RULES.update({
     "motion_controller.pose_jump_distance": (0.0, None, True),
     "motion_controller.pose_jump_angle": (0.0, None, True),
     "faults.restart_downtime": (0.0, None, True), "faults.recovery_error": (0.0, None, True),
+    "motion_controller.slip_threshold": (0.0, None, True), "motion_controller.slip_window": (0.0, None, True),
+    "motion_controller.slip_hold": (0.0, None, False), "motion_controller.slip_speed_scale": (0.0, 1.0, True),
     "exploration.plan_patience": (0.0, None, True), "exploration.home_clearance": (0.0, None, True),
     "exploration.ban_retries": (0, None, False), "exploration.retry_growth": (0.0, None, True),
 })

@@ -57,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     worlds = ev.parse_worlds(args.worlds)
     seeds = ev.parse_seeds(args.seeds)
     faults = ev.parse_faults(args.faults, args.mission)
-    jobs = [ev.Job(args.mission, w, s, f) for f in faults for w in worlds for s in seeds]
+    # seed by seed, every world and fault in each: a stopped evaluation has results for all faults
+    jobs = [ev.Job(args.mission, w, s, f) for s in seeds for w in worlds for f in faults]
     out = Path(args.out)
     bar = progress(total=len(jobs), desc="evaluate", unit="run")
     done_before = len(ev.load_done(out / "runs", jobs, config, time_limit))

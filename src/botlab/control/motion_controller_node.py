@@ -8,7 +8,10 @@ the command of :class:`~botlab.control.motion_controller.MotionController`; it p
 command when the path ends, is replaced by an empty one, its pose goes stale or jumps (further
 between two ticks than ``pose_jump_distance`` / ``pose_jump_angle``: a relocalization, or a
 switch of pose source between frames that differ), and is silent when idle (so that
-teleoperation can drive the robot).
+teleoperation can drive the robot). While the wheels slip (``MBOT_ENCODERS`` against
+``MBOT_IMU``, :mod:`botlab.control.slip`) its speeds are scaled by ``slip_speed_scale``: a
+slipping wheel moves the robot less than the odometry says, and slower driving gives SLAM's scan
+matching more scans per metre to correct it.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import math
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.control.motion_controller import MotionController, Phase, Pose
+from botlab.control.slip import SlipDetector
 from botlab.messages import channels
 from botlab.geometry import wrap_angle
 from botlab.runtime.node import Node
@@ -37,6 +41,10 @@ class MotionControllerNode(Node):
         self._last_pose: Pose | None = None
         self.jumps = 0
         self.last_command = (0.0, 0.0)
+        c = config.motion_controller
+        self.slip = SlipDetector(config.robot.wheel_base, c.slip_threshold, c.slip_window, c.slip_hold)
+        self.subscribe(channels.MBOT_ENCODERS, msgs.mbot_encoder_t, self._on_encoders)
+        self.subscribe(channels.MBOT_IMU, msgs.mbot_imu_t, lambda m: self.slip.on_gyro(float(m.gyro[2])))
         for ch in (channels.SLAM_POSE, channels.ODOMETRY, channels.TRUE_POSE):
             self.subscribe(ch, msgs.pose_xyt_t if ch != channels.ODOMETRY else msgs.odometry_t,
                            lambda m, ch=ch: self._on_pose(ch, m))
@@ -45,6 +53,11 @@ class MotionControllerNode(Node):
 
     def _on_pose(self, channel: str, msg) -> None:
         self._poses[channel] = (self.now(), (msg.x, msg.y, msg.theta))
+
+    def _on_encoders(self, m) -> None:
+        r = self.config.robot
+        self.slip.on_wheels(int(m.utime), m.left_delta * r.left_encoder_polarity * r.meters_per_tick,
+                            m.right_delta * r.right_encoder_polarity * r.meters_per_tick)
 
     def _on_path(self, msg) -> None:
         self._pending_path = [(p.x, p.y, p.theta) for p in msg.path[:msg.path_length]]
@@ -82,6 +95,14 @@ class MotionControllerNode(Node):
         return (math.hypot(pose[0] - last[0], pose[1] - last[1]) > c.pose_jump_distance
                 or abs(wrap_angle(pose[2] - last[2])) > c.pose_jump_angle)
 
+    def _slowed(self, v: float, w: float) -> tuple[float, float]:
+        """Speeds scaled by ``slip_speed_scale``, not below the controller's least speeds."""
+        c = self.config.motion_controller
+        k = c.slip_speed_scale
+        v2 = math.copysign(max(abs(v) * k, min(abs(v), c.min_forward_speed)), v)
+        w2 = math.copysign(max(abs(w) * k, min(abs(w), c.min_turn_speed)), w) if v == 0.0 else w * (v2 / v)
+        return v2, w2
+
     def _tick(self, utime: int) -> None:
         pose = self.current_pose()
         if self._jumped(pose) and self.controller.active:
@@ -101,5 +122,7 @@ class MotionControllerNode(Node):
                 self._moving = False
             return
         v, w = self.controller.update(pose)  # (0, 0) once the path is done
+        if self.slip.slipping(utime):
+            v, w = self._slowed(v, w)
         self._send(utime, v, w)
         self._moving = self.controller.active

@@ -144,6 +144,7 @@ def summarize(m: Mission, wall_s: float) -> dict:
         "wall_seconds": round(wall_s, 2),
         "distance_driven_m": round(m.monitor.distance, 3),
         "collisions": int(m.sim.sim.collisions),
+        "slips_detected": next((n.slip.detections for n in m.runner.nodes if n.name == "motion_controller"), None),
         "home_error_m": round(math.hypot(true[0] - home[0], true[1] - home[1]), 4),
         **score.as_dict(),
         "slam_final_error_m": (round(math.hypot(m.monitor.slam_pose[0] - true[0],
