@@ -30,6 +30,17 @@ def test_explore_a_small_maze_end_to_end(tmp_path, capsys):
     assert {"LIDAR", "TRUE_POSE", "SLAM_POSE", "CONTROLLER_PATH", "EXPLORATION_STATUS"} <= chans
 
 
+def test_a_robot_put_down_beside_a_wall_explores_and_comes_back_there(tmp_path, capsys):
+    """The start lies 0.10-0.12 m from a wall, inside exploration's 0.15 m clearance."""
+    world = load_world("maze:2:2x2:near0.1-0.12")
+    rc = main(["explore", "--world", "maze:2:2x2:near0.1-0.12", "--seed", "0", "--json"])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 0, summary
+    assert summary["status"] == "completed" and summary["collisions"] == 0
+    assert summary["home_error_m"] <= 0.05 and summary["coverage"] >= 0.95
+    assert world.distance_to_wall(*world.start[:2]) < 0.15
+
+
 def test_scores_of_perfect_and_empty_maps():
     world = load_world("maze:1:4x4")
     perfect = world.to_occupancy_grid()
