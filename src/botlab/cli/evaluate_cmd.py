@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                "encoder_glitch, lidar_dropout, lidar_sector, range_outliers, gyro_bias, message_loss, "
                "message_delay, slam_restart, controller_restart, kidnap; join with + to combine.")
     p.add_argument("--worlds", required=True, metavar="SPEC",
-                   help="worlds: built-in names, maze:SEED[:WxH], maze:A-B[:WxH], map files")
+                   help="worlds: built-in names, maze:SEED[:WxH][:nearA-B], maze:A-B[:WxH][:nearA-B] (nearA-B: the robot starts A-B m from a wall), map files")
     p.add_argument("--seeds", default="0", metavar="SPEC", help="simulator seeds, e.g. 0-49 (default 0)")
     p.add_argument("--faults", default="none", metavar="SPEC", help="fault presets (default none)")
     p.add_argument("--mission", choices=("explore", "localize"), default="explore",
@@ -57,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     worlds = ev.parse_worlds(args.worlds)
     seeds = ev.parse_seeds(args.seeds)
     faults = ev.parse_faults(args.faults, args.mission)
-    jobs = [ev.Job(args.mission, w, s, f) for f in faults for w in worlds for s in seeds]
+    # seed by seed, every world and fault in each: a stopped evaluation has results for all faults
+    jobs = [ev.Job(args.mission, w, s, f) for s in seeds for w in worlds for f in faults]
     out = Path(args.out)
     bar = progress(total=len(jobs), desc="evaluate", unit="run")
     done_before = len(ev.load_done(out / "runs", jobs, config, time_limit))
