@@ -150,7 +150,7 @@ CASES = [
     Case("gui_not_a_bool", ProtocolError, 'layers.distance: expected true or false', _gui('{"type": "layers", "distance": 1}')),
     Case("gui_bad_id", ProtocolError, 'id must be a non-negative integer', _gui('{"type": "stop", "id": -1}')),
     Case("gui_long_string", ProtocolError, 'save_map.name: longer than 128 characters', _gui('{"type": "save_map", "name": "' + "a" * 200 + '"}')),
-    Case("gui_not_utf8", ProtocolError, "not JSON ('utf-8' codec can't decode byte 0xff in position 14: invalid start byte)", _gui(b'{"type": "stop\xff"}')),
+    Case("gui_not_utf8", ProtocolError, "not UTF-8 ('utf-8' codec can't decode byte 0xff in position 14: invalid start byte)", _gui(b'{"type": "stop\xff"}')),
     # --- CARMEN logs ---
     Case("carmen_missing", CarmenError, "DIR/none.log: no such file", lambda d: read_carmen(d / "none.log")),
     Case("carmen_no_laser", CarmenError, 'DIR/c.log: no laser lines (FLASER, ROBOTLASER1, RAWLASER1 or LASER1)', lambda d: read_carmen(_file("c.log", "ODOM 0 0 0 0 0 0 1 h 1\n")(d))),
