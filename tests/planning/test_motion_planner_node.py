@@ -138,4 +138,4 @@ def test_a_malformed_map_is_ignored(rig):
     bad = _map_msg(_room(), 1)
     bad.width = 79
     _send(runner, channels.SLAM_MAP, bad)
-    assert node.grid is None and "malformed" in node.log[-1][1]
+    assert node.grid is None and node.rejected[channels.SLAM_MAP] == 1

@@ -191,13 +191,13 @@ def _scan(utime: int, ranges, thetas=None, times=None) -> msgs.lidar_t:
 
 
 BAD_SCANS = {
-    "nan_range": (lambda t: _scan(t, [math.nan] * 50), "a range is not finite (NaN or infinite)"),
-    "inf_range": (lambda t: _scan(t, [1.0] * 49 + [math.inf]), "a range is not finite (NaN or infinite)"),
-    "negative_range": (lambda t: _scan(t, [1.0] * 49 + [-0.5]), "a range is negative"),
-    "nan_angle": (lambda t: _scan(t, [1.0] * 50, thetas=[math.nan] * 50), "an angle is not finite or beyond +-4 pi"),
-    "huge_angle": (lambda t: _scan(t, [1.0] * 50, thetas=[1e20] * 50), "an angle is not finite or beyond +-4 pi"),
+    "nan_range": (lambda t: _scan(t, [math.nan] * 50), "ranges: not finite (NaN or infinite)"),
+    "inf_range": (lambda t: _scan(t, [1.0] * 49 + [math.inf]), "ranges: not finite (NaN or infinite)"),
+    "negative_range": (lambda t: _scan(t, [1.0] * 49 + [-0.5]), "ranges: a range is negative (0 is no return)"),
+    "nan_angle": (lambda t: _scan(t, [1.0] * 50, thetas=[math.nan] * 50), "thetas: not finite (NaN or infinite)"),
+    "huge_angle": (lambda t: _scan(t, [1.0] * 50, thetas=[1e20] * 50), "thetas: an angle is beyond +-4 pi"),
     "wild_times": (lambda t: _scan(t, [1.0] * 50, times=[t] * 49 + [t + 10**15]),
-                   "a ray time is more than 1 s from the scan's utime"),
+                   "times: a ray time is more than 1 s from the scan's utime"),
 }
 
 
@@ -206,7 +206,7 @@ def _slam_fed(bad: Callable[[int], msgs.lidar_t] | None, caplog) -> SlamNode:
     node = SlamNode(cfg, mode="full")
     runner = LockstepRunner([node])
     good = lambda t: _scan(t, np.full(50, 1.5))
-    with caplog.at_level(logging.WARNING, logger="botlab.slam"):
+    with caplog.at_level(logging.WARNING, logger="botlab.node"):
         for k in range(10):
             t = 1_000_000 + k * 150_000
             runner.bus.publish(channels.ODOMETRY, pose_msg(t - 150_000, 0.0, 0.0, 0.0, t=msgs.odometry_t))
@@ -223,8 +223,8 @@ def test_slam_drops_a_bad_scan_with_one_warning_and_keeps_its_map(kind, caplog):
     caplog.clear()
     make, problem = BAD_SCANS[kind]
     node = _slam_fed(make, caplog)
-    warnings = [r.getMessage() for r in caplog.records if r.name == "botlab.slam"]
-    assert warnings == [f"SLAM: dropped a message on LIDAR: {problem}; further bad messages there "
+    warnings = [r.getMessage() for r in caplog.records if r.name == "botlab.node"]
+    assert warnings == [f"slam: dropped a message on LIDAR: field {problem}; further bad messages there "
                         "are counted silently"]
     assert node.rejected[channels.LIDAR] == 5 and node.slam.scans == 5
     # the good scans built the same map as without the bad ones between them
@@ -235,13 +235,13 @@ def test_slam_drops_a_bad_scan_with_one_warning_and_keeps_its_map(kind, caplog):
 def test_slam_drops_non_finite_odometry(caplog):
     node = SlamNode(default_config().replace(slam={"num_particles": 100}), mode="full")
     runner = LockstepRunner([node])
-    with caplog.at_level(logging.WARNING, logger="botlab.slam"):
+    with caplog.at_level(logging.WARNING, logger="botlab.node"):
         for k in range(3):
             runner.bus.publish(channels.ODOMETRY, pose_msg(k, math.nan, 0.0, math.inf, t=msgs.odometry_t))
         runner.run_for(0.01)
     assert node.rejected[channels.ODOMETRY] == 3
     assert [r.getMessage() for r in caplog.records] == [
-        "SLAM: dropped a message on ODOMETRY: x, y or theta is not finite; further bad messages there are "
+        "slam: dropped a message on ODOMETRY: field x: not finite (NaN or infinite); further bad messages there are "
         "counted silently"]
 
 

@@ -10,10 +10,13 @@ import argparse
 import importlib
 import logging
 import os
+import signal
 import sys
+import threading
 
 from botlab import __version__
 from botlab.errors import BotlabError
+from botlab.fileio import Terminated
 
 # Each module defines ``register(subparsers)``, adding its commands with ``func`` set.
 COMMAND_MODULES = (
@@ -52,7 +55,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(*_args) -> None:
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command. SIGINT and SIGTERM end it cleanly: temporary files are removed and a
+    recording in progress is kept with all it received (exit 130, 143)."""
+    if threading.current_thread() is not threading.main_thread():
+        return _main(argv)  # only the main thread may take signals
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return _main(argv)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
@@ -65,9 +84,12 @@ def main(argv: list[str] | None = None) -> int:
     except BotlabError as exc:
         print(f"botlab: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("botlab: interrupted", file=sys.stderr)
-        return 130
+    except (KeyboardInterrupt, Terminated) as exc:
+        from botlab.runtime.lcmlog import close_open_writers
+
+        kept = close_open_writers()
+        print("botlab: interrupted" + "".join(f"; kept the recording {p}" for p in kept), file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
     except BrokenPipeError:
         # The reader of stdout went away (``| head``): stop quietly, as Unix tools do.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -2,7 +2,9 @@
 
 Each node runs as ``botlab node NAME`` in its own process; this command starts them, samples
 each one's resident memory once a second, restarts a node that dies (``--restart``), and at the
-end stops them all and reports, per node, whether it stayed up and how its memory grew.
+end stops them all and reports, per node, whether it stayed up and how its memory grew. With
+``--log FILE`` a ``botlab log record`` process records the bus; on Ctrl-C or SIGTERM every
+child is stopped with SIGTERM, so the recording is closed with all it received.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--url", default=UDPM, help=f"LCM URL (default {UDPM})")
     p.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
     p.add_argument("--restart", action="store_true", help="restart a node that exits")
+    p.add_argument("--log", metavar="OUT.log", help="record every channel of the bus to this log")
     add_json(p)
     p.set_defaults(func=run)
 
@@ -79,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
     for item in args.overrides:
         base += ["--set", item]
     children = [Child(n, base + ["node", n, "--url", args.url]) for n in args.nodes]
+    if args.log:
+        children.append(Child("log record", base + ["log", "record", args.log, "--url", args.url]))
     stop = False
 
     def on_signal(*_a) -> None:

@@ -11,11 +11,15 @@ firmware does in its timer interrupt:
    calibration mode, the raw duties of the latest ``MBOT_MOTOR_PWM``;
 5. ``robot.*_motor_polarity`` applied to the duties sent to the motor driver.
 
+Nothing that is not finite reaches the motors: a NaN or infinite motor command or duty stops
+the wheels, a NaN odometry reset is ignored, and a duty that came out non-finite is sent as 0.
+
 The simulator runs this class as the simulated robot's firmware; a real MBot runs its own.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from botlab.config import Config
@@ -58,12 +62,18 @@ class Firmware:
 
     def on_pwm_command(self, left: float, right: float, utime: int) -> None:
         """``MBOT_MOTOR_PWM``: raw duties in [-1, 1], positive forward, bypassing the controllers
-        until a motor command arrives or ``velocity_controller.command_timeout`` passes."""
+        until a motor command arrives or ``velocity_controller.command_timeout`` passes; duties
+        that are not finite stop the wheels."""
+        if not (math.isfinite(left) and math.isfinite(right)):
+            self.on_motor_command(0.0, 0.0, utime)
+            return
         self._pwm = (clamp(float(left), 1.0), clamp(float(right), 1.0))
         self._pwm_utime = int(utime)
 
     def on_reset_odometry(self, x: float, y: float, theta: float) -> None:
-        self.odometry.reset(x, y, theta)
+        """``RESET_ODOMETRY``: the odometry pose becomes (x, y, theta); ignored unless finite."""
+        if all(map(math.isfinite, (x, y, theta))):
+            self.odometry.reset(x, y, theta)
 
     def step(self, utime: int, left_ticks: int, right_ticks: int, gyro_z: float) -> tuple[float, float]:
         """One firmware period: cumulative encoder ticks as on ``MBOT_ENCODERS``, gyro z rate (rad/s)
@@ -97,4 +107,8 @@ class Firmware:
 
     def _output(self, duty_l: float, duty_r: float) -> tuple[float, float]:
         robot = self.config.robot
+        if not (math.isfinite(duty_l) and math.isfinite(duty_r)):
+            duty_l = duty_r = 0.0
+            self.left.reset()
+            self.right.reset()
         return duty_l * robot.left_motor_polarity, duty_r * robot.right_motor_polarity

@@ -11,7 +11,8 @@ switch of pose source between frames that differ), and is silent when idle (so t
 teleoperation can drive the robot). While the wheels slip (``MBOT_ENCODERS`` against
 ``MBOT_IMU``, :mod:`botlab.control.slip`) its speeds are scaled by ``slip_speed_scale``: a
 slipping wheel moves the robot less than the odometry says, and slower driving gives SLAM's scan
-matching more scans per metre to correct it.
+matching more scans per metre to correct it. A command that came out non-finite is never sent:
+the controller stops and sends (0, 0) instead.
 """
 
 from __future__ import annotations
@@ -79,6 +80,9 @@ class MotionControllerNode(Node):
         return self.controller.phase
 
     def _send(self, utime: int, v: float, w: float) -> None:
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self.controller.stop()
+            v = w = 0.0
         m = msgs.mbot_motor_command_t()
         m.utime, m.trans_v, m.angular_v = int(utime), float(v), float(w)
         self.last_command = (m.trans_v, m.angular_v)

@@ -4,11 +4,13 @@ Differential drive with wheel base ``b`` (m): ``v = (vR + vL) / 2``, ``w = (vR -
 ``vL = v - w b / 2`` and ``vR = v + w b / 2``. The command is clamped to the limits, smoothed
 by a moving average over the last ``moving_average_length`` firmware steps, and optionally
 corrected by a PID on the measured forward and turn speeds (body-frame PID, as the lab's
-``mbot_firmware`` offered). A command older than ``command_timeout`` seconds stops the wheels.
+``mbot_firmware`` offered). A command older than ``command_timeout`` seconds stops the wheels,
+and so does a command that is not finite (NaN or infinite): it never becomes wheel motion.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -62,8 +64,11 @@ class VelocityController:
         self._turn = _Pid(config.turn_kp, config.turn_ki, config.turn_kd, lim)
 
     def set_command(self, trans_v: float, angular_v: float, utime: int) -> None:
-        """A new body-speed command (m/s, rad/s) received at ``utime`` (us)."""
+        """A new body-speed command (m/s, rad/s) received at ``utime`` (us); one that is not
+        finite is a stop."""
         c = self.config
+        if not (math.isfinite(trans_v) and math.isfinite(angular_v)):
+            trans_v = angular_v = 0.0
         self.command = (clamp(float(trans_v), c.max_forward_speed), clamp(float(angular_v), c.max_turn_speed))
         self.command_utime = int(utime)
 

@@ -359,6 +359,14 @@ class Exploration:
                     return self._decision(self._send(plan.path, utime), "re-planned around a change")
                 self._ban(t, "blocked, no other path")
                 self.target = None
+            elif self._at_rest(pose, utime):
+                # stopped short of the target (the motion controller dropped its path on a pose
+                # jump): the same target again, planned from where the robot is
+                plan = self._plan(pose, (t.x, t.y, 0.0), utime)
+                if plan.found:
+                    return self._decision(self._send(plan.path, utime), "re-planned: stopped short of the target")
+                self._ban(t, "stopped short, no path")
+                self.target = None
             else:
                 return self._decision()
         moving = self.path is not None and self.path.path_length > 1

@@ -44,11 +44,8 @@ class ExplorationNode(Node):
         self.every(1.0 / config.exploration.rate_hz, self.tick)
 
     def on_map(self, m: msgs.occupancy_grid_t) -> None:
-        try:
-            self.grid = OccupancyGrid.from_message(m)
-        except ValueError:
-            return
-        self.map_utime = m.utime
+        # a malformed map never gets here (the node base drops it: botlab.messages.validation)
+        self.grid, self.map_utime = OccupancyGrid.from_message(m), m.utime
 
     def on_pose(self, m: msgs.pose_xyt_t) -> None:
         self.pose = (m.x, m.y, m.theta)

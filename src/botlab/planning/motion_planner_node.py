@@ -68,14 +68,8 @@ class MotionPlannerNode(Node):
         warm_up()  # compile-cache loading off the first goal's clock
 
     def on_map(self, m: msgs.occupancy_grid_t) -> None:
-        try:
-            grid = OccupancyGrid.from_message(m)
-        except ValueError:
-            grid = None
-        if grid is None:
-            self.log.append((self.now(), f"ignored a malformed SLAM_MAP ({m.width} x {m.height})"))
-            return
-        self.grid, self.map_utime = grid, m.utime
+        # a malformed map never gets here (the node base drops it: botlab.messages.validation)
+        self.grid, self.map_utime = OccupancyGrid.from_message(m), m.utime
         if self.pending:
             self._plan("goal")
 

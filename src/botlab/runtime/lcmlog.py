@@ -5,6 +5,11 @@ length, int32 data length, channel bytes, data bytes (all big-endian). Reading i
 that a truncated or corrupt log reports the byte offset where it stops while every event
 before it stays usable; writing goes through ``lcm.EventLog`` into a temporary file that is
 renamed over the target when the log is closed.
+
+A writer made with ``keep=True`` (a recording) is closed, not discarded, when the program is
+interrupted: :func:`close_open_writers` (called by the ``botlab`` command on SIGINT and
+SIGTERM) renames it into place with every event written so far; other writers' temporary
+files are removed.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import lcm
 
 from botlab import messages
 from botlab.errors import BotlabError
+from botlab.fileio import remove_stale_temps, temp_prefix
 
 SYNC = 0xEDA1DA01
 _HEADER = struct.Struct(">IqqII")
@@ -104,15 +110,22 @@ def read_events(path: str | Path, strict: bool = False) -> Iterator[Event]:
         raise LogError(reader.problem())
 
 
-class LogWriter:
-    """Write events to an LCM log; the file appears at ``path`` only when :meth:`close` is called."""
+_OPEN: list["LogWriter"] = []  # writers not yet closed, for close_open_writers
 
-    def __init__(self, path: str | Path) -> None:
+
+class LogWriter:
+    """Write events to an LCM log; the file appears at ``path`` only when :meth:`close` is called.
+    ``keep``: on an interrupt, keep what was written (a recording) rather than discard it."""
+
+    def __init__(self, path: str | Path, keep: bool = False) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        remove_stale_temps(self.path)
+        self._tmp = self.path.with_name(f"{temp_prefix(self.path)}tmp")
         self._log = lcm.EventLog(str(self._tmp), "w", overwrite=True)
+        self.keep = keep
         self.count = 0
+        _OPEN.append(self)
 
     def write(self, channel: str, data: bytes, utime: int) -> None:
         self._log.write_event(int(utime), channel, bytes(data))
@@ -122,6 +135,7 @@ class LogWriter:
         if self._log is not None:
             self._log.close()
             self._log = None
+            _OPEN.remove(self)
             os.replace(self._tmp, self.path)
 
     def abort(self) -> None:
@@ -129,6 +143,7 @@ class LogWriter:
         if self._log is not None:
             self._log.close()
             self._log = None
+            _OPEN.remove(self)
             self._tmp.unlink(missing_ok=True)
 
     def __enter__(self) -> "LogWriter":
@@ -139,6 +154,19 @@ class LogWriter:
             self.close()
         else:
             self.abort()
+
+
+def close_open_writers() -> list[Path]:
+    """On an interrupt: close every open recording into place and discard every other open
+    writer; return the recordings kept."""
+    kept = []
+    for w in list(_OPEN):
+        if w.keep:
+            w.close()
+            kept.append(w.path)
+        else:
+            w.abort()
+    return kept
 
 
 @dataclass

@@ -2,15 +2,26 @@
 
 A node never reads the wall clock: :meth:`Node.now` is the runtime's clock, simulated time in
 the lockstep runner and wall time in the real-time runner. The same node code runs in both.
+
+Every message a node subscribes to is checked before its handler runs
+(:mod:`botlab.messages.validation`: finite numbers, sizes within limits, a ``utime`` within a
+window of its channel's clock). A bad message never reaches the handler: it is counted in
+:attr:`Node.rejected` and the first on each channel is logged, naming the node, the channel
+and the field.
 """
 
 from __future__ import annotations
 
+import logging
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from botlab.messages.validation import DEFAULT_LIMITS, Limits, MessageClock, message_problem
 from botlab.runtime.bus import Bus
+
+log = logging.getLogger("botlab.node")
 
 
 @dataclass
@@ -26,9 +37,12 @@ class Node:
     """Base of every node. Subclasses call :meth:`subscribe` and :meth:`every` in ``__init__``."""
 
     name = "node"
+    limits: Limits = DEFAULT_LIMITS
 
     def __init__(self) -> None:
         self._subscriptions: list[tuple[str, type, Callable[[Any], None]]] = []
+        self.rejected: Counter[str] = Counter()  # messages dropped as unusable, per channel
+        self._message_clock = MessageClock(self.limits)
         self._timers: list[Timer] = []
         self._bus: Bus | None = None
         self._clock: Callable[[], int] = lambda: 0
@@ -36,10 +50,32 @@ class Node:
         self._handles: list[Any] = []
 
     def subscribe(self, channel: str, msg_type: type, handler: Callable[[Any], None]) -> None:
-        """Have ``handler(msg)`` called with each decoded message on ``channel``."""
+        """Have ``handler(msg)`` called with each decoded message on ``channel`` that passes
+        :meth:`usable`."""
+        handler = self._checked(channel, handler)
         self._subscriptions.append((channel, msg_type, handler))
         if self._bus is not None:
             self._handles.append(self._bus.subscribe(channel, msg_type, handler))
+
+    def _checked(self, channel: str, handler: Callable[[Any], None]) -> Callable[[Any], None]:
+        def checked(msg: Any) -> None:
+            if self.usable(channel, msg):
+                handler(msg)
+        return checked
+
+    def usable(self, channel: str, msg: Any) -> bool:
+        """Whether ``msg`` may touch the node's state; a bad one is counted in ``rejected``
+        and the first on each channel logged (node, channel, field, problem)."""
+        found = message_problem(msg, self.limits)
+        if found is None and hasattr(msg, "utime"):
+            found = self._message_clock.problem(channel, msg.utime, self.now())
+        if found is None:
+            return True
+        self.rejected[channel] += 1
+        if self.rejected[channel] == 1:
+            log.warning("%s: dropped a message on %s: field %s: %s; further bad messages there are "
+                        "counted silently", self.name, channel, found[0], found[1])
+        return False
 
     def every(self, period_s: float, callback: Callable[[int], None], name: str = "") -> None:
         """Have ``callback(utime)`` called every ``period_s`` seconds of runtime clock."""

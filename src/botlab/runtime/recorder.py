@@ -13,13 +13,14 @@ from botlab.runtime.node import Node
 
 class LogRecorder(Node):
     """Writes every message on the given channels (all when empty) to an LCM log, stamped with
-    the runtime clock. The file appears when the node stops."""
+    the runtime clock. The file appears when the node stops, or, with ``keep`` (a recording),
+    when the program is interrupted (SIGINT, SIGTERM), with everything recorded until then."""
 
     name = "recorder"
 
-    def __init__(self, path: str | Path, channels: Iterable[str] = ()) -> None:
+    def __init__(self, path: str | Path, channels: Iterable[str] = (), keep: bool = True) -> None:
         super().__init__()
-        self.writer = LogWriter(path)
+        self.writer = LogWriter(path, keep=keep)
         chans = list(channels)
         # LCM anchors the whole pattern, so the alternatives must be grouped: "A|B" would
         # match "AX" and "XB" too.

@@ -95,7 +95,8 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
     slam = SlamNode(config, mode=mode, map=grid, num_particles=num_particles,
                     global_localization=global_localization)
     recorded = [c for c in OUTPUTS if c != channels.SLAM_PARTICLES or log_particles]
-    recorder = LogRecorder(out_log, recorded + [channels.ODOMETRY, channels.TRUE_POSE])
+    # an output, not a recording: an interrupted run leaves none
+    recorder = LogRecorder(out_log, recorded + [channels.ODOMETRY, channels.TRUE_POSE], keep=False)
     collector = _PoseCollector((channels.SLAM_POSE, channels.ODOMETRY, channels.TRUE_POSE))
     nodes += [slam, collector, recorder]
     first = replay.first_timestamp()

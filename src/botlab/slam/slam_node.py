@@ -15,10 +15,8 @@ SLAM is down), so a restarted SLAM goes on where it died.
 from __future__ import annotations
 
 import json
-import logging
 import math
 import struct
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -33,43 +31,6 @@ from botlab.geometry import between, compose
 from botlab.slam.moving_laser_scan import LidarScan
 from botlab.maps.grid import MapFileError, OccupancyGrid
 from botlab.slam.slam import MAPPING_ONLY, Slam, SlamResult
-
-
-log = logging.getLogger("botlab.slam")
-
-# Ray times further than this (us) from the scan's utime are not a lidar turn.
-MAX_RAY_TIME_OFFSET = 1_000_000
-
-
-def lidar_problem(m: msgs.lidar_t) -> str | None:
-    """Why a ``lidar_t`` cannot be used, or None: array lengths that disagree with ``num_ranges``,
-    ranges that are not finite or negative (0 is the lidar's "no return"), angles that are not
-    finite or beyond +-4 pi, ray times more than a second from ``utime``."""
-    n = m.num_ranges
-    lengths = (len(m.ranges), len(m.thetas), len(m.times), len(m.intensities))
-    if n < 0 or any(k != n for k in lengths):
-        return f"num_ranges is {n} but the arrays hold {', '.join(map(str, lengths))} (ranges, thetas, times, intensities)"
-    r = np.asarray(m.ranges, dtype=np.float64)
-    if not np.isfinite(r).all():
-        return "a range is not finite (NaN or infinite)"
-    if (r < 0).any():
-        return "a range is negative"
-    th = np.asarray(m.thetas, dtype=np.float64)
-    if not np.isfinite(th).all() or (np.abs(th) > 4 * math.pi).any():
-        return "an angle is not finite or beyond +-4 pi"
-    t = np.asarray(m.times, dtype=np.int64)
-    if n and t.min() != t.max() and (np.abs(t - np.int64(m.utime)) > MAX_RAY_TIME_OFFSET).any():
-        return "a ray time is more than 1 s from the scan's utime"
-    return None
-
-
-def pose_problem(m) -> str | None:
-    """Why a pose message (``odometry_t`` / ``pose_xyt_t``) cannot be used, or None."""
-    if not all(math.isfinite(v) for v in (m.x, m.y, m.theta)):
-        return "x, y or theta is not finite"
-    if abs(m.x) > 1e6 or abs(m.y) > 1e6:
-        return "x or y is beyond 1000 km"
-    return None
 
 
 def save_checkpoint(path: Path, grid: OccupancyGrid, utime: int, pose, odometry) -> None:
@@ -127,7 +88,6 @@ class SlamNode(Node):
                          s.global_localization if global_localization is None else global_localization)
         self.publish_pose = not (mode == MAPPING_ONLY and s.mapping_pose_channel == channels.SLAM_POSE)
         self.results: int = 0
-        self.rejected: Counter[str] = Counter()  # messages dropped, per channel
         self._last_result: tuple[SlamResult, tuple] | None = None
         self._published_map_version = -1
         self.subscribe(channels.LIDAR, msgs.lidar_t, self._on_lidar)
@@ -139,23 +99,10 @@ class SlamNode(Node):
         if self.checkpoint is not None:
             self.every(s.checkpoint_period, self._save_checkpoint, "slam_checkpoint")
 
-    def _usable(self, channel: str, problem: str | None) -> bool:
-        """Drop a bad message: one warning per channel, every one counted in ``rejected``."""
-        if problem is None:
-            return True
-        self.rejected[channel] += 1
-        if self.rejected[channel] == 1:
-            log.warning("SLAM: dropped a message on %s: %s; further bad messages there are counted "
-                        "silently", channel, problem)
-        return False
-
     def _on_lidar(self, msg) -> None:
-        if self._usable(channels.LIDAR, lidar_problem(msg)):
-            self._publish(self.slam.add_scan(LidarScan.from_msg(msg)))
+        self._publish(self.slam.add_scan(LidarScan.from_msg(msg)))
 
     def _on_odometry(self, msg) -> None:
-        if not self._usable(channels.ODOMETRY, pose_problem(msg)):
-            return
         odom = (msg.x, msg.y, msg.theta)
         if self._resume is not None:
             # resume where the checkpoint was, moved on by the odometry since
@@ -171,8 +118,6 @@ class SlamNode(Node):
         save_checkpoint(self.checkpoint, self.slam.grid, r.utime, r.pose, odom)
 
     def _on_pose(self, msg) -> None:
-        if not self._usable(self.slam.config.slam.mapping_pose_channel, pose_problem(msg)):
-            return
         self._publish(self.slam.add_pose(msg.utime, (msg.x, msg.y, msg.theta)))
 
     def _publish(self, results: list[SlamResult]) -> None:
