@@ -15,6 +15,16 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
+from botlab.errors import BotlabError
+
+# Kernel file systems: nothing of ours belongs there.
+_SYSTEM = (Path("/proc"), Path("/sys"), Path("/dev"))
+
+
+class OutputError(BotlabError):
+    """An output path that cannot be written (a folder, under a file, a kernel file system,
+    no permission) or that is one of the job's inputs; the message names the path."""
+
 
 def _umask() -> int:
     mask = os.umask(0)
@@ -60,10 +70,57 @@ def glob_escape(name: str) -> str:
     return "".join(f"[{c}]" if c in "*?[" else c for c in name)
 
 
+def output_problem(path: str | Path, folder: bool = False) -> str | None:
+    """Why ``path`` cannot be written as an output file (``folder``: an output folder), or None."""
+    p = Path(os.path.abspath(path))
+    if any(p == s or s in p.parents for s in _SYSTEM):
+        return "is under /proc, /sys or /dev, not a place for output files"
+    if p.exists() and p.is_dir() != folder:
+        return "is a file, not a folder" if folder else "is a folder, not a file"
+    ancestor = p.parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        return f"cannot be made: {ancestor} is a file, not a folder"
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        return f"cannot be written: no permission to write in {ancestor}"
+    return None
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_outputs(outputs: dict[str, str | Path | None] | list[tuple[str, str | Path | None]],
+                  inputs: tuple = (), folders: tuple[str, ...] = ()) -> None:
+    """Refuse, before any work, outputs (``{option: path}`` or ``(option, path)`` pairs; None
+    skipped; the options named in ``folders`` are output folders) that cannot be written or
+    that are one of the ``inputs`` (an output never replaces an input): :class:`OutputError`,
+    one line."""
+    ins = [Path(i) for i in inputs if i is not None]
+    for option, path in (outputs.items() if isinstance(outputs, dict) else outputs):
+        if path is None:
+            continue
+        problem = output_problem(path, folder=option in folders)
+        if problem:
+            raise OutputError(f"{option} {path}: {problem}")
+        out = Path(path)
+        for i in ins:
+            if _same(out, i) or os.path.abspath(out) == os.path.abspath(i):
+                raise OutputError(f"{option} {path}: is an input of this job ({i}); "
+                                  "refusing to write over it")
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success rename it to ``path``."""
     path = Path(path)
+    problem = output_problem(path)
+    if problem:
+        raise OutputError(f"{path}: {problem}")
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temps(path)
     fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path), suffix=".tmp", dir=path.parent)

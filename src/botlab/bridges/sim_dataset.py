@@ -79,14 +79,15 @@ class _Recorder(Node):
         self.subscribe(channels.ODOMETRY, msgs.odometry_t, lambda m: self.odom.append((m.utime, m.x, m.y, m.theta)))
 
 
-def _path(points) -> msgs.robot_path_t:
+def _path(points, utime: int) -> msgs.robot_path_t:
     m = msgs.robot_path_t()
+    m.utime = utime
     m.path_length = len(points)
     m.path = []
     for i, (x, y) in enumerate(points):
         nx, ny = points[min(i + 1, len(points) - 1)]
         theta = math.atan2(ny - y, nx - x) if i + 1 < len(points) else m.path[-1].theta
-        m.path.append(pose_msg(0, x, y, theta))
+        m.path.append(pose_msg(utime, x, y, theta))
     return m
 
 
@@ -106,7 +107,7 @@ def drive(config: Config, world: World, laps: int = 2, seed: int = 0,
     points = tour[1:] * laps
     # Stand still first while the firmware averages the gyro's bias (odometry.gyro_bias_samples).
     settle_s = 2.0 * config.odometry.gyro_bias_samples / config.sim.firmware_rate_hz
-    runner.call_at(round(settle_s * 1e6), lambda _t: mc.publish(channels.CONTROLLER_PATH, _path(points)))
+    runner.call_at(round(settle_s * 1e6), lambda t: mc.publish(channels.CONTROLLER_PATH, _path(points, t)))
     runner.run_for(settle_s + 0.5)
     runner.run_for(time_limit_s, stop=lambda: mc.phase == Phase.DONE)
     runner.run_for(1.0)  # stand still a moment at the end, as a recording does

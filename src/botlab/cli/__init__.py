@@ -94,6 +94,11 @@ def _main(argv: list[str] | None) -> int:
         # The reader of stdout went away (``| head``): stop quietly, as Unix tools do.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+    except OSError as exc:
+        # a file the job could not read or write (the checks before the work name most of these)
+        where = exc.filename if exc.filename is not None else "a file"
+        print(f"botlab: error: {where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     return int(status or 0)
 
 

@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from botlab.cli.common import add_json, emit
+from botlab.fileio import check_outputs
 from botlab.progress import progress
 
 
@@ -131,7 +132,9 @@ def _import_text(r: dict) -> str:
 def import_carmen(args: argparse.Namespace) -> int:
     from botlab.bridges.carmen import import_carmen as run
 
-    result = run(args.file, args.out or _default_out(args.file), args.true_pose)
+    out = args.out or _default_out(args.file)
+    check_outputs({"--out": out}, (args.file,))
+    result = run(args.file, out, args.true_pose)
     emit(args, result, _import_text)
     return 0
 
@@ -139,7 +142,9 @@ def import_carmen(args: argparse.Namespace) -> int:
 def import_rosbag(args: argparse.Namespace) -> int:
     from botlab.bridges.rosbag import import_rosbag as run
 
-    result = run(args.path, args.out or _default_out(args.path), args.scan_topic, args.odom_topic,
+    out = args.out or _default_out(args.path)
+    check_outputs({"--out": out}, (args.path,))
+    result = run(args.path, out, args.scan_topic, args.odom_topic,
                  args.base_frame, args.map_frame, args.odom_frame)
     emit(args, result, _import_text)
     return 0
@@ -231,6 +236,7 @@ def export_mcap(args: argparse.Namespace) -> int:
     for log in args.logs:
         if not os.path.isfile(log):
             raise LogError(f"{log}: no such log file")
+    check_outputs({"--out": args.out}, (*args.logs, args.map))
     total = sum(os.path.getsize(p) for p in args.logs)
     with progress(total=total, desc="export", unit="B", unit_scale=True) as bar:
         result = run(args.logs, args.out, args.map, args.frame_source, bar.update)
@@ -246,6 +252,7 @@ def export_carmen_sim(args: argparse.Namespace) -> int:
     from botlab.bridges.sim_dataset import make_dataset
     from botlab.cli.common import config_from_args
 
+    check_outputs({"OUT.clf": args.out}, (args.world if Path(args.world).suffix else None,))
     result = make_dataset(args.out, config_from_args(args), args.world, args.laps, args.seed)
     emit(args, result, lambda r: (f"wrote {r['file']}: {r['scans']} scans, {r['odometry']} odometry "
                                   f"poses, {r['duration_s']:.1f} s, {r['travelled_m']:.1f} m in {r['world']}"))

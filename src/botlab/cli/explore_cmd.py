@@ -9,6 +9,7 @@ from botlab.cli.common import add_json, config_from_args, emit, parse_pose
 from botlab.cli.foxglove_cmd import add_foxglove_options, start_foxglove
 from botlab.progress import progress
 from botlab.errors import BotlabError
+from botlab.fileio import check_outputs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -48,6 +49,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.time_limit > 0:
         raise BotlabError(f"--time-limit must be positive, got {args.time_limit}")
     config = config_from_args(args)
+    out = Path(args.out)
+    check_outputs({"--out": out}, folders=("--out",))
+    check_outputs([("--out", out / name) for name in ("map.map", "map.png", "run.log", "summary.json")],
+                  (args.world if Path(args.world).suffix else None,))
     world = load_world(args.world)
     if args.start:
         world = world.with_start(*parse_pose(args.start, "--start"))
@@ -56,7 +61,6 @@ def run(args: argparse.Namespace) -> int:
     if not world.disc_is_free(world.start[0], world.start[1], config.robot.radius):
         raise BotlabError(f"start ({world.start[0]:g}, {world.start[1]:g}) is not free for a robot of "
                           f"radius {config.robot.radius:g} m in world {world.name}")
-    out = Path(args.out)
     mission = build_mission(config, world, args.seed, out, record=not args.no_log)
     stepper = None
     gui = foxglove = None

@@ -6,6 +6,7 @@ import argparse
 
 from botlab.cli.common import add_json, emit, parse_remap
 from botlab.errors import BotlabError
+from botlab.fileio import check_outputs
 from botlab.runtime.bus import UDPM
 from botlab.runtime.lcmlog import log_info
 from botlab.runtime.realtime import RealtimeRunner
@@ -66,6 +67,7 @@ def play(args: argparse.Namespace) -> int:
 
 def record(args: argparse.Namespace) -> int:
     chans = [c for c in args.channels.split(",") if c]
+    check_outputs({"OUT.log": args.output})
     rec = LogRecorder(args.output, chans)
     RealtimeRunner([rec], url=args.url).run(args.duration)
     emit(args, {"file": args.output, "events": rec.writer.count},

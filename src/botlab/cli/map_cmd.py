@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 
+from pathlib import Path
+
 from botlab.cli.common import add_json, emit
+from botlab.fileio import check_outputs
 from botlab.maps.files import load_grid, render_png, save_grid
 
 
@@ -35,6 +38,10 @@ def _summary(grid, path) -> dict:
 
 
 def convert(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    # a .yaml output writes its .pgm beside it
+    sibling = out.with_suffix(".pgm") if out.suffix.lower() in (".yaml", ".yml") else None
+    check_outputs({"OUT": out, "OUT's image": sibling}, (args.input,))
     grid = load_grid(args.input)
     written = save_grid(grid, args.output)
     emit(args, {**_summary(grid, args.input), "written": [str(p) for p in written]},
@@ -43,6 +50,7 @@ def convert(args: argparse.Namespace) -> int:
 
 
 def show(args: argparse.Namespace) -> int:
+    check_outputs({"--png": args.png}, (args.file,))
     grid = load_grid(args.file)
     result = _summary(grid, args.file)
     if args.png:

@@ -11,7 +11,7 @@ import numpy as np
 from botlab.cli.common import add_json, config_from_args, emit, parse_pose
 from botlab.progress import progress
 from botlab.errors import BotlabError
-from botlab.fileio import atomic_path
+from botlab.fileio import atomic_path, check_outputs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -137,6 +137,7 @@ def plan(args: argparse.Namespace) -> int:
     start = parse_pose(args.start, "--start")
     goal = parse_pose(args.goal, "--goal")
     radius = _radius(args, config.planner.robot_radius)
+    check_outputs({"--png": args.png}, (args.map,))
     grid = load_grid(args.map)
     planner = Planner.from_config(config, radius)
     planner.set_map(grid)

@@ -4,10 +4,12 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from botlab.cli.common import add_json, config_from_args, emit, parse_remap
 from botlab.errors import BotlabError
+from botlab.fileio import check_outputs
 from botlab.maps.files import load_grid
 from botlab.slam.replay import slam_on_log
 from botlab.slam.slam import MODES
@@ -40,11 +42,15 @@ def run(args: argparse.Namespace) -> int:
     if args.map and (args.mode or config.slam.mode) != "localization-only":
         raise BotlabError("--map is for --mode localization-only")
     path = Path(args.log)
+    out_map = Path(args.out_map or f"{path.stem}_slam.map")
+    out_log = Path(args.out_log or f"{path.stem}_slam.log")
+    check_outputs({"--out-map": out_map, "--out-log": out_log}, (path, args.map))
+    if os.path.abspath(out_map) == os.path.abspath(out_log):
+        raise BotlabError(f"--out-map and --out-log are the same file {out_map}")
     result = slam_on_log(config, path, mode=args.mode, grid=load_grid(args.map) if args.map else None,
                          num_particles=args.particles,
                          global_localization=args.global_localization or None,
-                         out_map=Path(args.out_map or f"{path.stem}_slam.map"),
-                         out_log=Path(args.out_log or f"{path.stem}_slam.log"),
+                         out_map=out_map, out_log=out_log,
                          remap=parse_remap(args.remap), log_particles=args.log_particles)
     emit(args, result, _text)
     return 0

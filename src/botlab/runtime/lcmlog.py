@@ -26,7 +26,7 @@ import lcm
 
 from botlab import messages
 from botlab.errors import BotlabError
-from botlab.fileio import remove_stale_temps, temp_prefix
+from botlab.fileio import OutputError, output_problem, remove_stale_temps, temp_prefix
 
 SYNC = 0xEDA1DA01
 _HEADER = struct.Struct(">IqqII")
@@ -119,6 +119,9 @@ class LogWriter:
 
     def __init__(self, path: str | Path, keep: bool = False) -> None:
         self.path = Path(path)
+        problem = output_problem(self.path)
+        if problem:
+            raise OutputError(f"{self.path}: {problem}")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         remove_stale_temps(self.path)
         self._tmp = self.path.with_name(f"{temp_prefix(self.path)}tmp")
@@ -136,7 +139,11 @@ class LogWriter:
             self._log.close()
             self._log = None
             _OPEN.remove(self)
-            os.replace(self._tmp, self.path)
+            try:
+                os.replace(self._tmp, self.path)
+            except OSError as exc:
+                self._tmp.unlink(missing_ok=True)
+                raise OutputError(f"{self.path}: cannot be written ({exc.strerror})") from None
 
     def abort(self) -> None:
         """Close and discard (nothing is left at ``path``)."""
