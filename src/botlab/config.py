@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import tomllib
 import typing
 from dataclasses import dataclass
@@ -470,6 +471,26 @@ _RULES.update({
     "exploration.plan_patience": (0.0, None, True), "exploration.home_clearance": (0.0, None, True),
     "exploration.ban_retries": (0, None, False), "exploration.retry_growth": (0.0, None, True),
 })
+# Keys that size memory or work: upper bounds far above any sane use, below what hangs or
+# exhausts the machine (the memory they need together is checked in _check_work).
+_RULES.update({
+    "slam.num_particles": (0.0, 1_000_000, True), "slam.global_particles": (0.0, 5_000_000, True),
+    "slam.map_width": (0.0, 100_000, True), "slam.map_height": (0.0, 100_000, True),
+    "slam.meters_per_cell": (0.001, 10.0, False), "slam.likelihood_upsample": (0.0, 16, True),
+    "slam.ray_stride": (0.0, 100_000, True), "slam.search_points": (0, 1_000_000, True),
+    "slam.map_publish_period": (0.0, None, True), "slam.seed": (0, 2**63 - 1, False),
+    "slam.k1": (0.0, None, False), "slam.k2": (0.0, None, False),
+    **{f"slam.alpha{i}": (0.0, None, False) for i in range(1, 5)},
+    "slam.converged_updates": (0, None, False),
+    "lidar.rays_per_scan": (0.0, 10_000, True), "lidar.scan_period": (0.001, 10.0, False),
+    "sim.physics_rate_hz": (0.0, 100_000, True), "sim.firmware_rate_hz": (0.0, 10_000, True),
+    "sim.seed": (0, 2**63 - 1, False),
+    "wheel_controller.rate_hz": (0.0, 10_000, True), "motion_controller.rate_hz": (0.0, 1_000, True),
+    "exploration.rate_hz": (0.0, 1_000, True), "gui.update_hz": (0.0, 1_000, True),
+    "gui.max_message_bytes": (0.0, 16 * 2**20, True), "gui.max_clients": (0.0, 1_000, True),
+    "velocity_controller.moving_average_length": (0.0, 100_000, True),
+    "exploration.max_home_attempts": (0, 1_000_000, False),
+})
 _CHOICES: dict[str, tuple[str, ...]] = {
     "motion_controller.mode": ("turn-straight", "smooth"),
     "motion_controller.pose_source": ("auto", "SLAM_POSE", "ODOMETRY", "TRUE_POSE"),
@@ -514,7 +535,37 @@ def from_dict(data: dict[str, Any]) -> Config:
     unknown = set(data) - set(sections)
     if unknown:
         raise ConfigError(f"unknown config key {sorted(unknown)[0]}")
-    return Config(**sections)
+    config = Config(**sections)
+    _check_work(config)
+    return config
+
+
+def _memory_bytes() -> int:
+    """This machine's physical memory."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 8 * 2**30
+
+
+def _check_work(c: Config) -> None:
+    """Keys that together size memory: the map (int8 cells, a float32 likelihood table
+    ``likelihood_upsample`` squared times finer, a distance grid) and the particles (about 100
+    bytes each, and a ray per particle per scan in float64). Refused beyond half of memory."""
+    if c.lidar.min_range >= c.lidar.max_range:
+        raise ConfigError(f"config key lidar.min_range: must be below lidar.max_range ({c.lidar.max_range:g}), "
+                          f"got {c.lidar.min_range:g}")
+    s = c.slam
+    cells = s.map_width * s.map_height
+    need = cells * (1 + 8 + 4 * s.likelihood_upsample ** 2) \
+        + max(s.num_particles, s.global_particles) * (100 + 8 * c.lidar.rays_per_scan // max(1, s.ray_stride))
+    have = _memory_bytes()
+    if need > have / 2:
+        raise ConfigError(
+            f"config keys slam.map_width x slam.map_height ({s.map_width} x {s.map_height}), "
+            f"slam.likelihood_upsample ({s.likelihood_upsample}) and slam.num_particles / "
+            f"global_particles ({s.num_particles} / {s.global_particles}) need about "
+            f"{need / 2**30:.1f} GiB, more than half of this machine's {have / 2**30:.1f} GiB")
 
 
 def _parse_value(text: str) -> Any:

@@ -21,6 +21,27 @@ from botlab.errors import BotlabError
 _SYSTEM = (Path("/proc"), Path("/sys"), Path("/dev"))
 
 
+def read_yaml(path: Path, max_bytes: int):
+    """The YAML document at ``path``, refusing a file over ``max_bytes`` (ValueError) and
+    aliases (``yaml.YAMLError``: ``*name`` can grow a small file without bound, the "billion
+    laughs"); OSError and UnicodeDecodeError as they come."""
+    import yaml
+
+    class NoAliasLoader(yaml.SafeLoader):
+        def compose_node(self, parent, index):
+            if self.check_event(yaml.AliasEvent):
+                raise yaml.YAMLError("aliases are not allowed")
+            return super().compose_node(parent, index)
+
+    if path.exists() and not path.is_file():
+        raise ValueError(f"{path}: not a regular file")
+    with path.open("rb") as fh:
+        data = fh.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise ValueError(f"{path}: over {max_bytes} bytes, too large for this YAML file")
+    return yaml.load(data.decode("utf-8"), Loader=NoAliasLoader)
+
+
 class OutputError(BotlabError):
     """An output path that cannot be written (a folder, under a file, a kernel file system,
     no permission) or that is one of the job's inputs; the message names the path."""

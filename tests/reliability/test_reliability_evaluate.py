@@ -150,3 +150,89 @@ def test_a_localization_job_gives_its_table_row(tmp_path):
     (row,) = ev.summarize(got)
     assert row["mission"] == "localize" and row["errors"] == 0 and row["converged"]["n"] == 1
     assert "| slip | 1 |" in ev.table_markdown([row])
+
+
+# ----- worker processes that die ------------------------------------------------------------
+
+def _children(pid: int) -> dict[int, str]:
+    """Child processes of ``pid``: pid -> command line."""
+    import os
+
+    out = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{d}/cmdline", "rb") as fh:
+                cmd = fh.read().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == pid:
+            out[int(d)] = cmd
+    return out
+
+
+def _workers(pid: int) -> list[int]:
+    return [p for p, cmd in _children(pid).items() if "spawn_main" in cmd and "resource_tracker" not in cmd]
+
+
+def _start_evaluation(out, seeds: str, time_limit: float):
+    import subprocess
+    import sys
+
+    argv = [sys.executable, "-m", "botlab", "evaluate", "--worlds", "maze:1:4x4", "--seeds", seeds,
+            "--time-limit", str(time_limit), "--workers", "2", "--out", str(out), "--json"]
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait(cond, timeout: float = 300.0) -> None:
+    import time
+
+    t0 = time.monotonic()
+    while not cond():
+        assert time.monotonic() - t0 < timeout
+        time.sleep(0.1)
+
+
+def test_evaluate_survives_a_sigkilled_worker(tmp_path):
+    """One of two workers is SIGKILLed mid-run: its job runs again, the other worker's runs are
+    kept, and every run is recorded."""
+    import os
+    import signal
+
+    out = tmp_path / "ev"
+    proc = _start_evaluation(out, "0-5", 8.0)
+    try:
+        _wait(lambda: len(_workers(proc.pid)) == 2 and (out / "runs").is_dir()
+              and len(list((out / "runs").glob("*.json"))) >= 1)
+        victim = _workers(proc.pid)[0]
+        os.kill(victim, signal.SIGKILL)
+        stdout, stderr = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, stderr  # short runs time out: not a success, but all ran
+    assert "Traceback" not in stderr
+    s = json.loads(stdout)
+    assert s["runs"] == 6 and not s["errors"]
+    assert len(list((out / "runs").glob("*.json"))) == 6
+    assert all(json.loads(p.read_text())["status"] != "error" for p in (out / "runs").glob("*.json"))
+
+
+def test_killing_the_evaluation_ends_its_workers(tmp_path):
+    import os
+    import signal
+
+    proc = _start_evaluation(tmp_path / "ev", "0-9", 60.0)
+    try:
+        _wait(lambda: len(_workers(proc.pid)) == 2)
+        children = list(_children(proc.pid))
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    _wait(lambda: not any(os.path.exists(f"/proc/{c}") and open(f"/proc/{c}/stat").read().split()[2] != "Z"
+                          for c in children), timeout=30)

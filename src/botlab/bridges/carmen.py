@@ -40,7 +40,7 @@ import gzip
 import io
 import math
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -97,7 +97,31 @@ class CarmenLog:
     skipped: Counter = field(default_factory=Counter)
 
 
-def _open_text(path: Path) -> IO[str]:
+# Longest line read (a laser line of 10,000 readings is about 100 KB); a longer one is damage.
+MAX_LINE = 1_000_000
+# Timestamps (s) beyond this are damage (and would not fit a utime in int64 us).
+MAX_TIMESTAMP = 1e11
+
+
+def _open_lines(path: Path) -> Iterator[tuple[int, str]]:
+    """``(line number, text)`` of each line, each decoded as ASCII on its own (so that an error
+    names its own line) and at most :data:`MAX_LINE` characters long."""
+    with _open_binary(path) as fh:
+        lineno = 0
+        while True:
+            raw = fh.readline(MAX_LINE + 1)
+            if not raw:
+                return
+            lineno += 1
+            if len(raw) > MAX_LINE:
+                raise CarmenError(f"{path}:{lineno}: a line longer than {MAX_LINE} bytes (is this a CARMEN log?)")
+            try:
+                yield lineno, raw.decode("ascii")
+            except UnicodeDecodeError:
+                raise CarmenError(f"{path}:{lineno}: not ASCII text (is this a CARMEN log?)") from None
+
+
+def _open_binary(path: Path) -> IO[bytes]:
     try:
         raw = path.open("rb")
     except FileNotFoundError:
@@ -105,8 +129,7 @@ def _open_text(path: Path) -> IO[str]:
     except IsADirectoryError:
         raise CarmenError(f"{path}: is a directory, not a CARMEN log") from None
     magic = raw.peek(2)[:2] if hasattr(raw, "peek") else b""
-    stream = gzip.GzipFile(fileobj=raw) if magic == b"\x1f\x8b" else raw
-    return io.TextIOWrapper(stream, encoding="ascii", errors="strict")
+    return gzip.GzipFile(fileobj=raw) if magic == b"\x1f\x8b" else raw
 
 
 class _Fields:
@@ -163,6 +186,8 @@ class _Fields:
     def timestamp(self) -> int:
         """``ipc_timestamp`` in us; then at most ``ipc_hostname logger_timestamp`` may follow."""
         t = self.float("ipc_timestamp")
+        if not 0 <= t <= MAX_TIMESTAMP:
+            raise self.fail(f"ipc_timestamp {t:g} is out of range [0, {MAX_TIMESTAMP:g}] s")
         left = len(self.tokens) - self.i
         if left > 2:
             raise self.fail(f"{left} fields after the timestamp where at most 2 (hostname, logger "
@@ -237,36 +262,33 @@ def read_carmen(path: str | Path) -> CarmenLog:
     skipped: Counter = Counter()
     lineno = 0
     try:
-        with _open_text(path) as fh:
-            for lineno, line in enumerate(fh, 1):
-                tokens = line.split()
-                if not tokens or tokens[0].startswith("#"):
-                    continue
-                kind = tokens[0]
-                f = _Fields(tokens, f"{path}:{lineno}")
-                if kind in _FRONT_LASERS:
-                    scans.append(_parse_laser(kind, f, lineno))
-                elif kind in _POSELESS_LASERS:
-                    poseless.append(_parse_laser(kind, f, lineno))
-                elif kind == "ODOM":
-                    x, y, th = f.pose("odometry")
-                    for name in ("tv", "rv", "accel"):
-                        f.float(name)
-                    odom.append((f.timestamp(), x, y, th))
-                elif kind == "TRUEPOS":
-                    x, y, th = f.pose("true pose")
-                    f.pose("odometry pose")
-                    truepos.append((f.timestamp(), x, y, th))
-                elif kind == "PARAM":
-                    if len(tokens) < 3:
-                        raise f.fail("expected 'PARAM name value'")
-                    params[tokens[1]] = tokens[2]
-                elif kind[:1].isupper():
-                    skipped[kind] += 1
-                else:
-                    raise f.fail("not a CARMEN message name (is this a CARMEN log?)")
-    except UnicodeDecodeError:
-        raise CarmenError(f"{path}:{lineno + 1}: not ASCII text (is this a CARMEN log?)") from None
+        for lineno, line in _open_lines(path):
+            tokens = line.split()
+            if not tokens or tokens[0].startswith("#"):
+                continue
+            kind = tokens[0]
+            f = _Fields(tokens, f"{path}:{lineno}")
+            if kind in _FRONT_LASERS:
+                scans.append(_parse_laser(kind, f, lineno))
+            elif kind in _POSELESS_LASERS:
+                poseless.append(_parse_laser(kind, f, lineno))
+            elif kind == "ODOM":
+                x, y, th = f.pose("odometry")
+                for name in ("tv", "rv", "accel"):
+                    f.float(name)
+                odom.append((f.timestamp(), x, y, th))
+            elif kind == "TRUEPOS":
+                x, y, th = f.pose("true pose")
+                f.pose("odometry pose")
+                truepos.append((f.timestamp(), x, y, th))
+            elif kind == "PARAM":
+                if len(tokens) < 3:
+                    raise f.fail("expected 'PARAM name value'")
+                params[tokens[1]] = tokens[2]
+            elif kind[:1].isupper() and len(kind) <= 64:
+                skipped[kind] += 1
+            else:
+                raise f.fail("not a CARMEN message name (is this a CARMEN log?)")
     except (EOFError, OSError) as exc:
         raise CarmenError(f"{path}:{lineno + 1}: cannot read: {exc}") from None
     if not scans:

@@ -18,18 +18,21 @@ Message times are ``header.stamp`` (the bag's receive time where a stamp is zero
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import yaml
 from scipy.spatial.transform import Rotation, Slerp
 
 import mbot_lcm_msgs as msgs
 from botlab.bridges.events import EventList
 from botlab.errors import BotlabError
-from botlab.messages import channels, lidar_cw_angles, pose_msg
+from botlab.fileio import read_yaml
 from botlab.geometry import wrap_angle
+from botlab.messages import channels, lidar_cw_angles, pose_msg
 
 SCAN_TYPE = "sensor_msgs/msg/LaserScan"
 ODOM_TYPE = "nav_msgs/msg/Odometry"
@@ -52,7 +55,11 @@ def _stamp_ns(header, bag_ns: int) -> int:
 
 
 def _quat(q) -> list[float]:
-    return [q.x, q.y, q.z, q.w]
+    """(x, y, z, w); ValueError for one that is not a rotation (zero or not finite)."""
+    v = [float(q.x), float(q.y), float(q.z), float(q.w)]
+    if not all(map(math.isfinite, v)) or sum(c * c for c in v) < 1e-12:
+        raise ValueError(f"a quaternion that is not a rotation: {v}")
+    return v
 
 
 @dataclass
@@ -159,11 +166,20 @@ def _open(path: Path, typestore):
 
     if not path.exists():
         raise RosbagError(f"{path}: no such bag")
+    meta = path / "metadata.yaml"
+    if meta.exists():
+        # checked before rosbags reads it: no aliases (unbounded growth), at most 1 MB
+        try:
+            read_yaml(meta, 2**20)
+        except (ValueError, OSError, yaml.YAMLError) as exc:  # UnicodeDecodeError is a ValueError
+            first = (str(exc).strip().splitlines() or [""])[0][:200]
+            raise RosbagError(f"{meta}: not a ROS 2 bag's metadata ({type(exc).__name__}: {first})") from None
     try:
         reader = AnyReader([path], default_typestore=typestore)
         reader.open()
     except Exception as exc:  # rosbags raises several types for unreadable files
-        raise RosbagError(f"{path}: not a readable ROS bag ({type(exc).__name__}: {exc})") from None
+        first = (str(exc).strip().splitlines() or [""])[0][:200]
+        raise RosbagError(f"{path}: not a readable ROS bag ({type(exc).__name__}: {first})") from None
     return reader
 
 
@@ -227,12 +243,16 @@ def import_rosbag(path: str | Path, out: str | Path, scan_topic: str | None = No
                         tree.add(tr.header.frame_id, tr.child_frame_id, _stamp_ns(tr.header, bag_ns),
                                  (v.x, v.y, v.z), _quat(tr.transform.rotation), static)
         except Exception as exc:  # a corrupt record or a message its definition does not fit
-            raise RosbagError(f"{path}: cannot read a message ({type(exc).__name__}: {exc})") from None
+            first = (str(exc).strip().splitlines() or [""])[0][:200]
+            raise RosbagError(f"{path}: cannot read a message ({type(exc).__name__}: {first})") from None
     finally:
         reader.close()
     if not scans:
         raise RosbagError(f"{path}: topic {scan_conns[0].topic} has no messages")
-    tree.build()
+    try:
+        tree.build()
+    except RosbagError as exc:
+        raise RosbagError(f"{path}: {exc}") from None
     return _write(path, out, scans, odom, odom_child, tree, base_frame, map_frame, odom_frame,
                   scan_conns[0].topic, odom_conns[0].topic if odom_conns else None)
 

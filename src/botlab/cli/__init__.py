@@ -55,6 +55,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _first_line(record: logging.LogRecord) -> bool:
+    """Keep only the warning's own text (``warnings`` adds the file, line and source)."""
+    text = record.getMessage()
+    head = text.split(": ", 1)[1] if ": " in text.split("\n", 1)[0] else text
+    record.msg, record.args = head.split("\n", 1)[0].strip(), ()
+    return True
+
+
 def _terminate(*_args) -> None:
     raise Terminated()
 
@@ -76,6 +84,9 @@ def _main(argv: list[str] | None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="botlab: %(message)s")
+    # a library's warning (Pillow, NumPy) is one "botlab: ..." line, not its source line too
+    logging.captureWarnings(True)
+    logging.getLogger("py.warnings").addFilter(_first_line)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

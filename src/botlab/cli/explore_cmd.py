@@ -39,11 +39,12 @@ def _text(r: dict) -> str:
     return (f"{r['world']}: {r['status']} in {r['sim_seconds']:.0f} simulated s ({r['wall_seconds']:.1f} s wall); "
             f"driven {r['distance_driven_m']:.1f} m, {r['collisions']} collisions, home error "
             f"{r['home_error_m'] * 100:.1f} cm, coverage {r['coverage']:.3f}, map accuracy "
-            f"{r['map_accuracy']:.3f}" + (f"\nwrote {r['files']['summary']}" if r.get("files") else ""))
+            f"{r['map_accuracy']:.3f}" + (f" ({r['reason']})" if r["status"] != "completed" and r["reason"] else "")
+            + (f"\nwrote {r['files']['summary']}" if r.get("files") else ""))
 
 
 def run(args: argparse.Namespace) -> int:
-    from botlab.missions.explore import build_mission, mission_succeeded, run_mission
+    from botlab.missions.explore import build_mission, install_mission_faults, mission_succeeded, run_mission
     from botlab.sim.worlds import load_world
 
     if not args.time_limit > 0:
@@ -62,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
         raise BotlabError(f"start ({world.start[0]:g}, {world.start[1]:g}) is not free for a robot of "
                           f"radius {config.robot.radius:g} m in world {world.name}")
     mission = build_mission(config, world, args.seed, out, record=not args.no_log)
+    install_mission_faults(mission, args.seed)  # the [faults] keys (none by default)
     stepper = None
     gui = foxglove = None
     if args.gui:

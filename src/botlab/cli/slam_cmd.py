@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
                          out_map=out_map, out_log=out_log,
                          remap=parse_remap(args.remap), log_particles=args.log_particles)
     emit(args, result, _text)
-    return 0
+    return 1 if result["log_problem"] else 0  # a damaged log: the job ran on part of it
 
 
 def _text(r: dict) -> str:

@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 from PIL import Image, PngImagePlugin, UnidentifiedImageError
 
-from botlab.fileio import atomic_open, atomic_path
+from botlab.fileio import atomic_open, atomic_path, read_yaml
 from botlab.maps.grid import MapFileError, OccupancyGrid
 
 ROS_OCCUPIED, ROS_FREE, ROS_UNKNOWN = 0, 254, 205
@@ -55,7 +55,24 @@ def save_grid(grid: OccupancyGrid, path: str | Path) -> list[Path]:
     raise MapFileError(f"{path}: unknown map format {ext or '(no extension)'}: use .map, .yaml, .png or .pgm")
 
 
+# A map_server YAML is a few lines; anything bigger is not one.
+MAX_YAML_BYTES = 65536
+
+
+def _finite(path: Path, key: str, value, positive: bool = False) -> float:
+    """``value`` as a finite float (positive with ``positive``), else :class:`MapFileError`."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError, OverflowError):
+        v = math.nan
+    if not math.isfinite(v) or (positive and not v > 0):
+        raise MapFileError(f"{path}: {key} must be a finite{' positive' if positive else ''} number, got {str(value)[:40]}")
+    return v
+
+
 def _open_image(path: Path) -> np.ndarray:
+    if path.exists() and not path.is_file():
+        raise MapFileError(f"{path}: not a regular file")
     try:
         with Image.open(path) as im:
             return np.asarray(im.convert("L"), dtype=np.uint8)
@@ -73,12 +90,9 @@ def _load_image(path: Path) -> OccupancyGrid:
         with Image.open(path) as im:
             meta = dict(getattr(im, "text", {}) or {})
     h, w = grey.shape
-    try:
-        mpc = float(meta.get("botlab:meters_per_cell", 0.05))
-        ox = float(meta.get("botlab:origin_x", -w * mpc / 2))
-        oy = float(meta.get("botlab:origin_y", -h * mpc / 2))
-    except ValueError:
-        raise MapFileError(f"{path}: bad botlab metadata in the PNG text chunks") from None
+    mpc = _finite(path, "PNG text botlab:meters_per_cell", meta.get("botlab:meters_per_cell", 0.05), True)
+    ox = _finite(path, "PNG text botlab:origin_x", meta.get("botlab:origin_x", -w * mpc / 2))
+    oy = _finite(path, "PNG text botlab:origin_y", meta.get("botlab:origin_y", -h * mpc / 2))
     if path.suffix.lower() == ".pgm":
         cells = _trinary(grey, 0.65, 0.196, False)
     else:
@@ -97,15 +111,18 @@ def _trinary(grey: np.ndarray, occ: float, free: float, negate: bool) -> np.ndar
 
 def _load_ros(path: Path) -> OccupancyGrid:
     try:
-        meta = yaml.safe_load(path.read_text())
+        meta = read_yaml(path, MAX_YAML_BYTES)
     except FileNotFoundError:
         raise MapFileError(f"{path}: no such file") from None
     except UnicodeDecodeError:
         raise MapFileError(f"{path}:1: not UTF-8 text (is this a map_server YAML file?)") from None
+    except ValueError as exc:  # too large, not a regular file
+        raise MapFileError(str(exc)) from None
     except yaml.YAMLError as exc:
         line = getattr(getattr(exc, "problem_mark", None), "line", None)
         where = f":{line + 1}" if line is not None else ""
-        raise MapFileError(f"{path}{where}: not valid YAML") from None
+        why = " (aliases are not allowed)" if "aliases" in str(exc) else ""
+        raise MapFileError(f"{path}{where}: not valid YAML{why}") from None
     if not isinstance(meta, dict):
         raise MapFileError(f"{path}:1: expected a map_server YAML mapping")
     for key in ("image", "resolution", "origin"):
@@ -114,16 +131,22 @@ def _load_ros(path: Path) -> OccupancyGrid:
     origin = meta["origin"]
     if not (isinstance(origin, list) and len(origin) >= 2 and all(isinstance(v, (int, float)) for v in origin)):
         raise MapFileError(f"{path}: key 'origin' must be [x, y, yaw]")
-    if len(origin) > 2 and abs(float(origin[2])) > 1e-9:
-        raise MapFileError(f"{path}: key 'origin': a rotated map (yaw {origin[2]}) is not supported")
+    ox, oy = (_finite(path, "key 'origin'", v) for v in origin[:2])
+    yaw = _finite(path, "key 'origin' yaw", origin[2]) if len(origin) > 2 else 0.0
+    if abs(yaw) > 1e-9:
+        raise MapFileError(f"{path}: key 'origin': a rotated map (yaw {yaw:g}) is not supported")
     try:
         mpc = float(meta["resolution"])
         occ = float(meta.get("occupied_thresh", 0.65))
         free = float(meta.get("free_thresh", 0.196))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise MapFileError(f"{path}: resolution and thresholds must be numbers") from None
     if not mpc > 0:
         raise MapFileError(f"{path}: key 'resolution' must be positive")
+    if not math.isfinite(mpc):
+        raise MapFileError(f"{path}: key 'resolution' must be finite")
+    if not isinstance(meta["image"], str):
+        raise MapFileError(f"{path}: key 'image' must be a file name")
     negate = bool(meta.get("negate", 0))
     mode = meta.get("mode", "trinary")
     grey = _open_image(path.parent / str(meta["image"]))
@@ -137,7 +160,7 @@ def _load_ros(path: Path) -> OccupancyGrid:
         cells = _trinary(grey, occ, free, negate)
     else:
         raise MapFileError(f"{path}: key 'mode': {mode!r} is not supported (trinary, scale)")
-    return OccupancyGrid(float(origin[0]), float(origin[1]), mpc, np.flipud(cells))
+    return OccupancyGrid(ox, oy, mpc, np.flipud(cells))
 
 
 def _ros_grey(grid: OccupancyGrid) -> np.ndarray:

@@ -5,8 +5,10 @@ A job is one (mission, world, seed, fault) run; its result is one JSON file unde
 ``OUT/runs/``, written atomically when the job ends, with a hash of everything that decides the
 run (mission, world, seed, fault, time limit, resolved configuration). An evaluation started
 again skips every job whose file is there with the same hash, so a stopped evaluation goes on
-where it left off. Jobs run in local worker processes (:class:`concurrent.futures.ProcessPoolExecutor`)
-or, given an address, on a Ray cluster.
+where it left off. Jobs run in local worker processes or, given an address, on a Ray cluster.
+A local worker that dies (killed, out of memory) costs only its own job, which is run once more
+on a fresh worker and recorded as failed if that worker dies too; the other workers go on.
+Workers die with the evaluation (Linux ``PR_SET_PDEATHSIG``): killing it leaves none behind.
 
 The table groups runs by mission and fault (and by world on request). Shares (completed,
 succeeded, recovered) carry a 95 % Wilson score interval (Wilson, "Probable inference, the law
@@ -16,16 +18,18 @@ interval (Efron and Tibshirani, 1993; 2000 resamples, fixed seed).
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import json
 import math
 import re
+import signal
 import tempfile
 import traceback
+from collections import Counter
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
+from multiprocessing import connection, get_context
 from pathlib import Path
 
 import numpy as np
@@ -167,26 +171,11 @@ def _explore(job: Job, config: Config, time_limit_s: float) -> dict:
 
 
 def _run_explore(job: Job, config: Config, world, time_limit_s: float) -> dict:
-    from botlab.control.motion_controller_node import MotionControllerNode
-    from botlab.missions.explore import build_mission, mission_succeeded, run_mission
-    from botlab.planning.exploration_node import ExplorationNode
-    from botlab.sim.faults import Restartable, install_faults
-    from botlab.slam.slam_node import SlamNode
+    from botlab.missions.explore import build_mission, install_mission_faults, mission_succeeded, run_mission
 
     m = build_mission(config, world, job.seed, None, record=False)
     cfg = m.config
-
-    def node(name: str):
-        return next(n for n in m.runner.nodes if n.name == name)
-
-    restartable = {
-        "slam": Restartable(m.slam, lambda: SlamNode(cfg, mode="full"),
-                            lambda n: setattr(m, "slam", n)),
-        "motion_controller": Restartable(node("motion_controller"), lambda: MotionControllerNode(cfg)),
-        "exploration": Restartable(m.exploration, lambda: ExplorationNode(cfg),
-                                   lambda n: setattr(m, "exploration", n)),
-    }
-    faults = install_faults(m.runner, cfg, job.seed, m.sim.sim, restartable)
+    faults = install_mission_faults(m, job.seed)
     summary = run_mission(m, time_limit_s)
     summary.pop("coverage_over_time", None)
     report = faults.report()
@@ -246,17 +235,95 @@ def run_jobs(jobs: list[Job], config: Config, time_limit_s: float, out_dir: Path
         for job in todo:
             finished(job, run_job(asdict(job), cfg, time_limit_s))
     else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            pending = {pool.submit(run_job, asdict(j), cfg, time_limit_s): j for j in todo}
-            try:
-                while pending:
-                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                    for fut in done:
-                        finished(pending.pop(fut), fut.result())
-            except BaseException:
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
+        _run_local(todo, cfg, time_limit_s, workers, finished)
     return results
+
+
+def _die_with_parent() -> None:
+    """Have the kernel kill this process when its parent dies (Linux; elsewhere a no-op)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass  # not Linux: workers then end when they next read from the closed pipe
+
+
+def _worker(conn: connection.Connection) -> None:
+    """A worker process: run the jobs sent on ``conn`` until it sends None or closes."""
+    _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    while True:
+        try:
+            task = conn.recv()
+        except EOFError:
+            return
+        if task is None:
+            return
+        conn.send(run_job(*task))
+
+
+def _died(job: Job, cfg: dict, time_limit_s: float, exitcode: int | None) -> dict:
+    how = f"killed by signal {-exitcode}" if exitcode is not None and exitcode < 0 else f"exit code {exitcode}"
+    return {"job": asdict(job), "settings_hash": settings_hash(job_settings(job, from_dict(cfg), time_limit_s)),
+            "status": "error", "success": False,
+            "error": f"WorkerDied: the worker process running this job died twice ({how})"}
+
+
+def _run_local(todo: list[Job], cfg: dict, time_limit_s: float, workers: int,
+               finished: Callable[[Job, dict], None], retries: int = 1) -> None:
+    """Run ``todo`` on ``workers`` worker processes; a job whose worker dies runs again on a
+    fresh one (``retries`` times), then is recorded as failed."""
+    ctx = get_context("spawn")
+    queue = list(todo)
+    attempts: Counter[Job] = Counter()
+    idle: list[tuple] = []
+    busy: dict = {}  # parent end of the pipe -> (process, job)
+
+    def start() -> tuple:
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_worker, args=(child,), daemon=True)
+        proc.start()
+        child.close()
+        return proc, parent
+
+    try:
+        while queue or busy:
+            while queue and len(busy) < workers:
+                proc, conn = idle.pop() if idle else start()
+                job = queue.pop(0)
+                conn.send((asdict(job), cfg, time_limit_s))
+                busy[conn] = (proc, job)
+            ready = set(connection.wait([*busy, *(p.sentinel for p, _ in busy.values())]))
+            for conn, (proc, job) in list(busy.items()):
+                if conn not in ready and proc.sentinel not in ready:
+                    continue
+                try:
+                    record = conn.recv() if conn.poll() else None
+                except (EOFError, OSError):
+                    record = None
+                if record is not None:
+                    del busy[conn]
+                    idle.append((proc, conn))
+                    finished(job, record)
+                elif not proc.is_alive():
+                    del busy[conn]
+                    proc.join()
+                    conn.close()
+                    attempts[job] += 1
+                    if attempts[job] <= retries:
+                        queue.insert(0, job)
+                    else:
+                        finished(job, _died(job, cfg, time_limit_s, proc.exitcode))
+        for _, conn in idle:
+            conn.send(None)
+    finally:
+        # done: the idle workers were told to stop; interrupted: every worker is killed now
+        for proc, conn in idle + [(p, c) for c, (p, _) in busy.items()]:
+            proc.join(timeout=0 if busy else 5)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+            conn.close()
 
 
 def _run_ray(todo: list[Job], cfg: dict, time_limit_s: float, address: str, workers: int,

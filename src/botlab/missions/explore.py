@@ -25,6 +25,7 @@ from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder
+from botlab.sim.faults import InstalledFaults, Restartable, install_faults
 from botlab.sim.sim_node import SimNode
 from botlab.sim.world import World
 from botlab.maps.files import render_png
@@ -99,6 +100,20 @@ def build_mission(config: Config, world: World, seed: int, out_dir: Path | None 
     return Mission(config, world, runner, sim, slam, exploration, monitor, out_dir, recorder)
 
 
+def install_mission_faults(m: Mission, seed: int) -> InstalledFaults:
+    """The faults of ``m.config.faults`` (:func:`botlab.sim.faults.install_faults`), with SLAM,
+    the motion controller and exploration restartable."""
+    cfg = m.config
+    controller = next(n for n in m.runner.nodes if n.name == MotionControllerNode.name)
+    restartable = {
+        "slam": Restartable(m.slam, lambda: SlamNode(cfg, mode="full"), lambda n: setattr(m, "slam", n)),
+        "motion_controller": Restartable(controller, lambda: MotionControllerNode(cfg)),
+        "exploration": Restartable(m.exploration, lambda: ExplorationNode(cfg),
+                                   lambda n: setattr(m, "exploration", n)),
+    }
+    return install_faults(m.runner, cfg, seed, m.sim.sim, restartable)
+
+
 def _finished(m: Mission) -> bool:
     return m.exploration.core.state in (State.COMPLETED_EXPLORATION, State.FAILED_EXPLORATION)
 
@@ -135,11 +150,15 @@ def summarize(m: Mission, wall_s: float) -> dict:
     true = m.monitor.true_pose or home
     status = {State.COMPLETED_EXPLORATION: "completed", State.FAILED_EXPLORATION: "failed"}.get(
         core.state, "timed out")
+    reason = core.reason
+    if status == "completed" and score.coverage == 0:
+        # "completed" with nothing mapped (a lidar that sees nothing): no exploration took place
+        status, reason = "failed", "no map was made (coverage 0)"
     summary = {
         "world": m.world.name,
         "status": status,
         "state": core.state.name.lower(),
-        "reason": core.reason,
+        "reason": reason,
         "sim_seconds": round(m.runner.utime / 1e6, 2),
         "wall_seconds": round(wall_s, 2),
         "distance_driven_m": round(m.monitor.distance, 3),
@@ -164,6 +183,7 @@ def summarize(m: Mission, wall_s: float) -> dict:
 
 
 def mission_succeeded(summary: dict, home_tolerance: float = 0.05) -> bool:
-    """The mission's own goal: completed, no collision, home within the tolerance."""
-    return (summary["status"] == "completed" and summary["collisions"] == 0
+    """The mission's own goal: completed with a map made, no collision, home within the
+    tolerance."""
+    return (summary["status"] == "completed" and summary["coverage"] > 0 and summary["collisions"] == 0
             and summary["home_error_m"] <= home_tolerance)

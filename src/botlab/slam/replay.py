@@ -24,9 +24,10 @@ from botlab.control.maebot_odometry_node import MaebotOdometry
 from botlab.errors import BotlabError
 from botlab.maps.files import save_grid
 from botlab.maps.grid import OccupancyGrid
+from botlab import messages
 from botlab.messages import CHANNEL_TYPES, channels
 from botlab.progress import progress
-from botlab.runtime.lcmlog import LogReader
+from botlab.runtime.lcmlog import LogError, LogReader
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder, LogReplay
@@ -53,13 +54,42 @@ class _PoseCollector(Node):
         return a[:, 0].astype(np.int64), a[:, 1:]
 
 
-def _scan_log(path: Path, remap: dict[str, str]) -> tuple[dict[str, int], str | None]:
+# Longest pause between two events replayed (simulated time runs through a gap timer by timer).
+MAX_LOG_GAP_S = 24 * 3600.0
+
+
+def _scan_log(path: Path, remap: dict[str, str]) -> tuple[dict[str, int], str | None, int]:
+    """Events per channel (after remapping), the damage that stopped reading (or None), and
+    the offset (us) of the messages' own clock from the log's timestamps (the median over the
+    first messages that carry a ``utime``: a robot's log keeps its robot's clock beside the
+    logger's). :class:`LogError` for a log that cannot be replayed (nothing readable, a time
+    gap beyond :data:`MAX_LOG_GAP_S`)."""
     reader = LogReader(path)
     counts: dict[str, int] = {}
+    offsets: list[int] = []
+    last = None
     for ev in reader:
+        if len(offsets) < 50:
+            t = messages.type_for(ev.data, remap.get(ev.channel, ev.channel))
+            utime = _utime(t, ev.data) if t is not None else None
+            if utime is not None:
+                offsets.append(utime - ev.timestamp)
+        if last is not None and abs(ev.timestamp - last) > MAX_LOG_GAP_S * 1e6:
+            raise LogError(f"{path}: event {ev.eventnum} is {abs(ev.timestamp - last) / 1e6:.3g} s from "
+                           f"the one before it (more than {MAX_LOG_GAP_S:g} s): damaged timestamps?")
+        last = ev.timestamp
         ch = remap.get(ev.channel, ev.channel)
         counts[ch] = counts.get(ch, 0) + 1
-    return counts, reader.problem()
+    if not counts and reader.problem():
+        raise LogError(reader.problem())
+    return counts, reader.problem(), int(np.median(offsets)) if offsets else 0
+
+
+def _utime(t: type, data: bytes) -> int | None:
+    """The ``utime`` of an encoded message of type ``t`` (its first field when it has one)."""
+    if not t.__slots__ or t.__slots__[0] != "utime" or len(data) < 16:
+        return None
+    return int.from_bytes(data[8:16], "big", signed=True)
 
 
 def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: str | None = None,
@@ -75,7 +105,7 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
     remap = remap or {}
     if grid is not None and mode != "localization-only":
         raise BotlabError("--map is for --mode localization-only")
-    counts, problem = _scan_log(path, remap)
+    counts, problem, clock_offset = _scan_log(path, remap)
     if channels.LIDAR not in counts:
         raise BotlabError(f"{path}: no {channels.LIDAR} channel (have {', '.join(sorted(counts)) or 'none'}); "
                           f"rename the lidar's with --remap NAME=LIDAR")
@@ -99,8 +129,9 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
     recorder = LogRecorder(out_log, recorded + [channels.ODOMETRY, channels.TRUE_POSE], keep=False)
     collector = _PoseCollector((channels.SLAM_POSE, channels.ODOMETRY, channels.TRUE_POSE))
     nodes += [slam, collector, recorder]
-    first = replay.first_timestamp()
-    runner = LockstepRunner([replay, *nodes], start_utime=first or 0)
+    # replayed on the messages' own clock, so that each message's utime is near the nodes' now
+    start = (replay.first_timestamp() or 0) + clock_offset
+    runner = LockstepRunner([replay, *nodes], start_utime=start)
     total = sum(counts[c] for c in keep)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     with progress(total=total, desc="slam", unit="msg") as bar:
@@ -110,7 +141,7 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
                 bar.update(replay.count - seen)
                 seen = replay.count
         bar.update(replay.count - seen)
-    log_span = (runner.utime - (first or 0)) / 1e6
+    log_span = (runner.utime - start) / 1e6
     slam.publish_map(runner.utime)  # the final map, into the output log
     runner.bus.handle_pending()
     runner.stop()
