@@ -88,6 +88,61 @@ def _gui(text: str | bytes, limit: int = 65536) -> Callable[[Path], object]:
     return lambda d: parse_client_message(text, limit)
 
 
+def _png_meta(value: str) -> Callable[[Path], object]:
+    def run(d: Path):
+        from PIL import Image, PngImagePlugin
+
+        info = PngImagePlugin.PngInfo()
+        info.add_text("botlab:meters_per_cell", value)
+        Image.fromarray(np.full((4, 4), 255, np.uint8)).save(d / "m.png", pnginfo=info)
+        return load_grid(d / "m.png")
+    return run
+
+
+def _fifo_image(d: Path):
+    import os
+
+    os.mkfifo(d / "m.pgm")
+    return load_grid(_file("m.yaml", "image: m.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")(d))
+
+
+def _carmen(text: str | bytes) -> Callable[[Path], object]:
+    return lambda d: read_carmen(_file("c.log", text)(d))
+
+
+def _slam_log(events: list[tuple[int, bytes]]) -> Callable[[Path], object]:
+    def run(d: Path):
+        from botlab.cli.slam_cmd import _scan_log
+
+        with LogWriter(d / "run.log") as w:
+            for t, data in events:
+                w.write("LIDAR", data, t)
+        return _scan_log(d / "run.log", {})
+    return run
+
+
+def _slam_raw(data: bytes) -> Callable[[Path], object]:
+    def run(d: Path):
+        from botlab.cli.slam_cmd import _scan_log
+
+        return _scan_log(_file("run.log", data)(d), {})
+    return run
+
+
+def _bag_metadata(text: str) -> Callable[[Path], object]:
+    def run(d: Path):
+        from botlab.bridges.rosbag import import_rosbag
+
+        (d / "bag").mkdir()
+        (d / "bag" / "metadata.yaml").write_text(text)
+        return import_rosbag(d / "bag", d / "out.log")
+    return run
+
+
+LAUGHS = "a: &a [x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\nimage: *b\n"
+DIGITS = "9" * 400
+
+
 CASES = [
     # --- map files ---
     Case("map_missing_file", BotlabError, "DIR/none.map: no such file", lambda d: load_grid(d / "none.map")),
@@ -158,6 +213,48 @@ CASES = [
     Case("carmen_not_a_number", CarmenError, "DIR/c.log:1: FLASER: range readings[1] (field 4) is not a number: 'x'",
          lambda d: read_carmen(_file("c.log", "FLASER 2 1 x 0 0 0 0 0 0 1 h 1\n")(d))),
     Case("carmen_binary", CarmenError, 'DIR/c.log:1: not ASCII text (is this a CARMEN log?)', lambda d: read_carmen(_file("c.log", b"\xff\xfe\x00\x01")(d))),
+    # --- bounded inputs (the cases after the table's first 62 rows) ---
+    Case("ros_yaml_aliases", BotlabError, "DIR/m.yaml: not valid YAML (aliases are not allowed)", _ros(LAUGHS)),
+    Case("ros_yaml_too_large", BotlabError, "DIR/m.yaml: over 65536 bytes, too large for this YAML file",
+         _ros("image: m.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n" + "#" * 70000 + "\n")),
+    Case("ros_origin_400_digits", BotlabError, f"DIR/m.yaml: key 'origin' must be a finite number, got {DIGITS[:40]}",
+         _ros(f"image: m.pgm\nresolution: 0.05\norigin: [{DIGITS}, 0, 0]\n")),
+    Case("ros_yaw_400_digits", BotlabError, f"DIR/m.yaml: key 'origin' yaw must be a finite number, got {DIGITS[:40]}",
+         _ros(f"image: m.pgm\nresolution: 0.05\norigin: [0, 0, {DIGITS}]\n")),
+    Case("ros_resolution_400_digits", BotlabError, "DIR/m.yaml: resolution and thresholds must be numbers",
+         _ros(f"image: m.pgm\nresolution: {DIGITS}\norigin: [0, 0, 0]\n")),
+    Case("ros_resolution_inf", BotlabError, "DIR/m.yaml: key 'resolution' must be finite",
+         _ros("image: m.pgm\nresolution: .inf\norigin: [0, 0, 0]\n")),
+    Case("ros_image_is_a_fifo", BotlabError, "DIR/m.pgm: not a regular file", _fifo_image),
+    Case("png_meters_per_cell_0", BotlabError, "DIR/m.png: PNG text botlab:meters_per_cell must be a finite positive number, got 0", _png_meta("0")),
+    Case("png_meters_per_cell_negative", BotlabError, "DIR/m.png: PNG text botlab:meters_per_cell must be a finite positive number, got -1", _png_meta("-1")),
+    Case("png_meters_per_cell_nan", BotlabError, "DIR/m.png: PNG text botlab:meters_per_cell must be a finite positive number, got nan", _png_meta("nan")),
+    Case("carmen_timestamp_1e13", CarmenError, "DIR/c.log:1: FLASER: ipc_timestamp 1e+13 is out of range [0, 1e+11] s",
+         _carmen("FLASER 2 1 1 0 0 0 0 0 0 1e13 h 1\n")),
+    Case("carmen_line_too_long", CarmenError, "DIR/c.log:2: a line longer than 1000000 bytes (is this a CARMEN log?)",
+         _carmen("FLASER 2 1 1 0 0 0 0 0 0 1 h 1\nODOM " + "1 " * 600000 + "\n")),
+    Case("carmen_non_ascii_at_line_17", CarmenError, "DIR/c.log:17: not ASCII text (is this a CARMEN log?)",
+         _carmen("FLASER 2 1 1 0 0 0 0 0 0 1 h 1\n" * 16 + "ODOM 0 0 0 0 0 0 1 h\xe9 1\n")),
+    Case("carmen_long_message_name", CarmenError, "DIR/c.log:1: XXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXXX...: not a CARMEN message name (is this a CARMEN log?)",
+         _carmen("X" * 100 + " 1 2\n")),
+    Case("rosbag_metadata_aliases", BotlabError,
+         "DIR/bag/metadata.yaml: not a ROS 2 bag's metadata (YAMLError: aliases are not allowed)", _bag_metadata(LAUGHS)),
+    Case("config_particles_1e9", ConfigError, "config key slam.num_particles: must be <= 1000000, got 1000000000", _override("slam.num_particles=1000000000")),
+    Case("config_particles_1e23", ConfigError, "config key slam.num_particles: expected an integer, got 1e+23", _override("slam.num_particles=1e23")),
+    Case("config_upsample_1000", ConfigError, "config key slam.likelihood_upsample: must be <= 16, got 1000", _override("slam.likelihood_upsample=1000")),
+    Case("config_cell_1e-9", ConfigError, "config key slam.meters_per_cell: must be >= 0.001, got 1e-09", _override("slam.meters_per_cell=1e-9")),
+    Case("config_map_width_1e6", ConfigError, "config key slam.map_width: must be <= 100000, got 1000000", _override("slam.map_width=1000000")),
+    Case("config_physics_rate_1e9", ConfigError, "config key sim.physics_rate_hz: must be <= 100000, got 1000000000.0", _override("sim.physics_rate_hz=1e9")),
+    Case("config_rays_1e6", ConfigError, "config key lidar.rays_per_scan: must be <= 10000, got 1000000", _override("lidar.rays_per_scan=1000000")),
+    Case("config_map_publish_period_0", ConfigError, "config key slam.map_publish_period: must be > 0.0, got 0.0", _override("slam.map_publish_period=0")),
+    Case("config_map_publish_period_negative", ConfigError, "config key slam.map_publish_period: must be > 0.0, got -1.0", _override("slam.map_publish_period=-1")),
+    Case("config_k1_negative", ConfigError, "config key slam.k1: must be >= 0.0, got -5.0", _override("slam.k1=-5")),
+    Case("config_seed_negative", ConfigError, "config key slam.seed: must be >= 0, got -1", _override("slam.seed=-1")),
+    Case("config_min_range_beyond_max", ConfigError, "config key lidar.min_range: must be below lidar.max_range (12), got 20", _override("lidar.min_range=20")),
+    Case("log_time_gap_1e15_us", LogError, "DIR/run.log: event 1 is 1e+09 s from the one before it (more than 86400 s): damaged timestamps?",
+         _slam_log([(0, b"x"), (10**15, b"x")])),
+    Case("log_huge_header_for_slam", LogError, "DIR/run.log: log stops at byte 0: bad channel-name length 4294967295 (corrupt log); the events before it are usable",
+         _slam_raw(struct.pack(">IqqII", 0xEDA1DA01, 0, 0, 0xFFFFFFFF, 4) + b"LIDAR")),
     # --- command-line specs ---
     Case("seeds_spec", BotlabError, "--seeds '1-x': '1-x' is not an integer or a range A-B",
          lambda d: parse_seeds("1-x")),

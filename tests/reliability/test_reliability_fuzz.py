@@ -47,6 +47,10 @@ BATCH = 1 if EXAMPLES <= 1000 else 50
 # Numbers that break parsers: non-finite, huge, negative, off-by-one around type limits.
 HOSTILE = ["nan", "NaN", "inf", "-inf", "1e309", "-1", "0", "-0", "1e-320", "2147483648", "-2147483649",
            "9223372036854775808", "128", "-129", "0x10", "1_000", "", "1.5.2", "--1", "+", "ä", "\x00"]
+# YAML that grows, overflows or is not a plain value.
+YAML_HOSTILE = ["&a [x, x, x]", "*a", "[*a, *a, *a]", "9" * 400, f"[{'9' * 400}, 0, 0]", f"[0, 0, -{'9' * 400}]",
+                ".inf", "-.inf", ".nan", "[.nan, 0, 0]", "!!binary AAAA", "!!python/object:os.system x", "~",
+                "1e400", "[1e400, 0]", "0x7fffffffffffffffff", "{image: a}", "'" + "x" * 300 + "'"]
 HOSTILE_BYTES = [b"\x00", b"\xff", b"\x7f", b"\x80", b"\xff\xff\xff\xff", b"\x7f\xff\xff\xff",
                  b"\x80\x00\x00\x00", b"\x00\x00\x00\x00", b"\xed\xa1\xda\x01"]
 
@@ -146,7 +150,8 @@ def test_fuzz_ros_yaml_and_pgm_reader():
     yaml_seed, pgm_seed = (CORPUS / "ros" / "tiny.yaml").read_bytes(), (CORPUS / "ros" / "tiny.pgm").read_bytes()
     keys = st.sampled_from(["image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode", "x"])
     value = st.one_of(st.sampled_from(HOSTILE), st.sampled_from(["tiny.pgm", "[0, 0, 0]", "[1, x]", "scale",
-                                                                 "trinary", "raw", "{a: 1}", "[]", "-0.05"]))
+                                                                 "trinary", "raw", "{a: 1}", "[]", "-0.05"]),
+                      st.sampled_from(YAML_HOSTILE))
     fresh_yaml = st.lists(st.tuples(keys, value), max_size=8).map(
         lambda kv: "\n".join(f"{k}: {v}" for k, v in kv).encode())
 
@@ -276,7 +281,8 @@ def test_fuzz_gui_client_messages():
 def test_fuzz_carmen_reader():
     names = st.sampled_from(["FLASER", "ROBOTLASER1", "RAWLASER1", "LASER1", "ODOM", "TRUEPOS", "PARAM", "#", "X"])
     token = st.one_of(st.sampled_from(HOSTILE), st.integers(-3, 400).map(str),
-                      st.floats(allow_nan=True, allow_infinity=True).map(repr))
+                      st.floats(allow_nan=True, allow_infinity=True).map(repr),
+                      st.sampled_from(["1e13", "9.3e12", "1e11", "-1e9", "X" * 100, "é"]))
     line = st.builds(lambda n, toks: " ".join([n, *toks]), names, st.lists(token, max_size=30))
     fresh = st.lists(line, max_size=6).map(lambda ls: "\n".join(ls).encode())
 
@@ -290,3 +296,182 @@ def test_fuzz_carmen_reader():
             pass
 
     fuzz("carmen", st.one_of(mutated(corpus("carmen")), fresh, st.binary(max_size=100)), target)
+
+
+
+def test_fuzz_png_metadata():
+    """PNG maps whose ``botlab:*`` text chunks (cell size, origin) are anything."""
+    from PIL import Image, PngImagePlugin
+
+    keys = st.sampled_from(["botlab:meters_per_cell", "botlab:origin_x", "botlab:origin_y", "botlab:x", "Comment"])
+    value = st.one_of(st.sampled_from(HOSTILE), st.sampled_from(YAML_HOSTILE),
+                      st.floats(allow_nan=True, allow_infinity=True).map(repr), st.text(max_size=12))
+    size = st.tuples(st.integers(1, 6), st.integers(1, 6))
+
+    def png(case) -> bytes:
+        (w, h), texts, mode = case
+        info = PngImagePlugin.PngInfo()
+        for k, v in texts:
+            info.add_text(k, v.replace("\x00", ""))
+        import io
+        buf = io.BytesIO()
+        Image.new(mode, (w, h), 200).save(buf, "PNG", pnginfo=info)
+        return buf.getvalue()
+
+    fresh = st.tuples(size, st.lists(st.tuples(keys, value), max_size=4), st.sampled_from(["L", "RGB", "1", "I;16", "RGBA", "P"])).map(png)
+    seeds = [png(((3, 2), [("botlab:meters_per_cell", "0.05"), ("botlab:origin_x", "-1")], "L"))]
+
+    def target(data: bytes) -> None:
+        path = _in_file(".png", data)
+        try:
+            grid = load_grid(path)
+            assert grid.cells.ndim == 2 and math.isfinite(grid.meters_per_cell) and grid.meters_per_cell > 0
+            assert math.isfinite(grid.origin_x) and math.isfinite(grid.origin_y)
+        except MapFileError:
+            pass
+
+    fuzz("png_metadata", st.one_of(fresh, mutated(seeds)), target)
+
+
+_BAG: dict[str, Path] = {}
+
+
+def _tiny_bag() -> Path:
+    """A ROS 2 bag (MCAP) of three scans, written once per run."""
+    if "bag" not in _BAG:
+        import numpy as np
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        ts = get_typestore(Stores.ROS2_HUMBLE)
+        T = ts.types
+        path = Path(tempfile.mkdtemp(prefix="botlab-fuzz-bag-")) / "bag"
+        with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+            c = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=ts)
+            for k in range(3):
+                stamp = T["builtin_interfaces/msg/Time"](sec=1_700_000_000 + k, nanosec=0)
+                msg = T["sensor_msgs/msg/LaserScan"](
+                    header=T["std_msgs/msg/Header"](stamp=stamp, frame_id="laser"), angle_min=-1.0,
+                    angle_max=1.0, angle_increment=0.5, time_increment=0.0, scan_time=0.1, range_min=0.1,
+                    range_max=5.0, ranges=np.full(5, 1.0, np.float32), intensities=np.zeros(5, np.float32))
+                w.write(c, (1_700_000_000 + k) * 10**9, ts.serialize_cdr(msg, "sensor_msgs/msg/LaserScan"))
+        _BAG["bag"] = path
+    return _BAG["bag"]
+
+
+def test_fuzz_rosbag_metadata():
+    """A ROS 2 bag folder whose ``metadata.yaml`` is damaged or hostile: only RosbagError."""
+    from botlab.bridges.rosbag import RosbagError, import_rosbag
+
+    bag = _tiny_bag()
+    seed = (bag / "metadata.yaml").read_bytes()
+    storage = next(p for p in bag.iterdir() if p.name != "metadata.yaml")
+    folder = _DIR.parent / f"{_DIR.name}-bag"
+    keys = st.sampled_from(["rosbag2_bagfile_information", "version", "storage_identifier", "relative_file_paths",
+                            "duration", "starting_time", "message_count", "topics_with_message_count", "files"])
+    fresh = st.lists(st.tuples(keys, st.sampled_from(YAML_HOSTILE + HOSTILE)), max_size=6).map(
+        lambda kv: "\n".join(f"{k}: {v}" for k, v in kv).encode())
+
+    def target(data: bytes) -> None:
+        import shutil
+
+        shutil.rmtree(folder, ignore_errors=True)
+        folder.mkdir()
+        (folder / "metadata.yaml").write_bytes(data)
+        (folder / storage.name).write_bytes(storage.read_bytes())
+        try:
+            import_rosbag(folder, _DIR / "out.log")
+        except RosbagError:
+            pass
+
+    fuzz("rosbag_metadata", st.one_of(mutated([seed]), fresh), target)
+
+
+def _message(t: type, depth: int = 0) -> st.SearchStrategy:
+    """Messages of LCM type ``t`` with every field drawn: floats of any float32 value (NaN,
+    infinities, huge), integers over their whole range, arrays of a few elements, nested types."""
+    import mbot_lcm_msgs as msgs
+
+    ints = {"int8_t": 7, "int16_t": 15, "int32_t": 31, "int64_t": 63}
+    fields = {}
+    for name, typename, dims in zip(t.__slots__, t.__typenames__, t.__dimensions__):
+        if typename in ("float", "double"):
+            one = st.one_of(st.floats(width=32), st.sampled_from([0.0, 1.0, -1.0, 1e30, -1e30]))
+        elif typename in ints:
+            b = ints[typename]
+            one = st.one_of(st.integers(-2**b, 2**b - 1), st.integers(-3, 300), st.just(2**62))
+        elif typename == "boolean":
+            one = st.booleans()
+        else:
+            one = _message(getattr(msgs, typename.split(".")[-1]), depth + 1)
+        fields[name] = (one, dims)
+    counts = {d[0] for _, d in fields.values() if d and isinstance(d[0], str)}
+
+    def build(values: dict, n: int):
+        m = t()
+        for name, v in values.items():
+            setattr(m, name, v)
+        for c in counts:
+            setattr(m, c, n)
+        for name, (_, dims) in fields.items():
+            if dims:
+                k = n if isinstance(dims[0], str) else dims[0]
+                v = getattr(m, name)
+                setattr(m, name, (v * (k // max(1, len(v)) + 1))[:k] if v else [])
+        return m
+
+    return st.builds(build, st.fixed_dictionaries({
+        name: (st.lists(one, min_size=1, max_size=4) if dims else one) for name, (one, dims) in fields.items()}),
+        st.integers(0, 4 if depth else 12))
+
+
+class _AllNodes:
+    """Every node of the stack, the simulator included, on one memq bus."""
+
+    def __init__(self) -> None:
+        from botlab.config import default_config
+        from botlab.planning.motion_planner_node import MotionPlannerNode
+        from botlab.sim.node import SimNode
+
+        cfg = default_config().replace(slam={"num_particles": 50})
+        self.sim = SimNode(cfg, "square")
+        self.slam = SlamNode(cfg, mode="full")
+        self.controller = MotionControllerNode(cfg)
+        self.nodes = [self.sim, self.slam, self.controller, ExplorationNode(cfg), MotionPlannerNode(cfg)]
+        self.runner = LockstepRunner(self.nodes)
+
+    def check(self) -> None:
+        assert all(map(math.isfinite, self.sim.sim.pose))
+        assert all(map(math.isfinite, self.controller.last_command))
+        assert all(map(math.isfinite, self.sim.firmware.velocity.command))
+        if self.slam.slam.filter is not None:
+            assert all(map(math.isfinite, self.slam.slam.filter.estimate.pose))
+
+
+def test_fuzz_node_message_handlers():
+    """Structured messages of every channel's type, fields drawn over their whole range, into
+    every node's handlers through the bus: nothing raises, nothing goes non-finite."""
+    stack = _AllNodes()
+    channel = st.sampled_from(sorted(CHANNEL_TYPES))
+
+    def encodable(case):
+        ch, _ = case
+        return ch
+
+    def target(case) -> None:
+        ch, msg, utime_now, step = case
+        if utime_now and hasattr(msg, "utime"):
+            msg.utime = stack.runner.utime  # stamped now: past the clock check, into the handler
+        try:
+            data = msg.encode()
+        except (struct.error, OverflowError, ValueError):
+            return  # not encodable: no sender could put it on the bus
+        stack.runner.bus.publish(ch, data)
+        stack.runner.run_for(step / 1000.0)
+        stack.check()
+
+    import struct
+
+    case = channel.flatmap(lambda ch: st.tuples(st.just(ch), _message(CHANNEL_TYPES[ch]), st.booleans(),
+                                                st.integers(0, 40)))
+    fuzz("node_handlers", case, target)

@@ -139,7 +139,8 @@ class _Fields:
         self.tokens, self.i, self.where = tokens, 1, where
 
     def fail(self, problem: str) -> CarmenError:
-        return CarmenError(f"{self.where}: {self.tokens[0]}: {problem}")
+        name = self.tokens[0] if len(self.tokens[0]) <= 40 else self.tokens[0][:40] + "..."
+        return CarmenError(f"{self.where}: {name}: {problem}")
 
     def _next(self, name: str) -> str:
         if self.i >= len(self.tokens):
