@@ -97,7 +97,7 @@ ALLOWED = {
     "errors": set(), "fileio": {"errors"}, "progress": set(), "config": {"errors"},
     "geometry": set(), "maps": {"errors", "fileio"},
     "messages": {"geometry"},
-    "runtime": {"config", "errors"},
+    "runtime": {"config", "errors", "fileio"},
     "control": FLOOR_PACKAGES | {"messages", "runtime"},
     "planning": FLOOR_PACKAGES | {"messages", "runtime"},
     "slam": FLOOR_PACKAGES | {"messages", "runtime", "control"},

@@ -25,7 +25,7 @@ from botlab.messages import channels, pose_msg
 from botlab.missions.explore import build_mission
 from botlab.runtime.bus import Bus
 from botlab.runtime.node import Node
-from botlab.sim.node import SimNode
+from botlab.sim.sim_node import SimNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.sim.worlds import load_world
 

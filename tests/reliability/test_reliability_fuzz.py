@@ -431,7 +431,7 @@ class _AllNodes:
     def __init__(self) -> None:
         from botlab.config import default_config
         from botlab.planning.motion_planner_node import MotionPlannerNode
-        from botlab.sim.node import SimNode
+        from botlab.sim.sim_node import SimNode
 
         cfg = default_config().replace(slam={"num_particles": 50})
         self.sim = SimNode(cfg, "square")

@@ -11,7 +11,7 @@ import pytest
 from botlab.cli import main
 from botlab.messages import channels, pose_msg
 from botlab.runtime.lcmlog import LogWriter
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps.grid import OccupancyGrid
 
 import numpy as np
 

@@ -44,7 +44,7 @@ class ExplorationNode(Node):
         self.every(1.0 / config.exploration.rate_hz, self.tick)
 
     def on_map(self, m: msgs.occupancy_grid_t) -> None:
-        # a malformed map never gets here (the node base drops it: botlab.messages.validation)
+        # a malformed map never gets here (the node base drops it: botlab.runtime.validation)
         self.grid, self.map_utime = OccupancyGrid.from_message(m), m.utime
 
     def on_pose(self, m: msgs.pose_xyt_t) -> None:

@@ -68,7 +68,7 @@ class MotionPlannerNode(Node):
         warm_up()  # compile-cache loading off the first goal's clock
 
     def on_map(self, m: msgs.occupancy_grid_t) -> None:
-        # a malformed map never gets here (the node base drops it: botlab.messages.validation)
+        # a malformed map never gets here (the node base drops it: botlab.runtime.validation)
         self.grid, self.map_utime = OccupancyGrid.from_message(m), m.utime
         if self.pending:
             self._plan("goal")

@@ -4,7 +4,7 @@ A node never reads the wall clock: :meth:`Node.now` is the runtime's clock, simu
 the lockstep runner and wall time in the real-time runner. The same node code runs in both.
 
 Every message a node subscribes to is checked before its handler runs
-(:mod:`botlab.messages.validation`: finite numbers, sizes within limits, a ``utime`` within a
+(:mod:`botlab.runtime.validation`: finite numbers, sizes within limits, a ``utime`` within a
 window of its channel's clock). A bad message never reaches the handler: it is counted in
 :attr:`Node.rejected` and the first on each channel is logged, naming the node, the channel
 and the field.
@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from botlab.messages.validation import DEFAULT_LIMITS, Limits, MessageClock, message_problem
+from botlab.runtime.validation import DEFAULT_LIMITS, Limits, MessageClock, message_problem
 from botlab.runtime.bus import Bus
 
 log = logging.getLogger("botlab.node")
