@@ -212,3 +212,47 @@ def test_cli_import_rosbag(tmp_path, capsys):
     assert "true poses (tf map->base_link)" in text and "laser mount offset x 0.100 m" in text
     assert main(["import", "rosbag", str(bag), "--scan-topic", "/nope"]) == 2
     assert "botlab: error:" in capsys.readouterr().err
+
+
+def _bag_with_static_tf(path, quat, items=(("base_link", "laser"),)):
+    """Three scans and a tf_static whose rotations are ``quat`` (x, y, z, w)."""
+    ts = _typestore(False)
+    m = _Msgs(ts, False)
+    with Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        c_scan = writer.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=ts)
+        c_static = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
+        T = ts.types
+        t0 = 1_700_000_000 * 10**9
+        trs = [T["geometry_msgs/msg/TransformStamped"](
+            header=m.header(t0, parent), child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](translation=m.V3(x=0.1, y=0.0, z=0.0),
+                                                       rotation=m.Q(x=quat[0], y=quat[1], z=quat[2], w=quat[3])))
+            for parent, child in items]
+        writer.write(c_static, t0, ts.serialize_cdr(T["tf2_msgs/msg/TFMessage"](transforms=trs), "tf2_msgs/msg/TFMessage"))
+        for k in range(3):
+            t = t0 + k * 10**8
+            writer.write(c_scan, t, ts.serialize_cdr(m.scan(t, np.full(N_RAYS, 2.0)), "sensor_msgs/msg/LaserScan"))
+
+
+@pytest.mark.parametrize("quat", [(0.0, 0.0, 0.0, 0.0), (np.nan, 0.0, 0.0, 1.0)], ids=["zero", "nan"])
+def test_a_tf_quaternion_that_is_no_rotation_is_one_line(tmp_path, quat):
+    _bag_with_static_tf(tmp_path / "bag", quat)
+    with pytest.raises(RosbagError) as info:
+        import_rosbag(tmp_path / "bag", tmp_path / "out.log")
+    text = str(info.value)
+    assert "\n" not in text and text.startswith(f"{tmp_path / 'bag'}: cannot read a message (ValueError: a quaternion that is not a rotation")
+
+
+def test_a_tf_loop_names_the_bag(tmp_path):
+    _bag_with_static_tf(tmp_path / "bag", (0.0, 0.0, 0.0, 1.0), (("base_link", "laser"), ("laser", "base_link")))
+    with pytest.raises(RosbagError) as info:
+        import_rosbag(tmp_path / "bag", tmp_path / "out.log")
+    assert str(info.value).startswith(f"{tmp_path / 'bag'}: tf: ")
+
+
+def test_a_broken_metadata_file_is_one_line(tmp_path):
+    _bag_with_static_tf(tmp_path / "bag", (0.0, 0.0, 0.0, 1.0))
+    (tmp_path / "bag" / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: x\n  nope: [\n")
+    with pytest.raises(RosbagError) as info:
+        import_rosbag(tmp_path / "bag", tmp_path / "out.log")
+    assert "\n" not in str(info.value) and str(info.value).startswith(str(tmp_path / "bag"))

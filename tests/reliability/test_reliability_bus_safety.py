@@ -235,3 +235,81 @@ def test_the_firmware_stops_on_a_non_finite_command_past_the_bus():
     runner.run_for(1.0)
     assert moved(watch.true, t0 + 300_000, runner.utime) < 1e-3  # stopped once the wheels spun down
     assert all(map(math.isfinite, sim.sim.pose))
+
+
+# ----- between processes: udpm ---------------------------------------------------------------
+
+UDPM_URL = "udpm://239.255.76.67:7691?ttl=0"  # a port of its own: no other stack hears it
+
+
+def test_the_stack_in_its_own_processes_survives_every_hostile_message():
+    """sim, SLAM, motion controller and exploration each in its own process (botlab launch) on
+    udpm; this process publishes every hostile kind in turn once the robot drives."""
+    import subprocess
+    import sys
+    import time
+
+    from botlab.runtime.bus import Bus
+    from botlab.runtime.realtime import wall_utime
+
+    world = load_world("maze:1:4x4")
+    x, y, th = world.start
+    sets = [f"sim.world=maze:1:4x4", f"slam.start_x={x}", f"slam.start_y={y}", f"slam.start_theta={th}"]
+    argv = [sys.executable, "-m", "botlab", *(a for s in sets for a in ("--set", s)),
+            "launch", "sim", "slam", "motion_controller", "exploration", "--url", UDPM_URL, "--json"]
+    bus = Bus(UDPM_URL)
+    true: list[tuple[int, float, float]] = []
+    slam: list[tuple[int, float, float]] = []
+    sent_slam: set[tuple[float, float]] = set()
+    bus.subscribe(channels.TRUE_POSE, msgs.pose_xyt_t, lambda m: true.append((wall_utime(), m.x, m.y)))
+    bus.subscribe(channels.SLAM_POSE, msgs.pose_xyt_t, lambda m: slam.append((wall_utime(), m.x, m.y)))
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def pump(seconds: float) -> None:
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            bus.handle(0.02)
+            bus.handle_pending()
+
+    try:
+        t0 = time.monotonic()
+        while not (len(true) > 2 and moved(true, 0, 2**62) > 0.2):
+            assert proc.poll() is None and time.monotonic() - t0 < 240, "the stack did not start driving"
+            pump(0.5)
+        start = wall_utime()
+        for kind in sorted(HOSTILE):
+            channel, make, flood_s = HOSTILE[kind]
+            t_end = time.monotonic() + max(flood_s / 2, 0.0)
+            while True:
+                m = make(wall_utime())
+                if channel == channels.SLAM_POSE:
+                    sent_slam.add((round(m.x, 3), round(m.y, 3)))
+                bus.publish(channel, m)
+                pump(0.01)
+                if time.monotonic() >= t_end:
+                    break
+            pump(1.0)
+        hostile_end = wall_utime()
+        pump(10.0)
+        assert proc.poll() is None, "a node died"
+    finally:
+        proc.send_signal(2)
+        out, err = proc.communicate(timeout=60)
+        bus.close()
+    report = json.loads(out)
+    assert all(n["stayed_up"] for n in report["nodes"]), report
+    assert "Traceback" not in err, err
+    own = [(t, x, y) for t, x, y in slam if (round(x, 3), round(y, 3)) not in sent_slam and math.isfinite(x)]
+    w = Watch()
+    w.true, w.slam = true, own
+    error = pose_error(w, hostile_end + 2_000_000)
+    speeds = [math.dist(a[1:], b[1:]) / max(1e-6, (b[0] - a[0]) / 1e6) for a, b in zip(true, true[1:])
+              if b[0] - a[0] > 50_000]
+    figures = {"bus": "udpm", "kinds": len(HOSTILE), "slam_error_after_m": round(error, 4),
+               "moved_during_and_after_m": round(moved(true, start, 2**62), 3),
+               "moved_last_10_s_m": round(moved(true, hostile_end, 2**62), 3),
+               "max_speed_m_s": round(max(speeds), 3)}
+    _report(figures)
+    assert error < 0.25, figures
+    assert figures["moved_last_10_s_m"] > 0.3, figures
+    assert figures["max_speed_m_s"] < 1.0, figures  # never faster than the robot can drive
