@@ -6,7 +6,9 @@ nodes behind it never raise.
 Inputs are the small corpus in ``tests/fuzz_corpus/`` mutated (bytes flipped, cut, repeated or
 inserted; text tokens replaced by hostile numbers), structured inputs drawn afresh, and raw
 bytes. CI runs a modest number of examples per parser; ``BOTLAB_FUZZ_EXAMPLES=100000`` runs
-that many (``BOTLAB_FUZZ_REPORT=FILE`` appends each parser's count of inputs tried to FILE).
+that many (``BOTLAB_FUZZ_REPORT=FILE`` appends each parser's count of inputs tried to FILE);
+``BOTLAB_FUZZ_SECONDS=S`` stops trying new inputs after S seconds of wall time (on a busy
+machine), and the count reported is the inputs actually tried.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import json
 import math
 import os
 import tempfile
+import time
 from pathlib import Path
 
 from hypothesis import HealthCheck, given, settings
@@ -40,6 +43,7 @@ from botlab.slam.slam_node import SlamNode
 CORPUS = Path(__file__).resolve().parents[1] / "fuzz_corpus"
 EXAMPLES = int(os.environ.get("BOTLAB_FUZZ_EXAMPLES", "120"))
 REPORT = os.environ.get("BOTLAB_FUZZ_REPORT")
+BUDGET_S = float(os.environ.get("BOTLAB_FUZZ_SECONDS", "0"))
 # Long runs draw inputs in batches of this many per hypothesis example (its per-example
 # bookkeeping costs more than most of these parsers).
 BATCH = 1 if EXAMPLES <= 1000 else 50
@@ -95,12 +99,16 @@ def fuzz(name: str, strategy: st.SearchStrategy, target) -> None:
     """Run ``target`` on ``EXAMPLES`` inputs drawn from ``strategy`` (in batches of ``BATCH``);
     record how many ran."""
     count = 0
+    deadline = time.monotonic() + BUDGET_S if BUDGET_S > 0 else math.inf
+    t0, cpu0 = time.monotonic(), time.process_time()
 
     @settings(max_examples=max(1, EXAMPLES // BATCH), deadline=None, database=None,
               derandomize=EXAMPLES <= 1000, suppress_health_check=list(HealthCheck))
     @given(st.lists(strategy, min_size=BATCH, max_size=BATCH))
     def run(batch):
         nonlocal count
+        if time.monotonic() > deadline:
+            return  # out of time: the rest are drawn but not tried, and not counted
         for data in batch:
             count += 1
             target(data)
@@ -108,7 +116,8 @@ def fuzz(name: str, strategy: st.SearchStrategy, target) -> None:
     run()
     if REPORT:
         with open(REPORT, "a") as fh:
-            fh.write(f"{name} {count}\n")
+            fh.write(f"{name} {count} inputs, {time.monotonic() - t0:.0f} s wall, "
+                     f"{time.process_time() - cpu0:.0f} s CPU\n")
     assert count > 0
 
 

@@ -73,3 +73,25 @@ def test_a_bad_output_path_gets_one_line_and_touches_nothing(name, tmp_path, cap
     assert err == f"botlab: error: {expected}\n"
     after = {p: hashlib.sha256(p.read_bytes()).hexdigest() for p in tmp_path.iterdir() if p.is_file()}
     assert after == before  # every input as it was, nothing written beside it
+
+
+def test_the_next_write_removes_temp_files_of_killed_processes(tmp_path):
+    """SIGKILL leaves ``.NAME.PID.*tmp`` behind; the next write to NAME removes those whose
+    process is gone (and leaves a live process's alone)."""
+    import os
+    import subprocess
+    import sys
+
+    from botlab.fileio import atomic_open
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    stale_log = tmp_path / f".run.log.{dead}.tmp"
+    stale_map = tmp_path / f".map.map.{dead}.abc123.tmp"
+    live = tmp_path / f".run.log.{os.getppid()}.tmp"
+    for p in (stale_log, stale_map, live):
+        p.write_bytes(b"x" * 1000)
+    LogWriter(tmp_path / "run.log").close()
+    with atomic_open(tmp_path / "map.map", "w") as fh:
+        fh.write("x")
+    assert not stale_log.exists() and not stale_map.exists() and live.exists()

@@ -251,10 +251,12 @@ def import_rosbag(path: str | Path, out: str | Path, scan_topic: str | None = No
         raise RosbagError(f"{path}: topic {scan_conns[0].topic} has no messages")
     try:
         tree.build()
+        return _write(path, out, scans, odom, odom_child, tree, base_frame, map_frame, odom_frame,
+                      scan_conns[0].topic, odom_conns[0].topic if odom_conns else None)
     except RosbagError as exc:
-        raise RosbagError(f"{path}: {exc}") from None
-    return _write(path, out, scans, odom, odom_child, tree, base_frame, map_frame, odom_frame,
-                  scan_conns[0].topic, odom_conns[0].topic if odom_conns else None)
+        if str(exc).startswith(f"{path}:"):
+            raise
+        raise RosbagError(f"{path}: {exc}") from None  # the tf tree's errors name the bag too
 
 
 def _base_frame(given: str | None, odom_child: set[str], tree: TfTree, laser: str) -> str:
