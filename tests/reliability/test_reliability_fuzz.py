@@ -96,24 +96,26 @@ def mutated(seeds: list[bytes]) -> st.SearchStrategy[bytes]:
 
 
 def fuzz(name: str, strategy: st.SearchStrategy, target) -> None:
-    """Run ``target`` on ``EXAMPLES`` inputs drawn from ``strategy`` (in batches of ``BATCH``);
-    record how many ran."""
+    """Run ``target`` on ``EXAMPLES`` inputs drawn from ``strategy`` (in batches of ``BATCH``),
+    or as many as ``BUDGET_S`` allows (long runs go in hypothesis runs of 1000 inputs, the
+    budget checked between them); record how many ran."""
     count = 0
     deadline = time.monotonic() + BUDGET_S if BUDGET_S > 0 else math.inf
     t0, cpu0 = time.monotonic(), time.process_time()
+    per_run = EXAMPLES // BATCH if BATCH == 1 else 1000 // BATCH
 
-    @settings(max_examples=max(1, EXAMPLES // BATCH), deadline=None, database=None,
+    @settings(max_examples=max(1, per_run), deadline=None, database=None,
               derandomize=EXAMPLES <= 1000, suppress_health_check=list(HealthCheck))
     @given(st.lists(strategy, min_size=BATCH, max_size=BATCH))
     def run(batch):
         nonlocal count
-        if time.monotonic() > deadline:
-            return  # out of time: the rest are drawn but not tried, and not counted
         for data in batch:
             count += 1
             target(data)
 
     run()
+    while count < EXAMPLES and time.monotonic() < deadline:
+        run()
     if REPORT:
         with open(REPORT, "a") as fh:
             fh.write(f"{name} {count} inputs, {time.monotonic() - t0:.0f} s wall, "
