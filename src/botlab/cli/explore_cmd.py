@@ -9,6 +9,7 @@ from botlab.cli.common import add_json, config_from_args, emit, parse_pose
 from botlab.cli.foxglove_cmd import add_foxglove_options, start_foxglove
 from botlab.progress import progress
 from botlab.errors import BotlabError
+from botlab.fileio import check_outputs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,16 +39,21 @@ def _text(r: dict) -> str:
     return (f"{r['world']}: {r['status']} in {r['sim_seconds']:.0f} simulated s ({r['wall_seconds']:.1f} s wall); "
             f"driven {r['distance_driven_m']:.1f} m, {r['collisions']} collisions, home error "
             f"{r['home_error_m'] * 100:.1f} cm, coverage {r['coverage']:.3f}, map accuracy "
-            f"{r['map_accuracy']:.3f}" + (f"\nwrote {r['files']['summary']}" if r.get("files") else ""))
+            f"{r['map_accuracy']:.3f}" + (f" ({r['reason']})" if r["status"] != "completed" and r["reason"] else "")
+            + (f"\nwrote {r['files']['summary']}" if r.get("files") else ""))
 
 
 def run(args: argparse.Namespace) -> int:
-    from botlab.missions.explore import build_mission, mission_succeeded, run_mission
+    from botlab.missions.explore import build_mission, install_mission_faults, mission_succeeded, run_mission
     from botlab.sim.worlds import load_world
 
     if not args.time_limit > 0:
         raise BotlabError(f"--time-limit must be positive, got {args.time_limit}")
     config = config_from_args(args)
+    out = Path(args.out)
+    check_outputs({"--out": out}, folders=("--out",))
+    check_outputs([("--out", out / name) for name in ("map.map", "map.png", "run.log", "summary.json")],
+                  (args.world if Path(args.world).suffix else None,))
     world = load_world(args.world)
     if args.start:
         world = world.with_start(*parse_pose(args.start, "--start"))
@@ -56,8 +62,8 @@ def run(args: argparse.Namespace) -> int:
     if not world.disc_is_free(world.start[0], world.start[1], config.robot.radius):
         raise BotlabError(f"start ({world.start[0]:g}, {world.start[1]:g}) is not free for a robot of "
                           f"radius {config.robot.radius:g} m in world {world.name}")
-    out = Path(args.out)
     mission = build_mission(config, world, args.seed, out, record=not args.no_log)
+    install_mission_faults(mission, args.seed)  # the [faults] keys (none by default)
     stepper = None
     gui = foxglove = None
     if args.gui:
