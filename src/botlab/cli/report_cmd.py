@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from botlab.report import build_report, sections
+    from botlab.report.build import build_report, sections
 
     config = config_from_args(args)
     out = Path(args.out)
