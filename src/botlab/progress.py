@@ -1,4 +1,5 @@
-"""The progress bar every long job shows on stderr (hidden when stderr is not a terminal)."""
+"""The progress bar every long job shows on stderr (hidden when stderr is not a terminal), and
+counts in words."""
 
 from __future__ import annotations
 
@@ -14,3 +15,8 @@ def progress(iterable: Iterable | None = None, total: float | None = None, desc:
     """A progress bar on stderr (hidden when stderr is not a terminal)."""
     return tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr, leave=False,
                 disable=not sys.stderr.isatty(), dynamic_ncols=True, **kw)
+
+
+def counted(n: int, noun: str, plural: str | None = None) -> str:
+    """``n`` and ``noun``, plural unless ``n`` is 1 ("1 lap", "4 laps")."""
+    return f"{n} {noun if n == 1 else plural or noun + 's'}"

@@ -13,6 +13,7 @@ import os
 import sys
 
 from botlab import __version__
+from botlab.cli.common import compile_notice
 from botlab.errors import BotlabError
 
 # Each module defines ``register(subparsers)``, adding its commands with ``func`` set.
@@ -38,30 +39,73 @@ COMMAND_MODULES = (
 )
 
 
+def _add_global_options(parser: argparse.ArgumentParser, suffix: str = "") -> None:
+    """``--config``, ``--set`` and ``-v``, before the command name (``suffix`` "") or after it
+    (kept apart under ``*_after`` so that a command's parser does not overwrite what was given
+    before its name; :func:`_merge_global_options` joins them)."""
+    parser.add_argument("--config", metavar="FILE", dest="config" + suffix,
+                        default=None if not suffix else argparse.SUPPRESS, help="a TOML file of config overrides")
+    parser.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append",
+                        default=[] if not suffix else argparse.SUPPRESS, dest="overrides" + suffix,
+                        help="override one config key (repeatable)")
+    parser.add_argument("-v", "--verbose", action="store_true", dest="verbose" + suffix,
+                        default=False if not suffix else argparse.SUPPRESS, help="log more")
+
+
+def _commands(parser: argparse.ArgumentParser):
+    """Every parser that runs a command (has ``func``), nested actions included."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):
+                if sub.get_default("func") is not None:
+                    yield sub
+                yield from _commands(sub)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="botlab", description="The ROB 550 BotLab autonomy stack for the MBot, with a simulated MBot.")
+        prog="botlab", description="The ROB 550 BotLab autonomy stack for the MBot, with a simulated MBot. "
+                                   "--config, --set, -v and --json go before or after the command name.")
     parser.add_argument("--version", action="version", version=f"botlab {__version__}")
-    parser.add_argument("--config", metavar="FILE", help="a TOML file of config overrides")
-    parser.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
-                        dest="overrides", help="override one config key (repeatable)")
-    parser.add_argument("-v", "--verbose", action="store_true", help="log more")
+    _add_global_options(parser)
+    parser.add_argument("--json", action="store_true", dest="json_before", help="print the result as JSON")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    for command in _commands(parser):
+        _add_global_options(command.add_argument_group("global options (also before the command name)"),
+                            "_after")
     return parser
+
+
+def _merge_global_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """One ``config``, ``overrides``, ``verbose`` and ``json`` from both places (after the
+    command name wins for ``--config``; ``--set`` keeps the order given)."""
+    after = getattr(args, "config_after", None)
+    if after is not None:
+        if args.config is not None and args.config != after:
+            parser.error(f"--config given twice ({args.config}, {after})")
+        args.config = after
+    args.overrides = [*args.overrides, *getattr(args, "overrides_after", [])]
+    args.verbose = args.verbose or getattr(args, "verbose_after", False)
+    if args.json_before:
+        if not hasattr(args, "json"):
+            parser.error(f"botlab {args.command} has no --json")
+        args.json = True
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _merge_global_options(parser, args)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="botlab: %(message)s")
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
     try:
-        status = args.func(args)
+        with compile_notice():
+            status = args.func(args)
     except BotlabError as exc:
         print(f"botlab: error: {exc}", file=sys.stderr)
         return 2

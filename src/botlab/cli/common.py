@@ -6,11 +6,15 @@ import argparse
 import json
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
+
+from tqdm import tqdm
 
 from botlab.config import Config, load_config
 from botlab.errors import BotlabError
+from botlab.progress import counted
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
@@ -59,3 +63,27 @@ def parse_pose(text: str, option: str) -> tuple[float, float, float]:
     if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
         raise BotlabError(f"{option}: expected X,Y or X,Y,THETA in metres and radians, got {text!r}")
     return (values[0], values[1], values[2] if len(values) == 3 else 0.0)
+
+
+@contextmanager
+def compile_notice() -> Iterator[None]:
+    """Say on stderr, one plain line per kernel module (also when piped), while Numba compiles
+    botlab kernels that are not in the on-disk cache yet, and how long it took at the end."""
+    from botlab.runtime.kernel_cache import CompileWatch
+
+    modules: set[str] = set()
+
+    def on_compile(module: str, _qualname: str) -> None:
+        if module not in modules:
+            modules.add(module)
+            tqdm.write(f"botlab: compiling kernels (first run only): {module.removeprefix('botlab.')}",
+                       file=sys.stderr)
+
+    watch = CompileWatch(on_compile)
+    try:
+        with watch:
+            yield
+    finally:
+        if watch.kernels:
+            tqdm.write(f"botlab: compiled {counted(watch.kernels, 'kernel')} of {counted(len(modules), 'module')} in "
+                       f"{watch.seconds:.1f} s; later runs load them from the cache", file=sys.stderr)

@@ -4,5 +4,5 @@ from pathlib import Path
 
 from botlab.runtime import kernel_cache
 
-# A*'s kernels compile in the floor's helpers: key their cache on those sources too.
+# Key each kernel's cache on its module and the botlab modules it imports (see kernel_cache).
 kernel_cache.install(Path(__file__).parent, "PlanningPackage")

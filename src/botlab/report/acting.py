@@ -22,6 +22,7 @@ from botlab.control.umbmark import square_path
 from botlab.messages import channels
 from botlab.geometry import wrap_angle
 from botlab.missions.drive import drive_in_sim
+from botlab.progress import counted
 from botlab.report.common import (
     Collector,
     Context,
@@ -175,7 +176,7 @@ def square(ctx: Context) -> list[Item]:
     traces = {"odometry (dead reckoning)": np.array([p[1][:2] for p in drive.runs.trace]),
               "true pose": np.array([p[2][:2] for p in drive.runs.trace if p[2]])}
     png = plots.plot_paths(traces, [p[:2] for p in run.path], ctx.out / "square_paths.png",
-                           f"1 m square, {laps} laps at 0.2 m/s, pi/4 rad/s").name
+                           f"1 m square, {counted(laps, 'lap')} at 0.2 m/s, pi/4 rad/s").name
     final = run.end["true_pose"], run.start["true_pose"]
     odo = run.end["odometry"], run.end["true_pose"]
     rows = [["true pose at the end vs the start", f"{math.dist(final[0][:2], final[1][:2]) * 100:.1f}",
@@ -183,11 +184,11 @@ def square(ctx: Context) -> list[Item]:
             ["odometry vs true pose at the end", f"{math.dist(odo[0][:2], odo[1][:2]) * 100:.1f}",
              f"{math.degrees(wrap_angle(odo[0][2] - odo[1][2])):+.2f}"]]
     items: list[Item] = [
-        Figure(f"Dead-reckoning pose over a 1 m square driven {laps} times, with the true pose", png,
+        Figure(f"Dead-reckoning pose over a 1 m square driven {counted(laps, 'time')}, with the true pose", png,
                "The motion controller follows the square on the firmware's odometry (gyrodometry on); "
                "the simulator's true path beside it.", command),
         Table("Square: final errors", ["", "position (cm)", "heading (deg)"], rows,
-              f"After {laps} laps ({drive.sim_s:.0f} s simulated).", command)]
+              f"After {counted(laps, 'lap')} ({drive.sim_s:.0f} s simulated).", command)]
     items.append(_lap_velocities(ctx, seen, command))
     return items
 

@@ -22,6 +22,7 @@ from botlab.messages import channels
 from botlab.geometry import wrap_angle
 from botlab.missions.drive import drive_in_sim, record_tour
 from botlab.missions.explore import build_mission
+from botlab.progress import counted
 from botlab.report.common import Context, Figure, Item, Table, new_figure, save
 from botlab.runtime.lcmlog import read_events
 from botlab.sim.worlds import load_world
@@ -57,7 +58,7 @@ def arena_slam(ctx: Context) -> list[Item]:
              f"{r['odometry_rms_heading_deg']:.2f}", ""]]
     return [
         Figure("Map of the obstacle arena (SLAM on botlab's own recording)", ctx.rel(map_png),
-               f"{laps} lap(s) of the arena's tour ({sim_s:.0f} s simulated, {r['scans']} scans), replayed through "
+               f"{counted(laps, 'lap')} of the arena's tour ({sim_s:.0f} s simulated, {r['scans']} scans), replayed through "
                f"full SLAM with {particles} particles at {r['speed_x_realtime']:.0f}x real time; the true, "
                f"odometry and SLAM paths over the final map.", f"{rec}; {slam}; botlab plot map-paths {ctx.rel(out_log)}"),
         Figure("Pose error of SLAM and of odometry against time", ctx.rel(err["png"]),

@@ -4,6 +4,6 @@ from pathlib import Path
 
 from botlab.runtime import kernel_cache
 
-# The per-period kernel compiles in the lidar, motor, drive, sensor and world kernels: key the
-# cache on the whole package so that an edit to any of them rebuilds it.
+# Key each kernel's cache on its module and the botlab modules it imports (it compiles in
+# their kernels and constants), so that an edit rebuilds exactly the kernels that can see it.
 kernel_cache.install(Path(__file__).parent, "SimPackage")

@@ -4,6 +4,6 @@ from pathlib import Path
 
 from botlab.runtime import kernel_cache
 
-# The particle filter's fused kernel compiles in the action and sensor models' kernels: key the
-# cache on the whole package so that an edit to either rebuilds it.
+# Key each kernel's cache on its module and the botlab modules it imports (it compiles in
+# their kernels and constants), so that an edit rebuilds exactly the kernels that can see it.
 kernel_cache.install(Path(__file__).parent, "SlamPackage")
