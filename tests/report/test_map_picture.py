@@ -8,7 +8,7 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 from botlab.report.map_picture import CONFIDENT_FREE, cell_classes, draw_map, map_picture, _scale_length
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps import OccupancyGrid
 
 
 def _grid() -> OccupancyGrid:

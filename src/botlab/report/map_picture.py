@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from botlab.fileio import atomic_path
-from botlab.slam.occupancy_grid import OccupancyGrid
+from botlab.maps import OccupancyGrid
 
 # Log-odds a free cell needs to count as explored (coverage) and to be drawn white: with the
 # default miss odds of 1, at least this many rays passed through it more than ended in it.
