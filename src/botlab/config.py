@@ -8,6 +8,7 @@ type is a :class:`ConfigError` that names the key.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import tomllib
 import typing
@@ -394,11 +395,22 @@ def _check_value(key: str, kind: type, value: Any) -> Any:
     raise ConfigError(f"config key {key}: unsupported type {kind}")
 
 
+def _unknown_key(key: str, known: typing.Iterable[str]) -> ConfigError:
+    """The error for an unknown key, with the closest known names at its level ("did you mean")."""
+    name = key.rpartition(".")[2]
+    close = difflib.get_close_matches(name, list(known), n=3, cutoff=0.6)
+    if not close:   # a word of the name (slam.particles -> slam.num_particles)
+        close = [k for k in known if name and (name in k.split("_") or k in name.split("_"))][:3]
+    prefix = key[: len(key) - len(name)]
+    return ConfigError(f"unknown config key {key}"
+                       + (f"; did you mean {' or '.join(prefix + c for c in close)}?" if close else ""))
+
+
 def _merge(base: dict, extra: dict, prefix: str) -> None:
     for k, v in extra.items():
         key = f"{prefix}{k}"
         if k not in base:
-            raise ConfigError(f"unknown config key {key}")
+            raise _unknown_key(key, base)
         if isinstance(base[k], dict):
             if not isinstance(v, dict):
                 raise ConfigError(f"config key {key}: expected a table of keys, got {v!r}")
@@ -502,7 +514,7 @@ def from_dict(data: dict[str, Any]) -> Config:
         hints = typing.get_type_hints(cls)
         unknown = set(raw) - set(hints)
         if unknown:
-            raise ConfigError(f"unknown config key {sec_name}.{sorted(unknown)[0]}")
+            raise _unknown_key(f"{sec_name}.{sorted(unknown)[0]}", hints)
         values = {}
         for name, kind in hints.items():
             key = f"{sec_name}.{name}"

@@ -20,7 +20,7 @@ def test_explore_a_small_maze_end_to_end(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert rc == 0, summary
     assert summary["status"] == "completed" and summary["collisions"] == 0
-    assert summary["home_error_m"] <= 0.05
+    assert summary["home_error_true_m"] <= 0.05
     assert summary["coverage"] >= 0.95 and summary["map_accuracy"] >= 0.95
     assert summary["sim_seconds"] <= 600
     saved = OccupancyGrid.load_map(out / "map.map")
@@ -37,7 +37,7 @@ def test_a_robot_put_down_beside_a_wall_explores_and_comes_back_there(tmp_path, 
     summary = json.loads(capsys.readouterr().out)
     assert rc == 0, summary
     assert summary["status"] == "completed" and summary["collisions"] == 0
-    assert summary["home_error_m"] <= 0.05 and summary["coverage"] >= 0.95
+    assert summary["home_error_true_m"] <= 0.05 and summary["coverage"] >= 0.95
     assert world.distance_to_wall(*world.start[:2]) < 0.15
 
 

@@ -66,7 +66,7 @@ def test_bootstrap_median_interval_contains_the_median_and_is_seeded():
 def _record(fault, success, coverage, recovered=None):
     r = {"job": {"mission": "explore", "world": "w", "seed": 0, "fault": fault},
          "status": "completed" if success else "failed", "success": success,
-         "summary": {"collisions": 0, "coverage": coverage, "map_accuracy": 0.99, "home_error_m": 0.02,
+         "summary": {"collisions": 0, "coverage": coverage, "map_accuracy": 0.99, "home_error_true_m": 0.02,
                      "sim_seconds": 100.0, "wall_seconds": 10.0}, "faults": {}}
     if recovered is not None:
         r["recovered"] = recovered

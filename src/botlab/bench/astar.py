@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from botlab.bench.common import SHARED_DATA, figure
+from botlab.bench.common import SHARED_DATA, figure, peer
 from botlab.config import Config
 from botlab.planning.astar import SQRT2, Planner, warm_up, world_to_cell32
 from botlab.planning.astar_test import GridTest, builtin_suite, load_folder, planner_for
@@ -47,9 +47,7 @@ def _step_multiplier(planner: Planner) -> np.ndarray:
     return mult
 
 
-def _nx_graph(mult: np.ndarray, mpc: float):
-    import networkx as nx
-
+def _nx_graph(nx, mult: np.ndarray, mpc: float):
     h, w = mult.shape
     ok = np.isfinite(mult)
     graph = nx.Graph()
@@ -86,8 +84,7 @@ def _timed(fn, repeats: int) -> list[tuple[float, float]]:
 
 
 def _bench_test(test: GridTest, planner: Planner, repeats: int, nx_repeats: int) -> dict:
-    import networkx as nx
-    import pyastar2d
+    nx, pyastar2d = peer("networkx"), peer("pyastar2d")
 
     t0 = time.perf_counter()
     planner.set_map(test.grid)
@@ -96,7 +93,7 @@ def _bench_test(test: GridTest, planner: Planner, repeats: int, nx_repeats: int)
     grid = test.grid
     mult = _step_multiplier(planner)
     weights = mult.astype(np.float32)
-    graph = _nx_graph(mult, grid.meters_per_cell)
+    graph = _nx_graph(nx, mult, grid.meters_per_cell) if nx else None
     mpc = grid.meters_per_cell
 
     def octile(a, b):
@@ -123,9 +120,11 @@ def _bench_test(test: GridTest, planner: Planner, repeats: int, nx_repeats: int)
             except (nx.NetworkXNoPath, nx.NodeNotFound):
                 pass
 
-        run_pya()
-        pya += _timed(run_pya, repeats)
-        netx += _timed(run_nx, nx_repeats)
+        if pyastar2d:
+            run_pya()
+            pya += _timed(run_pya, repeats)
+        if nx:
+            netx += _timed(run_nx, nx_repeats)
     return {"ours": ours, "pyastar2d": pya, "networkx": netx, "set_map_ms": set_map_ms,
             "cells": grid.width * grid.height}
 

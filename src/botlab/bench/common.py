@@ -8,6 +8,8 @@ ratios are between numbers taken side by side. Medians, never means: machines ar
 
 from __future__ import annotations
 
+import importlib
+
 import os
 import platform
 import time
@@ -67,8 +69,25 @@ def figure(name: str, samples, unit: str, params: dict | None = None,
     return fig
 
 
+# Peers a benchmark wanted but could not import in this process: module -> one line saying how to
+# install it. :func:`result` reports them (and forgets them).
+_MISSING_PEERS: dict[str, str] = {}
+PEER_PACKAGES = {"networkx": "networkx>=3", "pyastar2d": "pyastar2d", "amcl": "amcl>=0.1.2"}
+
+
+def peer(module: str):
+    """The peer's module, or None when it is not installed (noted for :func:`result`)."""
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        _MISSING_PEERS[module] = (f"peer {module} is not installed, so it is not measured: "
+                                  f"pip install '{PEER_PACKAGES.get(module, module)}' (or pip install -e '.[bench]')")
+        return None
+
+
 def result(bench: str, figures: list[dict]) -> dict[str, Any]:
-    return {"bench": bench, "machine": machine(), "figures": figures}
+    missing = [_MISSING_PEERS.pop(k) for k in sorted(_MISSING_PEERS)]
+    return {"bench": bench, "machine": machine(), "figures": figures, "missing_peers": missing}
 
 
 def _fmt(v: float) -> str:

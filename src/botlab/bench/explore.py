@@ -27,7 +27,7 @@ def run(config: Config, quick: bool = False) -> list[dict]:
         s = run_mission(mission, TIME_LIMIT_S)
         summaries.append({"world": spec, "seed": seed, "status": s["status"], "sim_s": s["sim_seconds"],
                           "wall_s": s["wall_seconds"], "coverage": s["coverage"], "map_accuracy": s["map_accuracy"],
-                          "home_error_m": s["home_error_m"], "collisions": s["collisions"],
+                          "home_error_true_m": s["home_error_true_m"], "collisions": s["collisions"],
                           "succeeded": mission_succeeded(s)})
     params = {"missions": summaries, "time_limit_s": TIME_LIMIT_S,
               "succeeded": sum(s["succeeded"] for s in summaries), "of": len(summaries)}

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 import mbot_lcm_msgs as msgs
-from botlab.bench.common import figure, timings
+from botlab.bench.common import figure, peer, timings
 from botlab.config import Config
 from botlab.messages import channels
 from botlab.runtime.lcmlog import read_events
@@ -84,9 +84,8 @@ def _amcl_grid(amcl, grid: OccupancyGrid):
 
 
 def _amcl_update(config: Config, n: int, grid, scan: LidarScan) -> Callable[[], object] | None:
-    try:
-        import amcl
-    except ImportError:
+    amcl = peer("amcl")
+    if amcl is None:
         return None
     s = config.slam
     loc = amcl.AMCL(n, n, s.alpha_slow, s.alpha_fast, amcl.MotionParameters(0.05, 0.05, 0.05, 0.05, 0.05),
@@ -252,11 +251,7 @@ def localization_error(config: Config, quick: bool) -> list[dict]:
                            mode="localization-only", grid=grid, num_particles=n)
         odo, true, scans = _read_drive(log)
         peers_xy, peers_th = {}, {}
-        try:
-            import amcl  # noqa: F401
-            peer_beams = [NAV2_BEAMS]
-        except ImportError:
-            peer_beams = []
+        peer_beams = [NAV2_BEAMS] if peer("amcl") else []
         for beams in peer_beams:
             t, est, wall, used = _amcl_track(config, odo, scans, grid, n, beams)
             _, e_xy, e_th = pose_errors(t, est, true[:, 0], true[:, 1:])

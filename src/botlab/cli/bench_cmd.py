@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import sys
 
 from botlab.bench import BENCHES
 from botlab.bench.common import result, to_markdown
@@ -45,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
     for n in names:
         module = importlib.import_module(BENCHES[n])
         results.append(result(n, module.run(config, quick=args.quick)))
+        for line in results[-1]["missing_peers"]:
+            print(f"botlab: bench {n}: {line}", file=sys.stderr)
     out = results[0] if len(results) == 1 else {"bench": "all", "results": results}
     if args.out:
         with atomic_open(args.out, "w") as fh:

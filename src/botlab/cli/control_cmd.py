@@ -144,7 +144,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser(
         "step-test", help="speed step tests: rise time, overshoot, steady-state error, plots",
         description="Command body-speed steps and measure the body speed from the encoders (the lab's "
-                    "plot_step): rise time (10-90 %%), overshoot and steady-state error, and a PNG per step "
+                    "plot_step): rise time (10-90 %), overshoot and steady-state error, and a PNG per step "
                     "of commanded and measured speed, wheel set-points, duty, x and heading against time. "
                     "In simulation each step starts a fresh robot, and the velocity controller's limits are "
                     "raised to the step sizes. Exit 1 if a step misses --tolerance.")

@@ -19,7 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "evaluate", help="run many seeded missions (with faults) in parallel and tabulate them",
         description="Run every (world, seed, fault) mission, in local worker processes or on a Ray "
                     "cluster, and write OUT/runs/*.json (one per run), OUT/summary.json and OUT/table.md: "
-                    "shares with 95%% Wilson intervals, medians with 95%% percentile-bootstrap intervals. "
+                    "shares with 95% Wilson intervals, medians with 95% percentile-bootstrap intervals. "
                     "Run again with the same arguments to continue a stopped evaluation: finished runs "
                     "are skipped. Exit status 0 when every run succeeded, 1 otherwise.",
         epilog="SPEC: comma lists and inclusive ranges, e.g. --worlds maze:0-19,obstacle_arena,hexagon "

@@ -36,9 +36,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _text(r: dict) -> str:
     return (f"{r['world']}: {r['status']} in {r['sim_seconds']:.0f} simulated s ({r['wall_seconds']:.1f} s wall); "
-            f"driven {r['distance_driven_m']:.1f} m, {r['collisions']} collisions, home error "
-            f"{r['home_error_m'] * 100:.1f} cm, coverage {r['coverage']:.3f}, map accuracy "
-            f"{r['map_accuracy']:.3f}" + (f"\nwrote {r['files']['summary']}" if r.get("files") else ""))
+            f"driven {r['distance_driven_true_m']:.1f} m, {r['collisions']} collisions, home error "
+            f"{r['home_error_true_m'] * 100:.1f} cm by the true pose, coverage {r['coverage']:.3f} (cells at "
+            f"log-odds <= {r['explored_log_odds']}), map accuracy {r['map_accuracy']:.3f}"
+            + (f"\nwrote {r['files']['summary']}" if r.get("files") else ""))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from botlab.cli.common import add_json, emit
-from botlab.maps.files import load_grid, render_png, save_grid
+from botlab.maps.files import load_grid, save_grid
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,7 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.set_defaults(func=convert)
     s = msub.add_parser("show", help="summarise a map and draw it as a PNG")
     s.add_argument("file", metavar="FILE")
-    s.add_argument("--png", metavar="OUT", help="write a picture of the map")
+    s.add_argument("--png", metavar="OUT", help="write a picture of the map (cropped to its known cells, "
+                                                "axes in metres, a scale bar)")
     add_json(s)
     s.set_defaults(func=show)
 
@@ -46,7 +48,9 @@ def show(args: argparse.Namespace) -> int:
     grid = load_grid(args.file)
     result = _summary(grid, args.file)
     if args.png:
-        result["png"] = str(render_png(grid, args.png))
+        from botlab.report.map_picture import map_picture
+
+        result["png"] = str(map_picture(grid, args.png, Path(args.file).name))
     emit(args, result, lambda r: (
         f"{r['file']}: {r['width']} x {r['height']} cells of {r['meters_per_cell']:g} m, origin "
         f"({r['origin'][0]:g}, {r['origin'][1]:g}); occupied {r['occupied_cells']}, free "

@@ -9,8 +9,10 @@ from pathlib import Path
 from botlab.cli.common import add_json, config_from_args, emit, parse_remap
 from botlab.errors import BotlabError
 from botlab.maps.files import load_grid
+from botlab.messages import channels
+from botlab.runtime.lcmlog import LogReader
 from botlab.slam.replay import slam_on_log
-from botlab.slam.slam import MODES
+from botlab.slam.slam import MAPPING_ONLY, MODES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,7 +30,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out-log", metavar="FILE", help="log of the outputs (default: LOG's name + _slam.log)")
     p.add_argument("--log-particles", action="store_true", help="also record SLAM_PARTICLES (large)")
     p.add_argument("--remap", action="append", default=[], metavar="OLD=NEW",
-                   help="rename a log channel, e.g. RPLIDAR_LASER=LIDAR (repeatable)")
+                   help="rename a log channel, e.g. ODO=ODOMETRY (repeatable)")
+    p.add_argument("--no-aliases", action="store_true",
+                   help="do not read the lab's older names (RPLIDAR_LASER as LIDAR; a log's own SLAM_POSE "
+                        "as the reference TRUE_POSE when it has none)")
+    p.add_argument("--png", metavar="FILE", help="also draw the final map with the SLAM path and the "
+                                                 "reference to this PNG")
     add_json(p)
     p.set_defaults(func=run)
 
@@ -40,26 +47,72 @@ def run(args: argparse.Namespace) -> int:
     if args.map and (args.mode or config.slam.mode) != "localization-only":
         raise BotlabError("--map is for --mode localization-only")
     path = Path(args.log)
-    result = slam_on_log(config, path, mode=args.mode, grid=load_grid(args.map) if args.map else None,
+    mode = args.mode or config.slam.mode
+    remap = parse_remap(args.remap)
+    aliases = {} if args.no_aliases else legacy_aliases({ev.channel for ev in LogReader(path)}, remap)
+    # outputs go into the current folder (never beside the log, which may be read-only data)
+    result = slam_on_log(config, path, mode=mode, grid=load_grid(args.map) if args.map else None,
                          num_particles=args.particles,
                          global_localization=args.global_localization or None,
                          out_map=Path(args.out_map or f"{path.stem}_slam.map"),
                          out_log=Path(args.out_log or f"{path.stem}_slam.log"),
-                         remap=parse_remap(args.remap), log_particles=args.log_particles)
+                         remap={**aliases, **remap}, log_particles=args.log_particles)
+    result["aliases"] = aliases
+    result["reference"] = (f"{channels.SLAM_POSE} of the log (its own SLAM), read as {channels.TRUE_POSE}"
+                           if aliases.get(channels.SLAM_POSE) == channels.TRUE_POSE else channels.TRUE_POSE)
+    if mode == MAPPING_ONLY and config.slam.mapping_pose_channel == channels.TRUE_POSE:
+        # mapping-only publishes the poses it maps with: its SLAM_POSE is the reference itself
+        for key in ("slam_rms_position_m", "slam_rms_heading_deg", "slam_max_position_m", "compared_poses"):
+            result.pop(key, None)
+        result["slam_error"] = (f"not measured: mapping-only mode maps with the reference's poses "
+                                f"({result['reference']}), so its SLAM_POSE is the reference itself")
+    if args.png:
+        from botlab.report.map_picture import map_picture
+        from botlab.report.plots import read_log
+
+        poses, _ = read_log(result["out_log"], {})
+        names = {channels.TRUE_POSE: ("reference: " + result["reference"] if aliases else channels.TRUE_POSE),
+                 channels.SLAM_POSE: channels.SLAM_POSE}
+        drawn = (channels.TRUE_POSE,) if mode == MAPPING_ONLY else (channels.TRUE_POSE, channels.SLAM_POSE)
+        paths = {names[c]: poses[c][:, 1:3] for c in drawn if len(poses[c])}
+        start = next((tuple(p[0]) for p in paths.values()), None)
+        result["png"] = str(map_picture(load_grid(result["map"]), args.png,
+                                        f"{Path(result['map']).name}: {mode} SLAM on {path.name}",
+                                        paths=paths, start=start))
     emit(args, result, _text)
     return 0
+
+
+def legacy_aliases(names_in_log: set[str], remap: dict[str, str]) -> dict[str, str]:
+    """Renames that make a log of the lab's real robot readable as it is: its older channel
+    names (:data:`channels.LEGACY_NAMES`) where botlab's are missing, and its own SLAM_POSE (the
+    lab's SLAM on the robot) as the reference TRUE_POSE where it has none. Channels the user
+    renamed with ``--remap`` are left alone."""
+    names = {remap.get(c, c) for c in names_in_log}
+    out = {old: new for old, new in channels.LEGACY_NAMES.items()
+           if old in names_in_log and old not in remap and new not in names}
+    if channels.SLAM_POSE in names_in_log and channels.SLAM_POSE not in remap and channels.TRUE_POSE not in names:
+        out[channels.SLAM_POSE] = channels.TRUE_POSE
+    return out
+
 
 
 def _text(r: dict) -> str:
     lines = [f"{r['log']}: {r['mode']}, {r['scans']} scans in {r['wall_s']:.2f} s "
              f"({r['speed_x_realtime']:.1f}x real time; CPU {r['cpu_s']:.2f} s, "
              f"{r['speed_x_realtime_cpu']:.1f}x), {r['particles']} particles",
-             f"  map {r['map']} ({r['occupied_cells']} occupied cells), outputs {r['out_log']}"]
+             f"  map {r['map']} ({r['occupied_cells']} occupied cells), outputs {r['out_log']}"
+             + (f", picture {r['png']}" if r.get("png") else "")]
+    if r.get("aliases"):
+        lines.append("  read " + ", ".join(f"{old} as {new}" for old, new in r["aliases"].items())
+                     + " (the lab's names; --no-aliases to read the log as it is)")
     if "slam_rms_position_m" in r and r["slam_rms_position_m"] is not None:
-        lines.append(f"  SLAM_POSE vs TRUE_POSE: RMS {r['slam_rms_position_m']:.4f} m, "
+        lines.append(f"  SLAM_POSE vs {r.get('reference', 'TRUE_POSE')}: RMS {r['slam_rms_position_m']:.4f} m, "
                      f"{r['slam_rms_heading_deg']:.2f} deg ({r['compared_poses']} poses)")
+    if r.get("slam_error"):
+        lines.append(f"  SLAM_POSE error {r['slam_error']}")
     if r.get("odometry_rms_position_m") is not None:
-        lines.append(f"  ODOMETRY  vs TRUE_POSE: RMS {r['odometry_rms_position_m']:.4f} m, "
+        lines.append(f"  ODOMETRY  vs {r.get('reference', 'TRUE_POSE')}: RMS {r['odometry_rms_position_m']:.4f} m, "
                      f"{r['odometry_rms_heading_deg']:.2f} deg")
     if r["dropped_scans"]:
         lines.append(f"  warning: {r['dropped_scans']} scans dropped (no poses for them)")

@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -171,18 +170,3 @@ def _save_png(grid: OccupancyGrid, path: Path) -> None:
     info.add_text("botlab:meters_per_cell", repr(float(grid.meters_per_cell)))
     with atomic_path(path) as tmp:
         Image.fromarray(np.flipud(grey), "L").save(tmp, format="PNG", pnginfo=info)
-
-
-def render_png(grid: OccupancyGrid, path: str | Path, scale: int = 0) -> Path:
-    """A picture for people: free white, occupied black, unknown grey, north up, upscaled so the
-    shorter side is at least 400 pixels (or by ``scale``)."""
-    path = Path(path)
-    l = grid.cells.astype(np.float32)
-    grey = np.where(l > 0, 127 - l, np.where(l < 0, 170 - l * (85 / 128), 170))
-    img = np.flipud(np.clip(grey, 0, 255).astype(np.uint8))
-    k = scale or max(1, math.ceil(400 / min(grid.width, grid.height)))
-    if k > 1:
-        img = np.kron(img, np.ones((k, k), np.uint8))
-    with atomic_path(path) as tmp:
-        Image.fromarray(img, "L").save(tmp, format="PNG")
-    return path

@@ -27,6 +27,7 @@ EXPLORATION_COMMAND = "EXPLORATION_COMMAND"  # start / stop / reset from the GUI
 PATH_REQUEST = "PATH_REQUEST"
 BOTGUI_GOAL = "BOTGUI_GOAL"
 MAEBOT_ENCODERS = "MAEBOT_ENCODERS"  # maebot_encoder_t: the 2017 Maebot's encoder totals (legacy logs)
+RPLIDAR_LASER = "RPLIDAR_LASER"      # lidar_t: the lab's older name for LIDAR (its real robot log)
 
 ALL = (
     LIDAR, ODOMETRY, RESET_ODOMETRY, MBOT_MOTOR_COMMAND, MBOT_MOTOR_PWM, MBOT_ENCODERS, MBOT_IMU,
@@ -40,3 +41,6 @@ LAB_LOG_CHANNELS = (
     LIDAR, MBOT_ENCODERS, MBOT_IMU, MBOT_MOTOR_COMMAND, MBOT_TIMESYNC, ODOMETRY, TRUE_POSE,
     CONTROLLER_PATH,
 )
+
+# The lab's older names, read as botlab's where a log lacks botlab's (old -> new).
+LEGACY_NAMES = {RPLIDAR_LASER: LIDAR}

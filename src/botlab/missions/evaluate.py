@@ -337,7 +337,7 @@ def summarize_group(records: list[dict]) -> dict:
             "runs_with_collisions": sum(1 for r in records if "summary" in r and s(r)["collisions"] > 0),
             "coverage": _median(records, lambda r: s(r)["coverage"]),
             "map_accuracy": _median(records, lambda r: s(r)["map_accuracy"]),
-            "home_error_m": _median(records, lambda r: s(r)["home_error_m"]),
+            "home_error_true_m": _median(records, lambda r: s(r)["home_error_true_m"]),
             "sim_seconds": _median(records, lambda r: s(r)["sim_seconds"]),
             "wall_seconds": _median(records, lambda r: s(r)["wall_seconds"]),
         })
@@ -399,7 +399,7 @@ def table_markdown(rows: list[dict]) -> str:
                 lines.append(
                     f"| {r['fault']} | {w}{r['runs']} | {_fmt_share(r['completed'])} | {_fmt_share(r['success'])} | "
                     f"{r['collisions']} ({r['runs_with_collisions']}) | {_fmt_median(r['coverage'])} | "
-                    f"{_fmt_median(r['map_accuracy'])} | {_fmt_median(r['home_error_m'], 100, 1)} | "
+                    f"{_fmt_median(r['map_accuracy'])} | {_fmt_median(r['home_error_true_m'], 100, 1)} | "
                     f"{_fmt_median(r['sim_seconds'], 1, 0)} | {_fmt_median(r['wall_seconds'], 1, 1)} | {rec} |")
         else:
             head = (f"| fault | {world}runs | converged | succeeded | median time to converge (s) | "

@@ -14,6 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.control.motion_controller_node import MotionControllerNode
@@ -21,13 +23,13 @@ from botlab.fileio import atomic_open
 from botlab.messages import channels
 from botlab.missions.scoring import score_map
 from botlab.planning.exploration import State
+from botlab.report.map_picture import map_picture
 from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder
 from botlab.sim.sim_node import SimNode
 from botlab.sim.world import World
-from botlab.maps.files import render_png
 from botlab.slam.slam_node import SlamNode
 
 # What the run's log carries: the lab's channels plus SLAM's and exploration's outputs.
@@ -38,25 +40,35 @@ LOG_CHANNELS = (
 
 
 class TruthMonitor(Node):
-    """Distance driven (from ``TRUE_POSE``) and the latest true and SLAM poses, for the summary."""
+    """Distance driven (from ``TRUE_POSE``), the latest true and SLAM poses, and both paths
+    (a point every ``PATH_STEP_M``), for the summary and the map picture."""
 
     name = "truth_monitor"
+    PATH_STEP_M = 0.02
 
     def __init__(self) -> None:
         super().__init__()
         self.distance = 0.0
         self.true_pose: tuple[float, float, float] | None = None
         self.slam_pose: tuple[float, float, float] | None = None
+        self.paths: dict[str, list[tuple[float, float]]] = {channels.TRUE_POSE: [], channels.SLAM_POSE: []}
         self.subscribe(channels.TRUE_POSE, msgs.pose_xyt_t, self.on_true)
         self.subscribe(channels.SLAM_POSE, msgs.pose_xyt_t, self.on_slam)
+
+    def _extend(self, channel: str, m: msgs.pose_xyt_t) -> None:
+        path = self.paths[channel]
+        if not path or math.hypot(m.x - path[-1][0], m.y - path[-1][1]) >= self.PATH_STEP_M:
+            path.append((m.x, m.y))
 
     def on_true(self, m: msgs.pose_xyt_t) -> None:
         if self.true_pose is not None:
             self.distance += math.hypot(m.x - self.true_pose[0], m.y - self.true_pose[1])
         self.true_pose = (m.x, m.y, m.theta)
+        self._extend(channels.TRUE_POSE, m)
 
     def on_slam(self, m: msgs.pose_xyt_t) -> None:
         self.slam_pose = (m.x, m.y, m.theta)
+        self._extend(channels.SLAM_POSE, m)
 
 
 @dataclass
@@ -128,33 +140,38 @@ def run_mission(m: Mission, time_limit_s: float, on_progress: Callable[[float], 
 
 
 def summarize(m: Mission, wall_s: float) -> dict:
+    """The run's summary (``summary.json``; its fields are described in the README): every
+    distance says what it measures against what, ``*_true_*`` by the simulator's true pose,
+    ``*_slam_*`` by the SLAM pose."""
     core = m.exploration.core
     grid = m.slam.slam.grid
     score = score_map(grid, m.world, m.config.robot.radius)
     home = m.world.start
     true = m.monitor.true_pose or home
+    slam = m.monitor.slam_pose
     status = {State.COMPLETED_EXPLORATION: "completed", State.FAILED_EXPLORATION: "failed"}.get(
         core.state, "timed out")
     summary = {
         "world": m.world.name,
         "status": status,
         "state": core.state.name.lower(),
-        "reason": core.reason,
+        "reason_by_slam": core.reason,
         "sim_seconds": round(m.runner.utime / 1e6, 2),
         "wall_seconds": round(wall_s, 2),
-        "distance_driven_m": round(m.monitor.distance, 3),
+        "distance_driven_true_m": round(m.monitor.distance, 3),
         "collisions": int(m.sim.sim.collisions),
         "slips_detected": next((n.slip.detections for n in m.runner.nodes if n.name == "motion_controller"), None),
-        "home_error_m": round(math.hypot(true[0] - home[0], true[1] - home[1]), 4),
+        "home_error_true_m": round(math.hypot(true[0] - home[0], true[1] - home[1]), 4),
+        "home_error_slam_m": round(math.hypot(slam[0] - home[0], slam[1] - home[1]), 4) if slam else None,
+        "slam_error_vs_true_m": round(math.hypot(slam[0] - true[0], slam[1] - true[1]), 4) if slam else None,
         **score.as_dict(),
-        "slam_final_error_m": (round(math.hypot(m.monitor.slam_pose[0] - true[0],
-                                                m.monitor.slam_pose[1] - true[1]), 4)
-                               if m.monitor.slam_pose else None),
         "coverage_over_time": m.history,
     }
     if m.out_dir is not None:
         grid.save_map(m.out_dir / "map.map")
-        render_png(grid, m.out_dir / "map.png")
+        map_picture(grid, m.out_dir / "map.png",
+                    f"{m.out_dir.name}/map.map: {m.world.name}, {status} in {summary['sim_seconds']:.0f} s simulated",
+                    paths={c: np.array(p) for c, p in m.monitor.paths.items()}, start=home)
         summary["files"] = {"map": str(m.out_dir / "map.map"), "png": str(m.out_dir / "map.png"),
                             "log": str(m.out_dir / "run.log") if m.recorder else None,
                             "summary": str(m.out_dir / "summary.json")}
@@ -166,4 +183,4 @@ def summarize(m: Mission, wall_s: float) -> dict:
 def mission_succeeded(summary: dict, home_tolerance: float = 0.05) -> bool:
     """The mission's own goal: completed, no collision, home within the tolerance."""
     return (summary["status"] == "completed" and summary["collisions"] == 0
-            and summary["home_error_m"] <= home_tolerance)
+            and summary["home_error_true_m"] <= home_tolerance)

@@ -1,7 +1,8 @@
 """Scores of a map against the world it was made in (the simulator's ground truth).
 
 - **coverage**: the share of the cells the robot's centre can reach from the start, keeping at
-  least its radius from every wall, that the map knows to be free (log-odds < 0);
+  least its radius from every wall, that the map is confident are free (log-odds at most
+  ``-EXPLORED_LOG_ODDS``: a room glimpsed through a door by a few rays does not count);
 - **map accuracy**: the share of the map's known cells whose state matches the world: a free cell
   matches where the world has free space inside it, an occupied cell where a wall lies within one
   map cell of it (walls are thin; a wall drawn one cell off still counts).
@@ -19,6 +20,11 @@ from botlab.sim.world import World
 from botlab.maps.grid import OccupancyGrid
 
 
+# Log-odds a free cell needs to count as explored: with the default miss odds of 1, ten more rays
+# passed through it than ended in it. The map pictures draw such cells white.
+EXPLORED_LOG_ODDS = 10
+
+
 @dataclass(frozen=True)
 class MapScore:
     coverage: float
@@ -27,12 +33,15 @@ class MapScore:
     known_cells: int
 
     def as_dict(self) -> dict:
-        return {"coverage": round(self.coverage, 4), "map_accuracy": round(self.accuracy, 4),
-                "reachable_cells": self.reachable_cells, "known_cells": self.known_cells}
+        """The summary's fields (named for what each compares with the world)."""
+        return {"coverage": round(self.coverage, 4), "explored_log_odds": -EXPLORED_LOG_ODDS,
+                "reachable_cells": self.reachable_cells, "map_accuracy": round(self.accuracy, 4),
+                "known_cells": self.known_cells}
 
 
 def coverage(grid: OccupancyGrid, world: World, robot_radius: float) -> tuple[float, int]:
-    """Share of the robot-reachable world cells that ``grid`` knows to be free."""
+    """Share of the robot-reachable world cells that ``grid`` is confident are free (log-odds
+    at most ``-EXPLORED_LOG_ODDS``), and how many cells are reachable."""
     target = world.reachable(radius=robot_radius)
     ys, xs = np.nonzero(target)
     if len(xs) == 0:
@@ -41,7 +50,7 @@ def coverage(grid: OccupancyGrid, world: World, robot_radius: float) -> tuple[fl
     cx, cy = grid.world_to_cell(wx, wy)
     inside = grid.in_grid(cx, cy)
     known_free = np.zeros(len(xs), bool)
-    known_free[inside] = grid.cells[cy[inside], cx[inside]] < 0
+    known_free[inside] = grid.cells[cy[inside], cx[inside]] <= -EXPLORED_LOG_ODDS
     return float(known_free.mean()), int(len(xs))
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 import numpy as np
 
 import mbot_lcm_msgs as msgs
-from botlab.report.plots import plot_map_paths, read_log
 from botlab.messages import channels
 from botlab.missions.explore import build_mission, run_mission
 from botlab.missions.localize import known_map, run_localization
@@ -22,6 +21,7 @@ from botlab.report.common import (
     new_figure,
     save,
 )
+from botlab.report.map_picture import map_picture
 from botlab.runtime.node import Node
 from botlab.sim.worlds import load_world
 from botlab.messages import decode_particles
@@ -45,10 +45,11 @@ def explore(ctx: Context) -> list[Item]:
     status = Collector({channels.EXPLORATION_STATUS: msgs.exploration_status_t})
     mission.runner.add(status)
     s = run_mission(mission, time_limit_s=600.0)
-    poses, _ = read_log(str(out / "run.log"), {})
     command = f"botlab explore --world {world_name} --seed {ctx.seed} --time-limit 600 --out {ctx.rel(out)}"
-    map_png = plot_map_paths(mission.slam.slam.grid, poses, ctx.out / "explore_map.png",
-                             f"exploration of {world_name}: {s['status']} in {s['sim_seconds']:.0f} s simulated")["png"]
+    map_png = map_picture(mission.slam.slam.grid, ctx.out / "explore_map.png",
+                          f"{ctx.rel(out)}/map.map: exploration of {world_name}, {s['status']} in "
+                          f"{s['sim_seconds']:.0f} s simulated",
+                          paths={c: np.array(p) for c, p in mission.monitor.paths.items()}, start=world.start)
     fig, ax = new_figure(size=(8, 4))
     hist = s["coverage_over_time"]
     ax.plot([h["sim_s"] for h in hist], [h["coverage"] for h in hist], "o-", label="coverage")
@@ -70,14 +71,16 @@ def explore(ctx: Context) -> list[Item]:
     ax.set_ylabel("share of reachable free space known free")
     ax.grid(alpha=0.3)
     ax.set_title(f"exploration of {world_name}: coverage over time (sampled every 10 s) and state changes", fontsize=9)
-    keys = ("status", "sim_seconds", "wall_seconds", "distance_driven_m", "collisions", "home_error_m",
-            "coverage", "map_accuracy", "slam_final_error_m")
+    keys = ("status", "sim_seconds", "wall_seconds", "distance_driven_true_m", "collisions", "home_error_true_m",
+            "coverage", "map_accuracy", "slam_error_vs_true_m")
     return [
         Figure("Exploration: the final map and the path driven", ctx.rel(map_png),
                "Frontier exploration with full SLAM, the planner and the motion controller in the simulator, "
-               "returning home; the true, odometry and SLAM paths over the map SLAM built.", command),
+               "returning home; the true and SLAM paths over the map SLAM built (white: free cells counted as explored, "
+               "log-odds <= -10; pale blue: seen free but not yet sure).", command),
         Figure("Exploration: coverage over time", save(fig, ctx, "explore_coverage.png"),
-               "Coverage: share of the free cells the robot can reach that the map knows to be free.", command),
+               "Coverage: share of the free cells the robot can reach that the map is confident are free "
+               "(log-odds <= -10).", command),
         Table("Exploration summary", ["", "value"], [[k, s[k]] for k in keys],
               f"World {world_name}, seed {ctx.seed}; the run's log, map and summary are in {ctx.rel(out)}.", command),
     ]

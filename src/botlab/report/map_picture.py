@@ -22,16 +22,14 @@ from matplotlib.patches import Patch
 
 from botlab.fileio import atomic_path
 from botlab.maps import OccupancyGrid
-
-# Log-odds a free cell needs to count as explored (coverage) and to be drawn white: with the
-# default miss odds of 1, at least this many rays passed through it more than ended in it.
-CONFIDENT_FREE = 10
+from botlab.missions.scoring import EXPLORED_LOG_ODDS as CONFIDENT_FREE
 
 # Colours of the classes unknown, occupied, unsure free, confident free (in this order).
 _CLASS_COLOURS = ("#9a9a9a", "#111111", "#c9d6e3", "#ffffff")
 _CMAP = ListedColormap(_CLASS_COLOURS)
 # Colours of well-known path labels (channel names); any other label gets the next default colour.
 PATH_COLOURS = {"TRUE_POSE": "tab:green", "ODOMETRY": "tab:red", "SLAM_POSE": "tab:blue"}
+PATH_NAMES = {"TRUE_POSE": "true pose (TRUE_POSE)", "ODOMETRY": "odometry (ODOMETRY)", "SLAM_POSE": "SLAM (SLAM_POSE)"}
 MARGIN_M = 0.3
 
 
@@ -95,7 +93,7 @@ def draw_map(ax: Axes, grid: OccupancyGrid, *, paths: Mapping[str, np.ndarray] |
         _CLASS_COLOURS, ("unknown", "occupied", "free, unsure", f"free, log-odds <= -{confident} (explored)"))]
     for label, xy in paths.items():
         if len(xy):
-            (line,) = ax.plot(xy[:, 0], xy[:, 1], lw=1.2, label=label, color=PATH_COLOURS.get(label), zorder=4)
+            (line,) = ax.plot(xy[:, 0], xy[:, 1], lw=1.2, label=PATH_NAMES.get(label, label), color=PATH_COLOURS.get(label), zorder=4)
             handles.append(line)
     if start is not None:
         (mark,) = ax.plot(start[0], start[1], marker="o", ms=8, mfc="none", mec="tab:orange", mew=2,
