@@ -75,3 +75,36 @@ def test_no_aliases_reads_the_log_as_it_is(data_dir, tmp_path, capsys, monkeypat
     assert main(["slam", str(data_dir / "logs" / "maebot_convex.log"), "--mode", "mapping-only",
                  "--no-aliases"]) == 2
     assert "no LIDAR channel" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [
+    ["explore", "--world", "maze:1:2x2", "--no-log"],
+    ["sim", "--world", "square", "--drive", "square", "--host", "0.0.0.0"],
+])
+def test_gui_prints_its_address_and_serves_the_final_state_until_ctrl_c(tmp_path, argv):
+    import re
+    import signal
+    import subprocess
+    import sys
+    import urllib.request
+
+    proc = subprocess.Popen([sys.executable, "-m", "botlab", *argv, "--gui", "--port", "0", "--speed-up", "50",
+                             *(["--out", str(tmp_path / "run")] if argv[0] == "explore" else [])],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        url = None
+        lines = []
+        for line in proc.stderr:
+            lines.append(line)
+            if m := re.search(r"GUI at (http://\S+)", line):
+                url = m.group(1)
+            if "keeps serving the final map" in line:
+                break
+        assert url and "mission completed" in lines[-1], lines
+        assert ("?token=" in url) == ("0.0.0.0" in argv)
+        with urllib.request.urlopen(url.replace("0.0.0.0", "127.0.0.1"), timeout=10) as page:
+            assert page.status == 200                  # still serving after the mission
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        proc.kill()

@@ -87,3 +87,51 @@ def compile_notice() -> Iterator[None]:
         if watch.kernels:
             tqdm.write(f"botlab: compiled {counted(watch.kernels, 'kernel')} of {counted(len(modules), 'module')} in "
                        f"{watch.seconds:.1f} s; later runs load them from the cache", file=sys.stderr)
+
+
+def add_gui_options(parser: argparse.ArgumentParser) -> None:
+    """``--gui`` with ``--host``, ``--port`` and ``--speed`` (a simulation watched in the browser)."""
+    parser.add_argument("--host", default=None,
+                        help="with --gui: address to serve on (default [gui].host, 127.0.0.1; another "
+                             "address prints a URL with a token)")
+    parser.add_argument("--port", type=int, default=None,
+                        help="with --gui: port (default [gui].port, 8000; 0 picks a free one)")
+    parser.add_argument("--speed-up", type=float, default=1.0, metavar="X",
+                        help="with --gui: simulated seconds per real second (default 1)")
+
+
+def start_gui(config: Config, runner: Any, args: argparse.Namespace):
+    """Serve the GUI on a lockstep ``runner`` (from a thread) and print its address (with the
+    token where it is not loopback) on stderr; returns the handle."""
+    if not (args.host is None and args.port is None and args.speed_up == 1.0) and not args.gui:
+        raise BotlabError("--host, --port and --speed-up go with --gui")
+    if args.port is not None and not 0 <= args.port <= 65535:
+        raise BotlabError(f"--port {args.port}: must be in 0..65535")
+    if not (math.isfinite(args.speed_up) and args.speed_up > 0):
+        raise BotlabError(f"--speed-up {args.speed_up}: must be a positive number")
+    from botlab.gui.server import start_in_thread  # aiohttp loads only with --gui
+
+    handle = start_in_thread(config, runner=runner, host=args.host, port=args.port)
+    print(f"botlab: GUI at {handle.url}" + (" (the token is needed from other machines)" if handle.token else ""),
+          file=sys.stderr, flush=True)
+    return handle
+
+
+def hold_gui(handle, state: str, text: str) -> None:
+    """After a simulation watched in the browser: put ``state`` ("mission completed"...) and
+    ``text`` into the page's frames (``mission``) and keep serving the final map until Ctrl-C
+    or SIGTERM, so that it can be looked at and saved."""
+    import signal
+    import threading
+
+    handle.hub.set_extra("mission", {"state": state, "text": text})
+    sys.stdout.flush()
+    print(f"botlab: {state}; the GUI keeps serving the final map at {handle.url} until Ctrl-C",
+          file=sys.stderr, flush=True)
+    done = threading.Event()
+    old = {sig: signal.signal(sig, lambda *_: done.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        done.wait()
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)

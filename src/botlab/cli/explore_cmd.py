@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from botlab.cli.common import add_json, config_from_args, emit, parse_pose
+from botlab.cli.common import add_gui_options, add_json, config_from_args, emit, hold_gui, parse_pose, start_gui
 from botlab.cli.foxglove_cmd import add_foxglove_options, start_foxglove
 from botlab.progress import progress
 from botlab.errors import BotlabError
@@ -28,7 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="simulated seconds before giving up (default 600, the competition's limit)")
     p.add_argument("--out", metavar="DIR", default="explore_out", help="output folder (default explore_out)")
     p.add_argument("--no-log", action="store_true", help="do not record the run's LCM log")
-    p.add_argument("--gui", action="store_true", help="watch (and steer) the run in the browser, paced to real time")
+    p.add_argument("--gui", action="store_true",
+                   help="watch (and steer) the run in the browser, paced to real time; the address is printed, "
+                        "and the final map stays served after the mission until Ctrl-C")
+    add_gui_options(p)
     add_foxglove_options(p)
     add_json(p)
     p.set_defaults(func=run)
@@ -61,16 +64,14 @@ def run(args: argparse.Namespace) -> int:
     mission = build_mission(config, world, args.seed, out, record=not args.no_log)
     stepper = None
     gui = foxglove = None
-    if args.gui:
-        from botlab.gui.server import start_in_thread
-
-        gui = start_in_thread(config, runner=mission.runner)
+    if args.gui or args.host or args.port is not None or args.speed_up != 1.0:
+        gui = start_gui(config, mission.runner, args)
     if args.foxglove:
         foxglove = start_foxglove(mission.runner, args.foxglove_port)
-    if args.gui or args.foxglove:
+    if gui is not None or args.foxglove:
         from botlab.runtime.pacing import PacedRunner
 
-        paced = PacedRunner(mission.runner)
+        paced = PacedRunner(mission.runner, speed=args.speed_up)
         stepper = lambda m, s: paced.run(s)  # noqa: E731
     bar = progress(total=args.time_limit, desc=f"explore {world.name}", unit="sim s")
     last = [0.0]
@@ -80,12 +81,18 @@ def run(args: argparse.Namespace) -> int:
         last[0] = sim_s
 
     try:
-        summary = run_mission(mission, args.time_limit, on_progress, stepper)
+        try:
+            summary = run_mission(mission, args.time_limit, on_progress, stepper)
+        finally:
+            bar.close()
+        emit(args, summary, _text)
+        ok = mission_succeeded(summary, config.exploration.home_tolerance)
+        if gui is not None:
+            hold_gui(gui, "mission completed" if ok else f"mission {summary['status']}",
+                     _text({**summary, "files": None}))
     finally:
-        bar.close()
         if gui is not None:
             gui.stop()
         if foxglove is not None:
             foxglove.stop()
-    emit(args, summary, _text)
-    return 0 if mission_succeeded(summary, config.exploration.home_tolerance) else 1
+    return 0 if ok else 1

@@ -16,7 +16,7 @@ import math
 import sys
 import time
 
-from botlab.cli.common import add_json, config_from_args, emit
+from botlab.cli.common import add_gui_options, add_json, config_from_args, emit, hold_gui, start_gui
 from botlab.cli.foxglove_cmd import add_foxglove_options, start_foxglove
 from botlab.progress import progress
 from botlab.errors import BotlabError
@@ -73,7 +73,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run on the wall clock over LCM (--url) so that a GUI can watch or drive")
     p.add_argument("--url", default=UDPM, help=f"LCM URL with --realtime (default {UDPM})")
     p.add_argument("--gui", action="store_true",
-                   help="watch and drive it in the browser (adds SLAM and the motion controller; paced to real time)")
+                   help="watch and drive it in the browser (adds SLAM and the motion controller; paced to real "
+                        "time); the address is printed, and the final state stays served until Ctrl-C")
+    add_gui_options(p)
     add_foxglove_options(p)
     add_json(p)
     p.set_defaults(func=run)
@@ -132,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
     if recorder:
         nodes.append(recorder)
     done = (lambda: runner_node.done) if runner_node else (lambda: False)  # noqa: E731
+    gui = None
 
     realtime = args.realtime or drive == "teleop"
     t_wall = time.perf_counter()
@@ -146,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
 
             runner.run(limit, stop=stop)
             published = runner.bus.published
-        elif args.gui or args.foxglove:
+        elif args.gui or args.host or args.port is not None or args.speed_up != 1.0 or args.foxglove:
             import contextlib
 
             from botlab.runtime.pacing import PacedRunner
@@ -156,13 +159,11 @@ def run(args: argparse.Namespace) -> int:
                 nodes.append(MotionControllerNode(config))
             runner = LockstepRunner([*nodes, SlamNode(config, mode="full")])
             with contextlib.ExitStack() as viewers:
-                if args.gui:
-                    from botlab.gui.server import start_in_thread
-                    gui = viewers.enter_context(start_in_thread(config, runner=runner))
-                    print(f"botlab: GUI at {gui.url}", file=sys.stderr, flush=True)
+                if args.gui or args.host or args.port is not None or args.speed_up != 1.0:
+                    gui = start_gui(config, runner, args)     # kept serving after the run: see below
                 if args.foxglove:
                     viewers.enter_context(start_foxglove(runner, args.foxglove_port))
-                PacedRunner(runner).run(args.duration, stop=done)
+                PacedRunner(runner, speed=args.speed_up).run(args.duration, stop=done)
             runner.stop()
             published = runner.bus.published
         else:
@@ -194,10 +195,18 @@ def run(args: argparse.Namespace) -> int:
         result["drive_done"] = finished
         result["path_poses"] = len(runner_node.runs[-1].path) if runner_node.runs else 0
         ok = finished
-    emit(args, result, lambda r: (
+    text = lambda r: (  # noqa: E731
         f"sim {r['world']} ({r['drive']}, seed {r['seed']}): {r['sim_seconds']:.1f} s simulated in "
         f"{r['wall_seconds']:.1f} s ({r['realtime_factor']:.0f}x real time), {r['lidar_scans']} scans, "
         f"{r['collisions']} collisions; odometry {r['odometry_error'] * 100:.1f} cm off the true pose"
         + (f"; log {r['log']}" if r["log"] else "")
-        + ("" if r.get("drive_done", True) else "; the drive did NOT finish")))
+        + ("" if r.get("drive_done", True) else "; the drive did NOT finish"))
+    emit(args, result, text)
+    if gui is not None:
+        try:
+            state = ("simulation ended" if runner_node is None else
+                     "mission completed" if ok else "mission did not finish")
+            hold_gui(gui, state, text(result))
+        finally:
+            gui.stop()
     return 0 if ok else 1
