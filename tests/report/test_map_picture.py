@@ -31,7 +31,7 @@ def test_the_picture_is_cropped_to_the_known_cells_and_path_with_a_margin():
     x0, x1 = ax.get_xlim()
     y0, y1 = ax.get_ylim()
     assert np.allclose([x0, x1, y0, y1], [-1.3, 2.3, -0.3, 1.3])
-    assert {t.get_text() for t in ax.get_legend().get_texts()} >= {"TRUE_POSE", "start", "occupied"}
+    assert {t.get_text() for t in ax.get_legend().get_texts()} >= {"true pose (TRUE_POSE)", "start", "occupied"}
 
 
 def test_map_picture_writes_a_titled_png(tmp_path):
