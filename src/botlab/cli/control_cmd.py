@@ -200,7 +200,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "the simulated world's tour, with the motion controller from the robot's pose. Reports the "
                     "final position error and the collisions. Exit 1 if it did not reach the last waypoint "
                     "within --tolerance or collided.")
-    w.add_argument("file", metavar="FILE", nargs="?", help="the waypoints (default: --tour)")
+    w.add_argument("file", metavar="FILE", nargs="?", help="the waypoints (or --tour)")
     w.add_argument("--tour", action="store_true",
                    help="follow the simulated world's tour (every maze cell and back) instead of a file")
     w.add_argument("--speed", type=_number, default=None, help="top forward speed m/s (default: config)")
@@ -473,13 +473,17 @@ def umbmark_cmd(args: argparse.Namespace) -> int:
              f"E_max,syst {d['e_max_systematic'] * 100:.1f} cm"),
             f"  alpha {math.degrees(d['alpha']):+.3f} deg, beta {math.degrees(d['beta']):+.3f} deg",
             (f"  wheel base: nominal {d['nominal_wheel_base']:.4f} m -> corrected {d['wheel_base']:.4f} m "
-             f"(E_b {d['wheel_base_factor']:.4f})"),
+             f"(E_b {d['wheel_base_factor']:.4f})"
+             + (f" +- {d['wheel_base_sigma']:.4f} m (1 sigma: the scatter of the runs, which UMBmark cannot "
+                f"correct; a change under 2 sigma is not one, more --runs shrink it)"
+                if d["wheel_base_sigma"] is not None else "")),
             (f"  wheel diameters: D_R/D_L {d['wheel_diameter_ratio']:.4f}; left {d['left_diameter'] * 1000:.2f} mm, "
              f"right {d['right_diameter'] * 1000:.2f} mm"),
         ]
         if "true_wheel_base" in d:
             lines.append(f"  true wheel base {d['true_wheel_base']:.4f} m: corrected is "
-                         f"{d['wheel_base_error_percent']:+.2f} % off")
+                         f"{d['wheel_base_error_percent']:+.2f} % off, nominal "
+                         f"{100 * (d['nominal_wheel_base'] / d['true_wheel_base'] - 1):+.2f} %")
         return "\n".join(lines)
 
     emit(args, result, text)
@@ -491,6 +495,8 @@ def drive_waypoints(args: argparse.Namespace) -> int:
 
     config = config_from_args(args)
     world = None
+    if bool(args.file) == bool(args.tour):
+        raise BotlabError("drive-waypoints: give a waypoint FILE or --tour (one of them)")
     if args.file:
         points = read_waypoints(args.file)
     elif args.url:

@@ -12,7 +12,11 @@ With the centres of gravity ``x_cw, y_cw, x_ccw, y_ccw`` of those errors::
     E_d   = D_R / D_L = (R + b / 2) / (R - b / 2)                    # wheel-diameter ratio
     E_b   = (pi / 2) / (pi / 2 - alpha)                              # b_actual / b_nominal
 
-botlab averages the x and y forms of alpha and beta (they agree for small errors). A square
+botlab averages the x and y forms of alpha and beta (they agree for small errors). The runs also
+scatter (non-systematic error: on the simulated MBot, the floor's slowly varying traction noise),
+which UMBmark cannot correct; ``wheel_base_sigma`` is the standard error of the corrected wheel
+base that this scatter leaves (from the runs' sample spread), so a correction smaller than about
+two of it is not one: more runs (``--runs``) shrink it. A square
 driven by dead reckoning, with a wheel base b_actual = E_b b and a right wheel E_d times the
 left, returns (to first order) ``eps_ccw = 2 L (beta - alpha, alpha - beta)`` and
 ``eps_cw = -2 L (alpha + beta, alpha + beta)``, which these formulas invert.
@@ -48,6 +52,7 @@ class UmbmarkResult:
     wheel_base_factor: float         # E_b
     wheel_diameter_ratio: float      # E_d = D_R / D_L
     wheel_base: float                # m, corrected
+    wheel_base_sigma: float | None   # m, its standard error from the runs' scatter (None: one run a way)
     left_diameter: float             # m, corrected (their mean kept)
     right_diameter: float            # m
 
@@ -64,6 +69,12 @@ def umbmark(cw_errors, ccw_errors, side: float, wheel_base: float, wheel_diamete
     alpha = 0.5 * ((xcw + xccw) / (-4 * L) + (ycw - yccw) / (-4 * L))
     beta = 0.5 * ((xcw - xccw) / (-4 * L) + (ycw + yccw) / (-4 * L))
     eb = (math.pi / 2) / (math.pi / 2 - alpha)
+    if len(cw) > 1 and len(ccw) > 1:
+        # alpha = (x_cw + x_ccw + y_cw - y_ccw) / (-8 L): the variance of the four centre coordinates
+        var = (cw.var(axis=0, ddof=1).sum() / len(cw) + ccw.var(axis=0, ddof=1).sum() / len(ccw)) / (64 * L * L)
+        sigma_b = float(wheel_base * math.sqrt(var) * (math.pi / 2) / (math.pi / 2 - alpha) ** 2)
+    else:
+        sigma_b = None
     if abs(beta) < 1e-12:
         ed = 1.0
     else:
@@ -73,7 +84,7 @@ def umbmark(cw_errors, ccw_errors, side: float, wheel_base: float, wheel_diamete
         side=L, cw_center=(float(xcw), float(ycw)), ccw_center=(float(xccw), float(yccw)),
         e_max_systematic=float(max(math.hypot(xcw, ycw), math.hypot(xccw, yccw))),
         alpha=float(alpha), beta=float(beta), wheel_base_factor=float(eb), wheel_diameter_ratio=float(ed),
-        wheel_base=float(eb * wheel_base), left_diameter=float(2 / (ed + 1) * wheel_diameter),
+        wheel_base=float(eb * wheel_base), wheel_base_sigma=sigma_b, left_diameter=float(2 / (ed + 1) * wheel_diameter),
         right_diameter=float(2 / (1 / ed + 1) * wheel_diameter))
 
 
