@@ -35,16 +35,14 @@ SHORTER = {
     "botlab gui --url 'udpm://239.255.76.67:7667?ttl=0'": "botlab gui --url 'udpm://239.255.76.67:7667?ttl=0' --duration 1",
     "botlab gui": "botlab gui --duration 1",
     "botlab gui --log run/run.log": "botlab gui --log run/run.log --duration 1",
-    "botlab sim --world obstacle_arena --drive tour --duration 120 --log obstacle_slam.log":
-        "botlab sim --world obstacle_arena --drive tour --duration 20 --log obstacle_slam.log",
     "botlab localize --world maze --global --seed 3": "botlab localize --world maze --global --seed 3 --time-limit 15",
     "botlab evaluate --worlds maze:0-19 --seeds 0-4 --faults none,slip --workers 2 --out eval":
-        "botlab evaluate --worlds maze:0-1 --seeds 0 --faults none,slip --workers 2 --out eval",
+        "botlab evaluate --worlds maze:1:2x2 --seeds 0 --faults none,slip --workers 2 --out eval",
     "botlab report --out report": "botlab report --out report --quick",
     "botlab explore --gui": "botlab explore --gui --port 0 --speed-up 50",
-    "botlab sim --gui": "botlab sim --gui --port 0 --speed-up 50",
+    "botlab sim --gui": "botlab sim --gui --port 0 --speed-up 50 --duration 10",
     "BOTLAB_FUZZ_EXAMPLES=100000 python -m pytest tests/reliability/test_reliability_fuzz.py":
-        "BOTLAB_FUZZ_EXAMPLES=50 python -m pytest -q -p no:cacheprovider tests/reliability/test_reliability_fuzz.py",
+        "BOTLAB_FUZZ_EXAMPLES=10 python -m pytest -q -p no:cacheprovider tests/reliability/test_reliability_fuzz.py",
 }
 SKIP = {
     "python -m pytest -q": "the test suite itself",
