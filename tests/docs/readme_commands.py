@@ -26,7 +26,7 @@ def readme_commands(readme: Path) -> list[str]:
         lines += [ln.split("  #")[0].strip() for ln in block.splitlines() if ln.strip()]
     prose = re.sub(r"```.*?```", "", text, flags=re.S)
     for span in re.findall(r"`([^`\n]+)`", prose.replace("\n", " ")):
-        span = span.strip()
+        span = " ".join(span.split())
         if span.startswith(("botlab ", "BOTLAB_")) and not is_synopsis(span):
             lines.append(span)
     return list(dict.fromkeys(lines))

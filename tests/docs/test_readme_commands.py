@@ -41,6 +41,8 @@ SHORTER = {
     "botlab report --out report": "botlab report --out report --quick",
     "botlab explore --gui": "botlab explore --gui --port 0 --speed-up 50",
     "botlab sim --gui": "botlab sim --gui --port 0 --speed-up 50 --duration 10",
+    "botlab foxglove": "botlab foxglove --port 0 --duration 1",
+    "botlab sim --foxglove": "botlab sim --foxglove --foxglove-port 0 --duration 5",
     "BOTLAB_FUZZ_EXAMPLES=100000 python -m pytest tests/reliability/test_reliability_fuzz.py":
         "BOTLAB_FUZZ_EXAMPLES=10 python -m pytest -q -p no:cacheprovider tests/reliability/test_reliability_fuzz.py",
 }
