@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from botlab.cli import _commands as command_parsers, build_parser, main
@@ -108,3 +109,20 @@ def test_gui_prints_its_address_and_serves_the_final_state_until_ctrl_c(tmp_path
         assert proc.wait(timeout=30) == 0
     finally:
         proc.kill()
+
+
+def test_drive_waypoints_needs_a_file_or_the_tour(capsys):
+    assert main(["drive-waypoints"]) == 2
+    assert "give a waypoint FILE or --tour" in capsys.readouterr().err
+
+
+def test_umbmark_gives_the_scatter_of_its_correction():
+    from botlab.control.umbmark import umbmark
+
+    one = umbmark([(0.01, 0.02)], [(0.0, 0.01)], 1.0, 0.155, 0.084)
+    assert one.wheel_base_sigma is None
+    rng = np.random.default_rng(0)
+    cw, ccw = rng.normal(0, 0.1, (5, 2)), rng.normal(0, 0.1, (5, 2))
+    many = umbmark(cw, ccw, 1.0, 0.155, 0.084)
+    # the scatter of the runs is about 0.1 m per coordinate: sigma_alpha = 0.1 / sqrt(5) * 2 / 8
+    assert 0.3 < many.wheel_base_sigma / (0.155 * 0.1 / 5 ** 0.5 * 2 / 8 / (np.pi / 2)) < 3
