@@ -125,11 +125,11 @@ def hold_gui(handle, state: str, text: str) -> None:
     import threading
 
     handle.hub.set_extra("mission", {"state": state, "text": text})
+    done = threading.Event()
+    old = {sig: signal.signal(sig, lambda *_: done.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     sys.stdout.flush()
     print(f"botlab: {state}; the GUI keeps serving the final map at {handle.url} until Ctrl-C",
           file=sys.stderr, flush=True)
-    done = threading.Event()
-    old = {sig: signal.signal(sig, lambda *_: done.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         done.wait()
     finally:
