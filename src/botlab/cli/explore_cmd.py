@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from botlab.cli.common import add_json, config_from_args, emit, parse_pose
+from botlab.cli.common import add_gui_options, add_json, config_from_args, emit, hold_gui, parse_pose, start_gui
 from botlab.cli.foxglove_cmd import add_foxglove_options, start_foxglove
 from botlab.progress import progress
 from botlab.errors import BotlabError
@@ -29,7 +29,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="simulated seconds before giving up (default 600, the competition's limit)")
     p.add_argument("--out", metavar="DIR", default="explore_out", help="output folder (default explore_out)")
     p.add_argument("--no-log", action="store_true", help="do not record the run's LCM log")
-    p.add_argument("--gui", action="store_true", help="watch (and steer) the run in the browser, paced to real time")
+    p.add_argument("--gui", action="store_true",
+                   help="watch (and steer) the run in the browser, paced to real time; the address is printed, "
+                        "and the final map stays served after the mission until Ctrl-C")
+    add_gui_options(p)
     add_foxglove_options(p)
     add_json(p)
     p.set_defaults(func=run)
@@ -37,9 +40,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _text(r: dict) -> str:
     return (f"{r['world']}: {r['status']} in {r['sim_seconds']:.0f} simulated s ({r['wall_seconds']:.1f} s wall); "
-            f"driven {r['distance_driven_m']:.1f} m, {r['collisions']} collisions, home error "
-            f"{r['home_error_m'] * 100:.1f} cm, coverage {r['coverage']:.3f}, map accuracy "
-            f"{r['map_accuracy']:.3f}" + (f" ({r['reason']})" if r["status"] != "completed" and r["reason"] else "")
+            f"driven {r['distance_driven_true_m']:.1f} m, {r['collisions']} collisions, home error "
+            f"{r['home_error_true_m'] * 100:.1f} cm by the true pose, coverage {r['coverage']:.3f} (cells at "
+            f"log-odds <= {r['explored_log_odds']}), map accuracy {r['map_accuracy']:.3f}"
+            + (f" ({r['reason_by_slam']})" if r["status"] != "completed" and r["reason_by_slam"] else "")
             + (f"\nwrote {r['files']['summary']}" if r.get("files") else ""))
 
 
@@ -66,16 +70,14 @@ def run(args: argparse.Namespace) -> int:
     install_mission_faults(mission, args.seed)  # the [faults] keys (none by default)
     stepper = None
     gui = foxglove = None
-    if args.gui:
-        from botlab.gui.server import start_in_thread
-
-        gui = start_in_thread(config, runner=mission.runner)
+    if args.gui or args.host or args.port is not None or args.speed_up != 1.0:
+        gui = start_gui(config, mission.runner, args)
     if args.foxglove:
         foxglove = start_foxglove(mission.runner, args.foxglove_port)
-    if args.gui or args.foxglove:
+    if gui is not None or args.foxglove:
         from botlab.runtime.pacing import PacedRunner
 
-        paced = PacedRunner(mission.runner)
+        paced = PacedRunner(mission.runner, speed=args.speed_up)
         stepper = lambda m, s: paced.run(s)  # noqa: E731
     bar = progress(total=args.time_limit, desc=f"explore {world.name}", unit="sim s")
     last = [0.0]
@@ -85,12 +87,18 @@ def run(args: argparse.Namespace) -> int:
         last[0] = sim_s
 
     try:
-        summary = run_mission(mission, args.time_limit, on_progress, stepper)
+        try:
+            summary = run_mission(mission, args.time_limit, on_progress, stepper)
+        finally:
+            bar.close()
+        emit(args, summary, _text)
+        ok = mission_succeeded(summary, config.exploration.home_tolerance)
+        if gui is not None:
+            hold_gui(gui, "mission completed" if ok else f"mission {summary['status']}",
+                     _text({**summary, "files": None}))
     finally:
-        bar.close()
         if gui is not None:
             gui.stop()
         if foxglove is not None:
             foxglove.stop()
-    emit(args, summary, _text)
-    return 0 if mission_succeeded(summary, config.exploration.home_tolerance) else 1
+    return 0 if ok else 1
