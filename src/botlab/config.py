@@ -201,6 +201,44 @@ class SlamConfig:
 
 
 @dataclass(frozen=True)
+class GraphSlamConfig:
+    """Graph SLAM (``slam.mode = "graph"``): scan matching, submaps, loop closure, pose graph."""
+
+    max_range: float
+    resolution: float
+    sigma: float
+    match_voxel: float
+    match_points: int
+    submap_voxel: float
+    submap_scans: int
+    node_distance: float
+    node_angle: float
+    local_window: float
+    local_angle: float
+    local_turn_share: float
+    local_min_score: float
+    translation_weight: float
+    rotation_weight: float
+    loop_every: int
+    loop_distance: float
+    loop_min_gap: int
+    loop_candidates: int
+    loop_points: int
+    loop_window: float
+    loop_angle: float
+    loop_min_score: float
+    loop_ambiguity: float
+    loop_exclusion: float
+    odometry_sigma_xy: float
+    odometry_sigma_theta: float
+    loop_sigma_xy: float
+    loop_sigma_theta: float
+    huber: float
+    max_residual_xy: float
+    max_residual_theta: float
+
+
+@dataclass(frozen=True)
 class PlannerConfig:
     """Obstacle distance grid and A*."""
 
@@ -335,6 +373,7 @@ class Config:
     odometry: OdometryConfig
     motion_controller: MotionControllerConfig
     slam: SlamConfig
+    graph_slam: GraphSlamConfig
     planner: PlannerConfig
     exploration: ExplorationConfig
     lidar: LidarConfig
@@ -470,13 +509,24 @@ _RULES.update({
     "exploration.plan_patience": (0.0, None, True), "exploration.home_clearance": (0.0, None, True),
     "exploration.ban_retries": (0, None, False), "exploration.retry_growth": (0.0, None, True),
 })
+_RULES.update({
+    **{f"graph_slam.{k}": (0.0, None, True) for k in (
+        "max_range", "resolution", "sigma", "match_points", "submap_scans", "local_window",
+        "local_angle", "loop_every", "loop_distance", "loop_candidates", "loop_points", "loop_window", "loop_angle",
+        "loop_exclusion", "odometry_sigma_xy", "odometry_sigma_theta", "loop_sigma_xy",
+        "loop_sigma_theta", "huber", "max_residual_xy", "max_residual_theta")},
+    **{f"graph_slam.{k}": (0.0, None, False) for k in (
+        "match_voxel", "submap_voxel", "node_distance", "node_angle", "local_turn_share", "translation_weight",
+        "rotation_weight", "loop_min_gap")},
+    **{f"graph_slam.{k}": (0.0, 1.0, False) for k in ("local_min_score", "loop_min_score", "loop_ambiguity")},
+})
 _CHOICES: dict[str, tuple[str, ...]] = {
     "motion_controller.mode": ("turn-straight", "smooth"),
     "motion_controller.pose_source": ("auto", "SLAM_POSE", "ODOMETRY", "TRUE_POSE"),
     "slam.action_model": ("k1k2", "alpha"),
     "slam.sensor_model": ("likelihood-field", "endpoint"),
     "slam.mapping_pose_channel": ("TRUE_POSE", "SLAM_POSE"),
-    "slam.mode": ("full", "mapping-only", "localization-only", "action-only"),
+    "slam.mode": ("full", "mapping-only", "localization-only", "action-only", "graph"),
     "sim.weak_wheel": ("none", "left", "right"),
     "faults.restart_node": ("", "slam", "motion_controller", "exploration"),
 }

@@ -26,6 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--particles", type=int, metavar="N", help="number of particles")
     p.add_argument("--out-map", metavar="FILE", help="map to write (default: LOG's name + _slam.map)")
     p.add_argument("--out-log", metavar="FILE", help="log of the outputs (default: LOG's name + _slam.log)")
+    p.add_argument("--out-trajectory", metavar="FILE",
+                   help="graph mode: write every scan's optimized pose as 't x y theta' lines (s, m, rad)")
     p.add_argument("--log-particles", action="store_true", help="also record SLAM_PARTICLES (large)")
     p.add_argument("--remap", action="append", default=[], metavar="OLD=NEW",
                    help="rename a log channel, e.g. RPLIDAR_LASER=LIDAR (repeatable)")
@@ -45,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
                          global_localization=args.global_localization or None,
                          out_map=Path(args.out_map or f"{path.stem}_slam.map"),
                          out_log=Path(args.out_log or f"{path.stem}_slam.log"),
-                         remap=parse_remap(args.remap), log_particles=args.log_particles)
+                         remap=parse_remap(args.remap), log_particles=args.log_particles,
+                         out_trajectory=Path(args.out_trajectory) if args.out_trajectory else None)
     emit(args, result, _text)
     return 0
 
@@ -61,6 +64,14 @@ def _text(r: dict) -> str:
     if r.get("odometry_rms_position_m") is not None:
         lines.append(f"  ODOMETRY  vs TRUE_POSE: RMS {r['odometry_rms_position_m']:.4f} m, "
                      f"{r['odometry_rms_heading_deg']:.2f} deg")
+    if "graph" in r:
+        g = r["graph"]
+        lines.append(f"  graph: {g['nodes']} nodes, {g['submaps']} submaps, {g['loops_accepted']} loop closures "
+                     f"({g['loop_searches']} searches, {g['loops_ambiguous']} look-alikes and "
+                     f"{g['loops_rejected_by_graph']} disagreeing with the graph left out)")
+        if g.get("optimized_rms_position_m") is not None:
+            lines.append(f"  optimized trajectory vs TRUE_POSE: RMS {g['optimized_rms_position_m']:.4f} m, "
+                         f"{g['optimized_rms_heading_deg']:.2f} deg")
     if r["dropped_scans"]:
         lines.append(f"  warning: {r['dropped_scans']} scans dropped (no poses for them)")
     if r["log_problem"]:

@@ -31,7 +31,8 @@ from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder, LogReplay
 from botlab.slam.pose_error import align_to, pose_errors, rms
-from botlab.slam.slam import MAPPING_ONLY
+from botlab.fileio import atomic_open
+from botlab.slam.slam import GRAPH, MAPPING_ONLY
 from botlab.slam.slam_node import SlamNode
 
 OUTPUTS = (channels.SLAM_POSE, channels.SLAM_PARTICLES, channels.SLAM_MAP, channels.SLAM_STATUS)
@@ -65,14 +66,19 @@ def _scan_log(path: Path, remap: dict[str, str]) -> tuple[dict[str, int], str | 
 def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: str | None = None,
                 grid: OccupancyGrid | None = None, num_particles: int | None = None,
                 global_localization: bool | None = None, remap: dict[str, str] | None = None,
-                log_particles: bool = False) -> dict:
+                log_particles: bool = False, out_trajectory: Path | None = None) -> dict:
     """Replay the log at ``path`` into the SLAM node as fast as possible (a progress bar on
     stderr); write the final map to ``out_map`` and the outputs (SLAM_POSE, SLAM_MAP,
     SLAM_STATUS, with ``log_particles`` SLAM_PARTICLES, and ODOMETRY and TRUE_POSE) to
     ``out_log``. Returns the summary ``botlab slam --json`` prints: scans, wall seconds, speed
-    against real time and, with TRUE_POSE in the log, the RMS errors of SLAM_POSE and ODOMETRY."""
+    against real time and, with TRUE_POSE in the log, the RMS errors of SLAM_POSE and ODOMETRY.
+    In graph mode the graph is optimized once more at the end, the map rebuilt, and every
+    scan's optimized pose written to ``out_trajectory`` (the poses SLAM_POSE carried were the
+    estimates of their moment)."""
     mode = mode or config.slam.mode
     remap = remap or {}
+    if out_trajectory is not None and mode != GRAPH:
+        raise BotlabError("--out-trajectory is for --mode graph")
     if grid is not None and mode != "localization-only":
         raise BotlabError("--map is for --mode localization-only")
     counts, problem = _scan_log(path, remap)
@@ -110,6 +116,8 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
                 seen = replay.count
         bar.update(replay.count - seen)
     log_span = (runner.utime - (first or 0)) / 1e6
+    if mode == GRAPH:
+        slam.slam.finish()
     slam.publish_map(runner.utime)  # the final map, into the output log
     runner.bus.handle_pending()
     runner.stop()
@@ -140,4 +148,22 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
             _, o_xy, o_th = pose_errors(ot, align_to(ot, op, tt, tp), tt, tp)
             result["odometry_rms_position_m"] = rms(o_xy)
             result["odometry_rms_heading_deg"] = math.degrees(rms(o_th)) if o_th.size else None
+    if mode == GRAPH:
+        result["graph"] = slam.slam.stats()
+        ot, op = slam.slam.trajectory()
+        if out_trajectory is not None:
+            write_trajectory(out_trajectory, ot, op)
+            result["out_trajectory"] = str(out_trajectory)
+        if collector.poses[channels.TRUE_POSE] and len(ot):
+            tt, tp = collector.arrays(channels.TRUE_POSE)
+            _, e_xy, e_th = pose_errors(ot, op, tt, tp)
+            result["graph"]["optimized_rms_position_m"] = rms(e_xy)
+            result["graph"]["optimized_rms_heading_deg"] = math.degrees(rms(e_th)) if e_th.size else None
     return result
+
+
+def write_trajectory(path: Path, utime: np.ndarray, poses: np.ndarray) -> None:
+    """``t x y theta`` lines (s, m, rad), as the datasets' reference trajectories, atomically."""
+    with atomic_open(path, "w") as fh:
+        for t, (x, y, th) in zip(utime, poses):
+            fh.write(f"{t / 1e6:.6f} {x:.6f} {y:.6f} {th:.6f}\n")

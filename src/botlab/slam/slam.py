@@ -44,7 +44,8 @@ from botlab.slam.particle_filter import Estimate, ParticleFilter
 from botlab.slam.pose_search import Hypothesis, PoseSearch, ScanHistory
 
 FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY = "full", "mapping-only", "localization-only", "action-only"
-MODES = (FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY)
+GRAPH = "graph"  # :class:`botlab.slam.graph_slam.GraphSlam`
+MODES = (FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY, GRAPH)
 
 # Scans waiting for their poses beyond this many are dropped, oldest first (a stalled pose stream).
 MAX_PENDING_SCANS = 20
@@ -78,8 +79,9 @@ class Slam:
     def __init__(self, config: Config, mode: str = FULL, grid: OccupancyGrid | None = None,
                  num_particles: int | None = None, global_localization: bool = False,
                  seed: int | None = None) -> None:
-        if mode not in MODES:
-            raise BotlabError(f"unknown SLAM mode {mode!r}; use one of {', '.join(MODES)}")
+        if mode not in MODES or mode == GRAPH:
+            raise BotlabError(f"unknown SLAM mode {mode!r} for the particle filter; use one of "
+                              f"{', '.join(MODES[:-1])} (graph SLAM is GraphSlam)")
         s = config.slam
         self.config = config
         self.mode = mode

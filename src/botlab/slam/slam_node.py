@@ -32,7 +32,8 @@ from botlab.maps.files import load_grid
 from botlab.geometry import between, compose
 from botlab.slam.moving_laser_scan import LidarScan
 from botlab.maps.grid import MapFileError, OccupancyGrid
-from botlab.slam.slam import MAPPING_ONLY, Slam, SlamResult
+from botlab.slam.graph_slam import GraphSlam
+from botlab.slam.slam import GRAPH, MAPPING_ONLY, Slam, SlamResult
 
 
 log = logging.getLogger("botlab.slam")
@@ -123,8 +124,11 @@ class SlamNode(Node):
         if self._resume is not None:
             map = self._resume[0]
         self.resumed = self._resume is not None
-        self.slam = Slam(config, mode, map, num_particles,
-                         s.global_localization if global_localization is None else global_localization)
+        if mode == GRAPH:
+            self.slam = GraphSlam(config)
+        else:
+            self.slam = Slam(config, mode, map, num_particles,
+                             s.global_localization if global_localization is None else global_localization)
         self.publish_pose = not (mode == MAPPING_ONLY and s.mapping_pose_channel == channels.SLAM_POSE)
         self.results: int = 0
         self.rejected: Counter[str] = Counter()  # messages dropped, per channel

@@ -1,0 +1,354 @@
+"""Graph SLAM (``slam.mode = "graph"``), free of LCM and clocks: in the spirit of Cartographer
+(Hess et al., ICRA 2016) and Karto.
+
+Per scan (the rays placed by odometry interpolated at their own times, in the robot's frame at
+the scan's end):
+
+1. the odometry since the last node predicts the pose; a scan taken less than
+   ``node_distance`` m or ``node_angle`` degrees of odometry from the last node only reports
+   that node moved on by the odometry;
+2. otherwise the scan is matched against the older of the two active submaps (correlative
+   branch-and-bound search over ``local_window`` m and ``local_angle`` degrees, then Gauss-Newton;
+   :mod:`botlab.slam.scan_matcher`) and becomes a node of the pose graph, tied to the previous
+   one by the matched motion;
+3. it is added to the active submaps (:mod:`botlab.slam.submaps`): a new submap starts every
+   ``submap_scans / 2`` nodes and one is finished after ``submap_scans``, so consecutive
+   submaps overlap by half;
+4. loop closure: finished submaps with a node within ``loop_distance`` m of the node's estimate
+   are searched over ``loop_window`` m and ``loop_angle`` degrees; a match is verified before it
+   enters the graph: its score at least ``loop_min_score``, and no pose farther than
+   ``loop_exclusion`` m from it scoring within ``loop_ambiguity`` of it (a look-alike corridor
+   fits equally well along itself), and the optimized graph agreeing with it
+   (:mod:`botlab.slam.pose_graph`).
+
+Poses live in two frames: the front end's local frame (the submaps' frames are local) and the
+map frame of the optimized graph. A node's map pose is its optimized pose; the current pose is
+the last node's map pose moved on by the odometry since. After a loop closes the map is
+rebuilt from the optimized poses (the lab's log-odds mapping over every node's scan).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict, deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from botlab.config import Config
+from botlab.slam.mapping import Mapping
+from botlab.geometry import between, compose, inverse, transform_points
+from botlab.maps.grid import OccupancyGrid
+from botlab.slam.moving_laser_scan import LidarScan, MovingLaserScan, PoseHistory, moving_laser_scan
+from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
+from botlab.slam.scan_matcher import Pyramid, Window, refine
+from botlab.slam.slam import GRAPH, MAX_PENDING_SCANS, SlamResult
+from botlab.slam.submaps import Submap, thin
+
+PYRAMID_CACHE = 12  # finished submaps whose search levels are kept
+
+
+@dataclass
+class GraphNode:
+    """A scan in the graph: its time (us), front-end pose, rays in the robot frame at its end,
+    and its points for matching ((n, 2), m, robot frame)."""
+
+    utime: int
+    local: tuple[float, float, float]
+    rays: MovingLaserScan
+    points: np.ndarray
+
+
+class GraphSlam:
+    """See the module docstring. The interface is :class:`~botlab.slam.slam.Slam`'s (scans and
+    odometry in, a :class:`SlamResult` per scan out, ``grid`` the map)."""
+
+    mode = GRAPH
+    filter = None
+
+    def __init__(self, config: Config) -> None:
+        s, g = config.slam, config.graph_slam
+        self.config, self.g = config, g
+        self.lidar_offset = config.robot.lidar_offset_x
+        self.start = (s.start_x, s.start_y, s.start_theta)
+        self.mapping = Mapping(s.hit_odds, s.miss_odds, s.min_laser_distance, g.max_range,
+                               s.hit_gap, s.outlier_tolerance, s.wall_odds)
+        self.odometry = PoseHistory()
+        self.pending: deque[LidarScan] = deque()
+        self.dropped_scans = 0
+        self.scans = 0
+        self.map_version = 0
+        self.nodes: list[GraphNode] = []
+        self.submaps: list[Submap] = []
+        self.active: list[Submap] = []
+        self.graph = PoseGraph(Sigmas(g.odometry_sigma_xy, math.radians(g.odometry_sigma_theta)),
+                               Sigmas(g.loop_sigma_xy, math.radians(g.loop_sigma_theta)), g.huber,
+                               (g.max_residual_xy, math.radians(g.max_residual_theta)))
+        self.local_window = Window(g.local_window, math.radians(g.local_angle), g.local_min_score)
+        self.loop_window = Window(g.loop_window, math.radians(g.loop_angle), g.loop_min_score)
+        self._local_depth = Pyramid.depth_for(g.local_window, g.resolution)
+        self._loop_depth = Pyramid.depth_for(g.loop_window, g.resolution)
+        self._pyramids: OrderedDict[int, Pyramid] = OrderedDict()
+        self._last_odometry: np.ndarray | None = None
+        self._correction = (0.0, 0.0, 0.0)  # map frame <- local frame
+        self._grid: OccupancyGrid | None = None
+        self._mapped = 0          # nodes integrated into _grid
+        self._grid_poses: np.ndarray | None = None
+        self.loop_searches = 0
+        self.loops_ambiguous = 0  # matches left out as look-alikes
+        self._poses = np.empty((1024, 3))   # every node's map pose, refreshed when a loop closes
+        self._node_submaps: list[list[int]] = []
+        self._reports: list[tuple[int, int, tuple]] = []  # per scan: time, node, odometry since it
+
+    # ----- input (as Slam) ------------------------------------------------------------------
+
+    def add_odometry(self, utime: int, pose) -> list[SlamResult]:
+        self.odometry.add(utime, pose)
+        return self.process_ready()
+
+    def add_scan(self, scan: LidarScan) -> list[SlamResult]:
+        if scan.ranges.size == 0:
+            return []
+        self.pending.append(scan)
+        while len(self.pending) > MAX_PENDING_SCANS:
+            self.pending.popleft()
+            self.dropped_scans += 1
+        return self.process_ready()
+
+    def process_ready(self) -> list[SlamResult]:
+        out = []
+        while self.pending and self.odometry.covers(self.pending[0].end_time):
+            out.append(self.process(self.pending.popleft()))
+        return out
+
+    # ----- one scan -------------------------------------------------------------------------
+
+    def process(self, scan: LidarScan) -> SlamResult:
+        g = self.g
+        self.scans += 1
+        t, p = self.odometry.arrays()
+        odom = self.odometry.at(scan.end_time)
+        if self.nodes and not self._moved(odom):
+            since = between(self._last_odometry, odom)
+            self._reports.append((scan.end_time, len(self.nodes) - 1, since))
+            pose = compose(self.pose_of(len(self.nodes) - 1), since)
+            return SlamResult(scan.end_time, pose, False, None, False, True)
+        rays = moving_laser_scan(scan, t, p, self.lidar_offset, frame_pose=odom)
+        ex, ey = rays.endpoints()
+        hit = (rays.ranges >= self.mapping.min_range) & (rays.ranges <= g.max_range)
+        points = np.column_stack((ex[hit], ey[hit]))
+        match_points = _spread(thin(points, g.match_voxel), g.match_points)
+        if not self.nodes:
+            local = tuple(float(v) for v in self.start)
+        else:
+            predicted = compose(self.nodes[-1].local, between(self._last_odometry, odom))
+            turn = abs(between(self._last_odometry, odom)[2])
+            local = self._match_local(predicted, match_points, turn)
+        self._last_odometry = odom
+        i = len(self.nodes)
+        self._reports.append((scan.end_time, i, (0.0, 0.0, 0.0)))
+        self.nodes.append(GraphNode(scan.end_time, local, _compact(rays), match_points))
+        if i == 0:
+            self.graph.add_node(local)
+        else:
+            self.graph.add_node(compose(self._correction, local), between(self.nodes[i - 1].local, local))
+        if i == len(self._poses):
+            self._poses = np.concatenate((self._poses, np.empty_like(self._poses)))
+        self._poses[i] = self.graph.pose(i)
+        self._insert(i, points)
+        if i % g.loop_every == 0 and self._close_loops(i):
+            self.map_version += 1
+        pose = tuple(float(v) for v in self._poses[i])
+        self._correction = compose(pose, inverse(local))
+        return SlamResult(scan.end_time, pose, True, None, False, True)
+
+    def _moved(self, odom) -> bool:
+        d = between(self._last_odometry, odom)
+        return math.hypot(d[0], d[1]) >= self.g.node_distance or abs(d[2]) >= math.radians(self.g.node_angle)
+
+    def pose_of(self, i: int) -> tuple[float, float, float]:
+        """Node ``i``'s pose in the map frame (as last optimized)."""
+        return tuple(float(v) for v in self._poses[i])
+
+    def _match_local(self, predicted, points: np.ndarray, turn: float) -> tuple[float, float, float]:
+        """The front-end pose of a scan predicted at ``predicted`` (local frame) after the
+        odometry turned ``turn`` rad: matched against the older active submap over headings
+        within ``local_angle`` degrees plus ``local_turn_share`` of the turn (odometry's heading
+        error grows with turning), or the prediction when nothing matches."""
+        submap = self.active[0]
+        if len(points) < 10:
+            return predicted
+        field = submap.field()
+        guess = between(submap.anchor_pose, predicted)
+        pyramid = Pyramid(field, self._local_depth)
+        w = self.local_window
+        m = pyramid.search(points, guess, w._replace(angular=w.angular + self.g.local_turn_share * turn))
+        start = m.pose if m is not None else guess
+        r = refine(field, points, start, self.g.translation_weight, self.g.rotation_weight)
+        if r.score < self.g.local_min_score:
+            return predicted
+        return compose(submap.anchor_pose, r.pose)
+
+    def _insert(self, i: int, points: np.ndarray) -> None:
+        """Node ``i``'s points into the active submaps; start and finish submaps."""
+        g = self.g
+        local = self.nodes[i].local
+        half = max(1, g.submap_scans // 2)
+        if not self.active or len(self.active[-1]) >= half:
+            sm = Submap(len(self.submaps), i, local, g.resolution, g.sigma, g.submap_voxel)
+            self.submaps.append(sm)
+            self.active.append(sm)
+        self._node_submaps.append([sm.index for sm in self.active])
+        for sm in self.active:
+            sm.add(i, transform_points(between(sm.anchor_pose, local), points))
+        if len(self.active[0]) >= g.submap_scans:
+            self.active.pop(0).finish()
+
+    # ----- loop closure ---------------------------------------------------------------------
+
+    def _pyramid(self, sm: Submap) -> Pyramid:
+        p = self._pyramids.get(sm.index)
+        if p is None:
+            p = Pyramid(sm.field(), self._loop_depth)
+            sm.finish()  # the pyramid keeps the field
+            self._pyramids[sm.index] = p
+            while len(self._pyramids) > PYRAMID_CACHE:
+                self._pyramids.popitem(last=False)
+        else:
+            self._pyramids.move_to_end(sm.index)
+        return p
+
+    def _candidates(self, i: int) -> list[Submap]:
+        """Finished submaps, not holding node ``i``'s recent past, with a node within
+        ``loop_distance`` of node ``i``'s estimate; nearest first."""
+        g = self.g
+        last = i - g.loop_min_gap
+        if last <= 0:
+            return []
+        here = self._poses[i, :2]
+        d = np.hypot(*(self._poses[:last, :2] - here).T)
+        near = np.flatnonzero(d <= g.loop_distance)
+        best: dict[int, float] = {}
+        for j in near[np.argsort(d[near])]:
+            for k in self._node_submaps[j]:
+                sm = self.submaps[k]
+                if sm.finished and sm.nodes[-1] <= last and k not in best:
+                    best[k] = d[j]
+            if len(best) >= g.loop_candidates:
+                break
+        return [self.submaps[k] for k in best]
+
+    def _close_loops(self, i: int) -> bool:
+        """Search for, verify and add loop closures of node ``i``; whether any was added."""
+        g = self.g
+        node = self.nodes[i]
+        if len(node.points) < 10:
+            return False
+        closed = False
+        points = _spread(node.points, g.loop_points)
+        for sm in self._candidates(i):
+            pyramid = self._pyramid(sm)
+            guess = between(self._poses[sm.anchor], self._poses[i])
+            self.loop_searches += 1
+            m = pyramid.search(points, guess, self.loop_window)
+            if m is None:
+                continue
+            r = refine(pyramid.field, node.points, m.pose, g.translation_weight, g.rotation_weight)
+            if r.score < g.loop_min_score:
+                continue
+            rival = pyramid.search(points, guess, Window(self.loop_window.linear, self.loop_window.angular,
+                                                              g.loop_ambiguity * r.score),
+                                   exclude=r.pose, exclude_radius=g.loop_exclusion)
+            if rival is not None:
+                self.loops_ambiguous += 1
+                continue  # another place fits nearly as well: a look-alike
+            if self.graph.add_loop(LoopClosure(sm.anchor, i, r.pose, r.score)):
+                closed = True
+        if closed:
+            self._poses[:i + 1] = self.graph.poses()
+        return closed
+
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every processed scan's time (us) and pose (n, 3) from the graph as optimized now (the
+        poses reported online were the estimates of their moment)."""
+        t = np.array([r[0] for r in self._reports], np.int64)
+        poses = np.array([compose(self._poses[r[1]], r[2]) for r in self._reports]).reshape(-1, 3)
+        return t, poses
+
+    def stats(self) -> dict:
+        """Counts for a summary: nodes, submaps, loop-closure searches, loops kept and taken out."""
+        return {"nodes": len(self.nodes), "submaps": len(self.submaps), "loop_searches": self.loop_searches,
+                "loops_ambiguous": self.loops_ambiguous,
+                "loops_accepted": len(self.graph.loops), "loops_rejected_by_graph": len(self.graph.rejected)}
+
+    # ----- the map --------------------------------------------------------------------------
+
+    @property
+    def grid(self) -> OccupancyGrid:
+        """The map from every node's optimized pose; rebuilt after a loop closed, else grown."""
+        poses = self._poses[:len(self.nodes)]
+        if self._grid is None or self._mapped > len(poses) or self._needs_rebuild(poses):
+            self._grid, self._mapped = self._empty_grid(poses), 0
+        for k in range(self._mapped, len(self.nodes)):
+            self.mapping.update(self._grid, self.nodes[k].rays.transformed(poses[k]))
+        self._mapped = len(self.nodes)
+        self._grid_poses = poses.copy()
+        return self._grid
+
+    def _needs_rebuild(self, poses: np.ndarray) -> bool:
+        old = self._grid_poses
+        if old is None or len(old) == 0:
+            return True
+        moved = np.abs(poses[:len(old)] - old).max() > 0.5 * self.config.slam.meters_per_cell
+        if moved:
+            return True
+        lo, hi = self._extent(poses[len(old):])
+        g = self._grid
+        return (lo[0] < g.origin_x or lo[1] < g.origin_y
+                or hi[0] > g.origin_x + g.width * g.meters_per_cell
+                or hi[1] > g.origin_y + g.height * g.meters_per_cell)
+
+    def _extent(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Corners (m) of the box holding the hits of the nodes at ``poses`` (the last ones)."""
+        lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+        first = len(self.nodes) - len(poses)
+        for k, p in enumerate(poses):
+            pts = self.nodes[first + k].points
+            if len(pts):
+                xy = transform_points(p, pts)
+                lo, hi = np.minimum(lo, xy.min(axis=0)), np.maximum(hi, xy.max(axis=0))
+            lo, hi = np.minimum(lo, p[:2]), np.maximum(hi, p[:2])
+        return lo, hi
+
+    def _empty_grid(self, poses: np.ndarray) -> OccupancyGrid:
+        """An unknown grid over the configured map and every hit so far, plus a margin."""
+        s = self.config.slam
+        mpc = s.meters_per_cell
+        lo = np.array([s.map_origin_x, s.map_origin_y])
+        hi = lo + np.array([s.map_width, s.map_height]) * mpc
+        if len(poses):
+            a, b = self._extent(poses)
+            lo, hi = np.minimum(lo, a - 1.0), np.maximum(hi, b + 1.0)
+        origin = np.array([s.map_origin_x, s.map_origin_y])
+        lo = origin + np.floor((lo - origin) / mpc) * mpc  # cells stay on the configured map's
+        w, h = (int(math.ceil(v)) for v in (hi - lo) / mpc)
+        return OccupancyGrid.empty(w, h, mpc, float(lo[0]), float(lo[1]))
+
+    def finish(self) -> None:
+        """An offline run's end: a batch optimization of the whole graph, the map rebuilt."""
+        if self.nodes and self.graph.loops:
+            self._poses[:len(self.nodes)] = self.graph.polish()
+            self.map_version += 1
+
+
+def _compact(rays: MovingLaserScan) -> MovingLaserScan:
+    """The rays kept for mapping, in float32 (about 0.5 mm at 50 m)."""
+    f = np.float32
+    return MovingLaserScan(rays.x.astype(f), rays.y.astype(f), rays.theta.astype(f), rays.ranges.astype(f), rays.times)
+
+
+def _spread(points: np.ndarray, count: int) -> np.ndarray:
+    """At most ``count`` of the points, evenly through them."""
+    if len(points) <= count:
+        return points
+    return points[np.linspace(0, len(points) - 1, count).astype(np.int64)]

@@ -1,0 +1,173 @@
+"""Graph SLAM: scan matching, loop closure and its verification, the pose graph."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from botlab.config import default_config
+from botlab.geometry import between, compose
+from botlab.slam.graph_slam import GraphSlam
+from botlab.slam.moving_laser_scan import LidarScan
+from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
+from botlab.slam.scan_matcher import Pyramid, Window, refine
+from botlab.slam.submaps import likelihood_field
+from botlab.slam.synthetic import arena_grid, cast_rays
+
+from slam_helpers import drive
+
+# A ring corridor 1.5 m wide round a 9 x 5 m block, a few boxes along its walls to tell places
+# apart; and a straight corridor whose doors repeat every 2 m (a look-alike along itself).
+RING = dict(width=300, height=220, origin=(-7.5, -5.5), walls=(-6.0, -4.0, 6.0, 4.0),
+            boxes=((-4.5, -2.5, 4.5, 2.5), (-2.0, -4.0, -1.6, -3.7), (3.0, 3.6, 3.6, 4.0),
+                   (-6.0, 1.0, -5.7, 1.8), (5.7, -1.0, 6.0, -0.2)))
+
+
+def corridor():
+    """A corridor (y from -0.6 to 0.6 m) with a door 0.6 m wide and deep every 2 m."""
+    wall = tuple((x, 0.6, x + 1.4, 1.2) for x in np.arange(-19.4, 20.0, 2.0))
+    return arena_grid(width=900, height=60, origin=(-22.5, -1.5), walls=(-22.0, -0.6, 22.0, 1.2),
+                      boxes=wall)
+
+
+def ring_path(step: float = 0.1) -> np.ndarray:
+    """True poses round the ring corridor's centre line, turning in place at the corners."""
+    corners = [(-5.25, -3.25), (5.25, -3.25), (5.25, 3.25), (-5.25, 3.25), (-5.25, -3.25)]
+    poses = []
+    for (x0, y0), (x1, y1) in zip(corners, corners[1:]):
+        heading = math.atan2(y1 - y0, x1 - x0)
+        if poses:
+            last = poses[-1][2]
+            for a in np.linspace(last, last + math.remainder(heading - last, 2 * math.pi), 6)[1:]:
+                poses.append((x0, y0, a))
+        n = int(round(math.hypot(x1 - x0, y1 - y0) / step))
+        for f in np.arange(n) / n:
+            poses.append((x0 + f * (x1 - x0), y0 + f * (y1 - y0), heading))
+    return np.array(poses)
+
+
+def graph_config(**changes):
+    g = dict(submap_scans=16, loop_min_gap=20, max_range=8.0)
+    g.update(changes)
+    c = default_config()
+    return c.replace(graph_slam=g, slam={"start_x": -5.25, "start_y": -3.25, "start_theta": 0.0})
+
+
+def run(slam: GraphSlam, grid, truth, drift: float, seed: int = 3, bias: float = 0.0):
+    """Drive ``truth`` past the SLAM with drifting odometry (each step also turning ``bias``
+    rad more than the robot did); returns the per-scan SLAM poses and odometry poses."""
+    out, odo = [], []
+    odom = np.array(truth[0], float)
+    for k, (utime, _, true, msg) in enumerate(drive(grid, truth, seed=seed, drift=drift)):
+        if k:
+            step = np.array(between(truth[k - 1], truth[k]))
+            step[0] *= 1 + drift
+            step[2] += bias
+            odom = np.array(compose(odom, step))
+        slam.add_odometry(utime, odom)
+        for r in slam.add_scan(LidarScan.from_msg(msg)):
+            out.append(r.pose)
+            odo.append(odom)
+    return np.array(out), np.array(odo)
+
+
+@pytest.fixture(scope="module")
+def ring():
+    return arena_grid(**RING)
+
+
+def test_refine_recovers_a_shifted_pose(ring):
+    """The search and the refinement find a scan's pose 0.2 m and 5 degrees from the guess."""
+    pose = (0.0, -3.25, 0.3)
+    angles = np.arange(360) * math.pi / 180
+    r = cast_rays(ring, pose, angles, 8.0)
+    pts = np.column_stack((r * np.cos(angles), r * np.sin(angles)))[r < 8.0]
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    world = np.column_stack((pose[0] + c * pts[:, 0] - s * pts[:, 1], pose[1] + s * pts[:, 0] + c * pts[:, 1]))
+    field = likelihood_field(world, 0.05, 0.05)
+    guess = (0.2, -3.1, 0.3 + math.radians(5))
+    m = Pyramid(field, Pyramid.depth_for(0.5, 0.05)).search(pts, guess, Window(0.5, math.radians(10), 0.1))
+    assert m is not None
+    fine = refine(field, pts, m.pose)
+    assert math.hypot(fine.pose[0] - pose[0], fine.pose[1] - pose[1]) < 0.01
+    assert abs(fine.pose[2] - pose[2]) < math.radians(0.3)
+    assert fine.score > 0.9
+
+
+def test_a_loop_closes_and_pulls_the_drift_back(ring):
+    """Round the ring with odometry that drifts (2 % noise, 0.2 degrees of heading bias per
+    step): a loop closure is found and accepted near the start, and the optimized trajectory
+    ends near the truth, much nearer than the odometry."""
+    truth = ring_path()
+    slam = GraphSlam(graph_config())
+    poses, odom = run(slam, ring, truth, drift=0.02, bias=math.radians(0.2))
+    stats = slam.stats()
+    assert stats["loops_accepted"] >= 1
+    t, optimized = slam.trajectory()
+    err = np.hypot(*(optimized[:, :2] - truth[:len(optimized), :2]).T)
+    odo_err = np.hypot(*(odom[:, :2] - truth[:len(odom), :2]).T)
+    assert odo_err.max() > 1.0
+    assert err.max() < 0.1
+
+
+def test_a_look_alike_corridor_is_not_a_loop():
+    """Along a corridor whose doors repeat every 2 m and back, with odometry stretched by 20 %:
+    every place matches as well 2 m along, so no loop closure is accepted, though searched."""
+    grid = corridor()
+    out = [(x, 0.3, 0.0) for x in np.arange(-6.0, 6.0, 0.1)]
+    turn = [(6.0, 0.3, a) for a in np.linspace(0, math.pi, 8)[1:]]
+    back = [(x, 0.3, math.pi) for x in np.arange(6.0, -6.0, -0.1)]
+    truth = np.array(out + turn + back)
+    c = default_config().replace(graph_slam=dict(submap_scans=10, loop_min_gap=20, max_range=3.0),
+                                 slam={"start_x": -6.0, "start_y": 0.3})
+    slam = GraphSlam(c)
+    run(slam, grid, truth, drift=0.0)
+    stats = slam.stats()
+    assert stats["loop_searches"] > 0
+    assert stats["loops_accepted"] == 0
+    assert stats["loops_ambiguous"] > 0
+
+
+def test_the_pose_graph_pulls_a_drifted_loop_back_and_takes_out_a_wrong_closure():
+    """A square of 40 nodes whose odometry turns 0.5 degrees too much at each step (the last
+    node 1 m off): one loop closure (the last node seen from the first) brings the last node
+    back within 2 cm and every node within 15 cm; a second, 2 m wrong, is taken out by the
+    graph and moves nothing."""
+    truth = []
+    for side in range(4):
+        for k in range(10):
+            a = side * math.pi / 2
+            x0, y0 = [(0, 0), (5, 0), (5, 5), (0, 5)][side]
+            truth.append((x0 + 0.5 * k * math.cos(a), y0 + 0.5 * k * math.sin(a), a))
+    truth = np.array(truth)
+    graph = PoseGraph(Sigmas(0.02, math.radians(0.5)), Sigmas(0.05, math.radians(1.0)), huber=3.0,
+                      max_residual=(0.3, math.radians(5)))
+    guess = truth[0]
+    for i, p in enumerate(truth):
+        if i == 0:
+            graph.add_node(p)
+            continue
+        rel = np.array(between(truth[i - 1], p))
+        rel[2] += math.radians(0.5)  # the drift
+        guess = compose(guess, rel)
+        graph.add_node(guess, rel)
+    before = math.hypot(*(np.array(graph.pose(39)[:2]) - truth[39, :2]))
+    assert before > 1.0
+    assert graph.add_loop(LoopClosure(0, 39, between(truth[0], truth[39]), 0.9))
+    graph.optimize()
+    after = math.hypot(*(np.array(graph.pose(39)[:2]) - truth[39, :2]))
+    assert after < 0.02
+    assert np.hypot(*(graph.poses()[:, :2] - truth[:, :2]).T).max() < 0.15
+    kept = graph.poses()
+    wrong = np.array(between(truth[0], truth[20])) + [2.0, 0.0, 0.0]
+    assert not graph.add_loop(LoopClosure(0, 20, tuple(wrong), 0.9))
+    assert np.abs(graph.poses() - kept).max() < 0.01
+
+
+def test_graph_slam_rejects_no_config_key():
+    """The graph section's keys are bounded (a window of 0 m is refused, naming the key)."""
+    from botlab.config import ConfigError, load_config
+    with pytest.raises(ConfigError, match="graph_slam.loop_window"):
+        load_config(overrides=["graph_slam.loop_window=0"])
