@@ -22,7 +22,7 @@ from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder
 from gui_fake_robot import FakeRobot, room_grid
-from gui_helpers import new_page, screenshot, serve
+from gui_helpers import new_page, screenshot
 
 pytestmark = pytest.mark.browser
 VIEWPORT = {"width": 1280, "height": 860}

@@ -7,7 +7,6 @@ import json
 import numpy as np
 
 from botlab.cli import main
-from botlab.sim.world import World
 from botlab.maps.grid import OccupancyGrid
 from botlab.missions.scoring import score_map
 from botlab.runtime.lcmlog import log_info

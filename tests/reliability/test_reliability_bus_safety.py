@@ -245,11 +245,7 @@ UDPM_URL = "udpm://239.255.76.67:7691?ttl=0"  # a port of its own: no other stac
 def test_the_stack_in_its_own_processes_survives_every_hostile_message():
     """sim, SLAM, motion controller and exploration each in its own process (botlab launch) on
     udpm; this process publishes every hostile kind in turn once the robot drives."""
-    import subprocess
-    import sys
-    import time
 
-    from botlab.runtime.bus import Bus
     from botlab.runtime.realtime import wall_utime
 
     world = load_world("maze:1:4x4")

@@ -5,8 +5,6 @@ evaluate counts it so), [faults] keys reach ``explore``, ``botlab slam`` on a da
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 from botlab.cli import main
 from botlab.missions.explore import mission_succeeded

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pathlib import Path
 
 from botlab.cli.common import add_json, emit
 from botlab.fileio import check_outputs

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 
 from botlab.cli.common import add_gui_options, add_json, config_from_args, emit, hold_gui, start_gui
