@@ -250,7 +250,7 @@ def test_the_stack_in_its_own_processes_survives_every_hostile_message():
 
     world = load_world("maze:1:4x4")
     x, y, th = world.start
-    sets = [f"sim.world=maze:1:4x4", f"slam.start_x={x}", f"slam.start_y={y}", f"slam.start_theta={th}"]
+    sets = ["sim.world=maze:1:4x4", f"slam.start_x={x}", f"slam.start_y={y}", f"slam.start_theta={th}"]
     argv = [sys.executable, "-m", "botlab", *(a for s in sets for a in ("--set", s)),
             "launch", "sim", "slam", "motion_controller", "exploration", "--url", UDPM_URL, "--json"]
     bus = Bus(UDPM_URL)

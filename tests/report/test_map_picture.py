@@ -7,7 +7,7 @@ from hypothesis import given, strategies as st
 from matplotlib.figure import Figure
 from PIL import Image
 
-from botlab.report.map_picture import CONFIDENT_FREE, cell_classes, draw_map, map_picture, _scale_length
+from botlab.maps.picture import CONFIDENT_FREE, cell_classes, draw_map, map_picture, _scale_length
 from botlab.maps import OccupancyGrid
 
 

@@ -36,6 +36,8 @@ Times: ``ipc_timestamp`` (s since the epoch) -> ``utime`` (us); events are writt
 
 from __future__ import annotations
 
+import builtins
+
 import gzip
 import io
 import math
@@ -129,7 +131,7 @@ def _open_binary(path: Path) -> IO[bytes]:
     except IsADirectoryError:
         raise CarmenError(f"{path}: is a directory, not a CARMEN log") from None
     magic = raw.peek(2)[:2] if hasattr(raw, "peek") else b""
-    return gzip.GzipFile(fileobj=raw) if magic == b"\x1f\x8b" else raw
+    return gzip.GzipFile(fileobj=raw) if magic == b"\x1f\x8b" else raw  # type: ignore[return-value]  # both are binary files
 
 
 class _Fields:
@@ -169,7 +171,7 @@ class _Fields:
             raise self.fail(f"{name} (field {self.i}) = {v} is outside [{low}, {high}]")
         return v
 
-    def floats(self, n: int, name: str) -> np.ndarray:
+    def floats(self, n: builtins.int, name: str) -> np.ndarray:
         if self.i + n > len(self.tokens):
             raise self.fail(f"expected {n} {name}, the line has only {len(self.tokens) - self.i} fields left")
         toks = self.tokens[self.i:self.i + n]
@@ -181,10 +183,10 @@ class _Fields:
         self.i += n
         return vals
 
-    def pose(self, name: str) -> tuple[float, float, float]:
+    def pose(self, name: str) -> tuple[builtins.float, builtins.float, builtins.float]:
         return (self.float(f"{name} x"), self.float(f"{name} y"), self.float(f"{name} theta"))
 
-    def timestamp(self) -> int:
+    def timestamp(self) -> builtins.int:
         """``ipc_timestamp`` in us; then at most ``ipc_hostname logger_timestamp`` may follow."""
         t = self.float("ipc_timestamp")
         if not 0 <= t <= MAX_TIMESTAMP:

@@ -29,6 +29,7 @@ import logging
 import struct
 import threading
 import time
+from typing import Any
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -77,7 +78,7 @@ class FoxgloveWriter:
         # The pose channel placing base_link; without one given, the best of FRAME_SOURCES seen.
         self.frame_source = frame_source
         self._frame_given = frame_source is not None
-        self.channels: dict[str, object] = {}
+        self.channels: dict[str, Any] = {}  # foxglove_sdk channels, one per topic
         self.counts: Counter = Counter()
         self.skipped: Counter = Counter()
         self._lock = threading.Lock()
@@ -96,7 +97,7 @@ class FoxgloveWriter:
         t = messages.type_for(data, channel)
         topic = "/" + channel
         try:
-            m = t.decode(data) if t in _CONVERTED else None
+            m = t.decode(data) if t is not None and t in _CONVERTED else None  # type: ignore[attr-defined]  # lcm-gen types
         except (ValueError, struct.error):
             m = None
         if m is None:
@@ -275,12 +276,12 @@ def export_mcap(logs, out: str | Path, map_file: str | Path | None = None,
         finally:
             ex.close()
         if first_ns is None:
-            problems = "; ".join(r.problem() for r in readers if r.error)
+            problems = "; ".join(filter(None, (r.problem() for r in readers if r.error)))
             raise BotlabError(f"{', '.join(map(str, logs))}: no events" + (f" ({problems})" if problems else ""))
     skipped = ex.skipped
     return {"logs": [str(p) for p in logs], "out": str(out), "frame_source": source,
             "topics": dict(sorted(ex.counts.items())), "skipped": dict(sorted(skipped.items())),
-            "warning": "; ".join(r.problem() for r in readers if r.error) or None}
+            "warning": "; ".join(filter(None, (r.problem() for r in readers if r.error))) or None}
 
 
 # ----- live: the Foxglove WebSocket protocol -------------------------------------------------
@@ -340,14 +341,18 @@ def play_log(writer: FoxgloveWriter, path: str | Path, speed: float = 1.0,
     log time); returns the messages sent. ``stop`` ends it early."""
     remap = remap or {}
     reader = LogReader(Path(path))
-    t_log0 = t_wall0 = None
+    t_log0: int | None = None
+    t_wall0 = 0.0
     sent = 0
     for ev in reader:
         if t_log0 is None:
             t_log0, t_wall0 = ev.timestamp, time.monotonic()
         wait = t_wall0 + (ev.timestamp - t_log0) / 1e6 / speed - time.monotonic()
-        if wait > 0 and (stop.wait(wait) if stop is not None else time.sleep(wait)):
-            break
+        if wait > 0:
+            if stop is None:
+                time.sleep(wait)
+            elif stop.wait(wait):
+                break
         if stop is not None and stop.is_set():
             break
         sent += writer.event(remap.get(ev.channel, ev.channel), ev.data, ev.timestamp * 1000)

@@ -334,5 +334,6 @@ def _tf_poses(tree: TfTree, parent: str, base: str, t_ns: np.ndarray, channel: s
         return "none"
     xyt = _planar(found[0], found[1])
     for k in np.flatnonzero(found[2]):
-        add(int(t_ns[k]), channel, pose_msg(int(t_ns[k]) // 1000, *xyt[k], t))
+        x, y, theta = xyt[k]
+        add(int(t_ns[k]), channel, pose_msg(int(t_ns[k]) // 1000, x, y, theta, t))
     return f"tf {parent}->{base}"

@@ -103,7 +103,7 @@ class _Robot:
             desc: str) -> float:
         """Run ``nodes`` with the robot until ``done()`` or ``limit_s`` s; returns the seconds run."""
         with progress(total=round(expected_s, 1), desc=desc, unit="s") as bar:
-            if self.simulated:
+            if self.sim_node is not None:
                 runner = LockstepRunner([self.sim_node, *nodes])
                 t0 = runner.utime
                 while not done() and runner.utime - t0 < limit_s * 1e6:
@@ -111,14 +111,14 @@ class _Robot:
                     bar.update(round(min((runner.utime - t0) * 1e-6, expected_s) - bar.n, 1))
                 runner.stop()
                 return (runner.utime - t0) * 1e-6
-            runner = RealtimeRunner(nodes, url=self.args.url)
+            live = RealtimeRunner(nodes, url=self.args.url)
             start = time.monotonic()
 
             def stop() -> bool:
                 bar.update(round(min(time.monotonic() - start, expected_s) - bar.n, 1))
                 return done()
 
-            runner.run(limit_s, stop=stop)
+            live.run(limit_s, stop=stop)
             return time.monotonic() - start
 
 
@@ -272,7 +272,7 @@ def step_test(args: argparse.Namespace) -> int:
         cfg = config if args.url else step_config(config, forward, value)
         robot = _Robot(args, cfg)
         node = StepTestNode(cfg, value if forward else 0.0, 0.0 if forward else value, hold_s=args.hold)
-        robot.run([node], lambda node=node: node.done, node.duration_s, node.duration_s + 10, f"step {kind} {value:g}")
+        robot.run([node], lambda: node.done, node.duration_s, node.duration_s + 10, f"step {kind} {value:g}")
         try:
             r = node.response()
         except ValueError as exc:
@@ -399,8 +399,9 @@ def drive_square(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-def _read_errors(path: str) -> tuple[list, list]:
-    cw, ccw = [], []
+def _read_errors(path: str) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+    cw: list[tuple[float, float]] = []
+    ccw: list[tuple[float, float]] = []
     try:
         lines = Path(path).read_text().splitlines()
     except OSError as exc:
@@ -506,7 +507,7 @@ def drive_waypoints(args: argparse.Namespace) -> int:
         world = load_world(args.world)
         if not world.tour:
             raise BotlabError(f"world {args.world} has no tour: give a waypoint file")
-        points = [tuple(p) for p in world.tour]
+        points = [(float(x), float(y)) for x, y in world.tour]
     config = _path_config(config, args.speed, args.turn_speed, mode="smooth" if args.smooth else config.motion_controller.mode)
 
     def make_path(start: Pose) -> list[Pose]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 
 from botlab.cli.common import add_gui_options, add_json, config_from_args, emit, hold_gui, parse_pose, start_gui
@@ -48,7 +49,7 @@ def _text(r: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from botlab.missions.explore import build_mission, install_mission_faults, mission_succeeded, run_mission
+    from botlab.missions.explore import Mission, build_mission, install_mission_faults, mission_succeeded, run_mission
     from botlab.sim.worlds import load_world
 
     if not args.time_limit > 0:
@@ -68,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
                           f"radius {config.robot.radius:g} m in world {world.name}")
     mission = build_mission(config, world, args.seed, out, record=not args.no_log)
     install_mission_faults(mission, args.seed)  # the [faults] keys (none by default)
-    stepper = None
+    stepper: Callable[["Mission", float], None] | None = None
     gui = foxglove = None
     if args.gui or args.host or args.port is not None or args.speed_up != 1.0:
         gui = start_gui(config, mission.runner, args)
@@ -78,7 +79,11 @@ def run(args: argparse.Namespace) -> int:
         from botlab.runtime.pacing import PacedRunner
 
         paced = PacedRunner(mission.runner, speed=args.speed_up)
-        stepper = lambda m, s: paced.run(s)  # noqa: E731
+
+        def paced_step(m: "Mission", seconds: float) -> None:
+            paced.run(seconds)
+
+        stepper = paced_step
     bar = progress(total=args.time_limit, desc=f"explore {world.name}", unit="sim s")
     last = [0.0]
 

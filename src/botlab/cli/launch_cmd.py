@@ -68,7 +68,7 @@ class Child:
             "node": self.name, "restarts": self.restarts, "exit_codes": self.exits,
             "stayed_up": not self.exits, "rss_kib_start": first, "rss_kib_end": last,
             "rss_kib_max": max(settled) if settled else None,
-            "rss_growth": (last - first) / first if first else None,
+            "rss_growth": (last - first) / first if first and last is not None else None,
         }
 
 

@@ -55,7 +55,7 @@ def show(args: argparse.Namespace) -> int:
     grid = load_grid(args.file)
     result = _summary(grid, args.file)
     if args.png:
-        from botlab.report.map_picture import map_picture
+        from botlab.maps.picture import map_picture
 
         result["png"] = str(map_picture(grid, args.png, Path(args.file).name))
     emit(args, result, lambda r: (

@@ -139,15 +139,15 @@ def run(args: argparse.Namespace) -> int:
     t_wall = time.perf_counter()
     with progress(total=round(min(expected, limit), 1), desc=f"sim {world.name}", unit="s") as bar:
         if realtime:
-            runner = RealtimeRunner(nodes, url=args.url)
+            live = RealtimeRunner(nodes, url=args.url)
             start = time.monotonic()
 
             def stop() -> bool:
                 bar.update(round(min(time.monotonic() - start, expected) - bar.n, 1))
                 return done()
 
-            runner.run(limit, stop=stop)
-            published = runner.bus.published
+            live.run(limit, stop=stop)
+            published = live.bus.published
         elif args.gui or args.host or args.port is not None or args.speed_up != 1.0 or args.foxglove:
             import contextlib
 
@@ -176,6 +176,7 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t_wall
 
     reading = sim.reading
+    assert reading is not None  # the simulator's node reads its sensors when the run starts
     sim_s = (reading.utime - sim.sim.start_utime) * 1e-6
     odo_world = compose(world.start, sim.firmware.pose)
     result = {

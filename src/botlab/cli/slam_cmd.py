@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         result["slam_error"] = (f"not measured: mapping-only mode maps with the reference's poses "
                                 f"({result['reference']}), so its SLAM_POSE is the reference itself")
     if args.png:
-        from botlab.report.map_picture import map_picture
+        from botlab.maps.picture import map_picture
         from botlab.report.plots import read_log
 
         poses, _ = read_log(result["out_log"], {})

@@ -53,6 +53,12 @@ def cell_to_world(cx, cy, origin_x, origin_y, meters_per_cell):
     return x, y
 
 
+# Log-odds a free cell needs to count as explored (confidently free): with the default miss odds
+# of 1, ten more rays passed through it than ended in it. Coverage counts such cells, and the map
+# pictures draw them white.
+EXPLORED_LOG_ODDS = 10
+
+
 class MapFileError(BotlabError):
     """A map file is malformed; the message names the file and the line."""
 

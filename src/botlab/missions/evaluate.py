@@ -27,6 +27,7 @@ import signal
 import tempfile
 import traceback
 from collections import Counter
+from typing import Any
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from multiprocessing import connection, get_context
@@ -143,7 +144,7 @@ def run_job(job_dict: dict, config_dict: dict, time_limit_s: float) -> dict:
     job = Job(**job_dict)
     config = from_dict(config_dict)
     settings = job_settings(job, config, time_limit_s)
-    record = {"job": asdict(job), "settings_hash": settings_hash(settings)}
+    record: dict[str, Any] = {"job": asdict(job), "settings_hash": settings_hash(settings)}
     t0 = time.perf_counter()
     try:
         config = apply_preset(config, job.fault)

@@ -23,7 +23,7 @@ from botlab.fileio import atomic_open
 from botlab.messages import channels
 from botlab.missions.scoring import score_map
 from botlab.planning.exploration import State
-from botlab.report.map_picture import map_picture
+from botlab.maps.picture import map_picture
 from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
@@ -179,7 +179,8 @@ def summarize(m: Mission, wall_s: float) -> dict:
         "wall_seconds": round(wall_s, 2),
         "distance_driven_true_m": round(m.monitor.distance, 3),
         "collisions": int(m.sim.sim.collisions),
-        "slips_detected": next((n.slip.detections for n in m.runner.nodes if n.name == "motion_controller"), None),
+        "slips_detected": next((n.slip.detections for n in m.runner.nodes if isinstance(n, MotionControllerNode)),
+                                None),
         "home_error_true_m": round(math.hypot(true[0] - home[0], true[1] - home[1]), 4),
         "home_error_slam_m": round(math.hypot(slam[0] - home[0], slam[1] - home[1]), 4) if slam else None,
         "slam_error_vs_true_m": round(math.hypot(slam[0] - true[0], slam[1] - true[1]), 4) if slam else None,

@@ -23,6 +23,7 @@ from botlab.runtime.node import Node
 from botlab.sim.sim_node import SimNode
 from botlab.sim.world import World
 from botlab.maps.grid import OccupancyGrid
+from botlab.slam.slam import Slam
 from botlab.slam.slam_node import SlamNode
 
 
@@ -92,12 +93,14 @@ def run_localization(config: Config, world: World, seed: int, time_limit_s: floa
     err = math.hypot(sp[0] - tp[0], sp[1] - tp[1]) if sp and tp else math.inf
     herr = abs(wrap_angle(sp[2] - tp[2])) if sp and tp else math.inf
     converged = driver.sure
+    assert isinstance(slam.slam, Slam)  # localization-only runs the particle filter
+    checks = slam.slam.checks
     return {
         "world": world.name, "seed": seed, "start": [round(v, 3) for v in start],
         "converged": converged,
-        "time_to_converge_s": round(driver.sure_utime / 1e6, 2) if converged else None,
+        "time_to_converge_s": round(driver.sure_utime / 1e6, 2) if driver.sure_utime is not None else None,
         "final_error_m": round(err, 4), "final_heading_error_deg": round(math.degrees(herr), 2),
-        "claims_while_wrong": watch.claims_while_wrong, "pose_searches": slam.slam.checks,
+        "claims_while_wrong": watch.claims_while_wrong, "pose_searches": checks,
         "worst_claim_error_m": round(watch.worst_claim_error, 4),
         "collisions": int(sim.sim.collisions), "sim_seconds": round(runner.utime / 1e6, 2),
         "wall_seconds": round(wall, 2), "particles": config.slam.global_particles,

@@ -17,12 +17,7 @@ import numpy as np
 from scipy import ndimage
 
 from botlab.sim.world import World
-from botlab.maps.grid import OccupancyGrid
-
-
-# Log-odds a free cell needs to count as explored: with the default miss odds of 1, ten more rays
-# passed through it than ended in it. The map pictures draw such cells white.
-EXPLORED_LOG_ODDS = 10
+from botlab.maps.grid import EXPLORED_LOG_ODDS, OccupancyGrid
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import datetime
 import time
 import traceback
@@ -46,7 +48,7 @@ def build_report(config: Config, out: Path, quick: bool = False, seed: int = 0, 
             if on_step:
                 on_step(name)
             t0 = time.perf_counter()
-            entry = {"section": section, "step": name}
+            entry: dict[str, Any] = {"section": section, "step": name}
             try:
                 made = fn(ctx)
                 items += made

@@ -101,7 +101,10 @@ class Collector(Node):
         super().__init__()
         self.messages: dict[str, list[tuple[int, Any]]] = {c: [] for c in types}
         for channel, msg_type in types.items():
-            self.subscribe(channel, msg_type, lambda m, c=channel: self.messages[c].append((self.now(), m)))
+            self.subscribe(channel, msg_type, self._keeper(channel))
+
+    def _keeper(self, channel: str) -> Callable[[Any], None]:
+        return lambda m: self.messages[channel].append((self.now(), m))
 
     def poses(self, channel: str) -> np.ndarray:
         """Rows (utime s, x, y, theta) of a pose channel, stamped with the messages' own utime."""

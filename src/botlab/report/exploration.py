@@ -21,7 +21,7 @@ from botlab.report.common import (
     new_figure,
     save,
 )
-from botlab.report.map_picture import map_picture
+from botlab.maps.picture import map_picture
 from botlab.runtime.node import Node
 from botlab.sim.worlds import load_world
 from botlab.messages import decode_particles

@@ -10,6 +10,7 @@ SLAM engineer's (:func:`botlab.report.plots.plot_map_paths`, :func:`plot_pose_er
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
@@ -45,6 +46,8 @@ def arena_slam(ctx: Context) -> list[Item]:
     r = slam_on_log(ctx.config, log, out_map=out_map, out_log=out_log, mode="full", num_particles=particles)
     ctx.shared["arena_slam"] = r
     poses, grid = read_log(str(out_log), {})
+    if grid is None:
+        raise RuntimeError(f"{out_log}: botlab slam recorded no SLAM_MAP")
     rec = f"botlab sim --world obstacle_arena --drive tour --laps {laps} --seed {ctx.seed} --log {ctx.rel(log)}"
     slam = (f"botlab slam {ctx.rel(log)} --mode full --particles {particles} --out-log {ctx.rel(out_log)} "
             f"--out-map {ctx.rel(out_map)}")
@@ -140,14 +143,15 @@ def _particle_snapshots(out_log: str, targets: list[tuple[str, float, float, flo
     """For each target (label, x, y, heading mid-turn or None), the SLAM_PARTICLES message
     taken nearest to it (the true pose interpolated at the message's time), in order along the
     drive: a midpoint is passed once, a corner is taken mid-turn."""
-    truth, clouds = [], []
+    rows: list[tuple[int, float, float, float]] = []
+    clouds = []
     for ev in read_events(out_log):
         if ev.channel == channels.TRUE_POSE:
             m = msgs.pose_xyt_t.decode(ev.data)
-            truth.append((m.utime, m.x, m.y, m.theta))
+            rows.append((m.utime, m.x, m.y, m.theta))
         elif ev.channel == channels.SLAM_PARTICLES:
             clouds.append(decode_particles(ev.data))
-    truth = np.array(truth, dtype=float)
+    truth = np.array(rows, dtype=float)
     times = np.array([c[0] for c in clouds], dtype=float)
     at = interpolate_poses(times, truth[:, 0], truth[:, 1:])
     out, k = [], 0
@@ -173,7 +177,7 @@ def particles_square(ctx: Context) -> list[Item]:
     slam_on_log(ctx.config, log, out_map=out_map, out_log=out_log, mode="full",
                 num_particles=SQUARE_PARTICLES, log_particles=True)
     corners = square_path(world.start, 1.0, False, 1)
-    targets = []
+    targets: list[tuple[str, float, float, float | None]] = []
     for i in range(4):
         a, b = corners[i], corners[i + 1]
         targets.append((f"midpoint of side {i + 1}", (a[0] + b[0]) / 2, (a[1] + b[1]) / 2, None))
@@ -211,15 +215,16 @@ def node_graph(ctx: Context, seconds: float = 3.0) -> dict[str, dict[str, set[st
     """Which channels each node of the exploration stack publishes and subscribes to, found by
     running the stack (``build_mission``) for ``seconds`` with each node's publish watched."""
     mission = build_mission(ctx.config, load_world("maze"), ctx.seed, out_dir=None)
-    graph: dict[str, dict[str, set[str]]] = {}
+    graph: dict[str, dict[str, Any]] = {}
     for node in mission.runner.nodes:
-        entry = graph[node.name] = {"pub": set(), "sub": set(node.subscribed_channels)}
+        pub: set[str] = set()
+        graph[node.name] = {"pub": pub, "sub": set(node.subscribed_channels)}
 
-        def watched(channel, msg, publish=node.publish, pub=entry["pub"]):
+        def watched(channel, msg, publish=node.publish, pub=pub):
             pub.add(channel)
             publish(channel, msg)
 
-        node.publish = watched
+        node.publish = watched  # type: ignore[method-assign]  # a tap on what each node publishes
     mission.runner.run_for(seconds)
     mission.runner.stop()
     graph["slam"]["stages"] = _slam_stages(mission.slam.slam)

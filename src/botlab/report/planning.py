@@ -44,7 +44,7 @@ def astar_drive(ctx: Context) -> list[Item]:
     with atomic_open(path_file, "w") as fh:
         fh.write("# A* path from botlab plan, start left out (x y, m, map frame)\n")
         fh.writelines(f"{x:.17g} {y:.17g}\n" for x, y, _ in plan.poses[1:])  # exact: the same drive
-    poses = [tuple(float(v) for v in p) for p in plan.poses]
+    poses = [(float(x), float(y), float(t)) for x, y, t in plan.poses]
     drive = drive_in_sim(ctx.config, world, [lambda start: [start, *poses[1:]]], seed=ctx.seed, limit_s=300.0)
     trace = drive.runs.trace
     true = np.array([p[2][:2] for p in trace if p[2]])

@@ -4,6 +4,7 @@ a log (``botlab plot pose-error|map-paths``, the report, the benchmarks)."""
 from __future__ import annotations
 
 import math
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +52,7 @@ def plot_pose_error(poses: dict[str, np.ndarray], out: Path, title: str) -> dict
     tt, tp = truth[:, 0], truth[:, 1:]
     plt = _figure()
     fig, (ax_xy, ax_th) = plt.subplots(2, 1, sharex=True, figsize=(9, 6))
-    result = {}
+    result: dict[str, Any] = {}
     t0 = tt[0]
     for ch in (channels.ODOMETRY, channels.SLAM_POSE):
         p = poses[ch]

@@ -25,6 +25,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from botlab.geometry import wrap_angle
 from botlab.slam.submaps import Field
 
 MAX_DEPTH = 8  # branch-and-bound levels at most (blocks of 128 x 128 cells)
@@ -319,7 +320,7 @@ def refine(field: Field, points: np.ndarray, start, translation_weight: float = 
     pose, score = _refine(field.cells, pts[:, 0].copy(), pts[:, 1].copy(), np.asarray(start, np.float64),
                           _Refine(field.origin_x, field.origin_y, field.resolution,
                                   float(translation_weight), float(rotation_weight), int(iterations)))
-    return Match((float(pose[0]), float(pose[1]), float(math.remainder(pose[2], 2 * math.pi))), float(score))
+    return Match((float(pose[0]), float(pose[1]), wrap_angle(float(pose[2]))), float(score))
 
 
 def score(field: Field, points: np.ndarray, pose) -> float:

@@ -15,14 +15,15 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from botlab.fileio import atomic_path
-from botlab.maps import OccupancyGrid
-from botlab.missions.scoring import EXPLORED_LOG_ODDS as CONFIDENT_FREE
+from botlab.maps.grid import EXPLORED_LOG_ODDS as CONFIDENT_FREE
+from botlab.maps.grid import OccupancyGrid
 
 # Colours of the classes unknown, occupied, unsure free, confident free (in this order).
 _CLASS_COLOURS = ("#9a9a9a", "#111111", "#c9d6e3", "#ffffff")
@@ -89,7 +90,7 @@ def draw_map(ax: Axes, grid: OccupancyGrid, *, paths: Mapping[str, np.ndarray] |
               extent=extent, interpolation="nearest")
     pts = list(paths.values()) + ([np.array([start[:2]], float)] if start is not None else [])
     x0, x1, y0, y1 = _bounds(grid, pts, margin)
-    handles = [Patch(facecolor=c, edgecolor="#666666", label=t) for c, t in zip(
+    handles: list[Artist] = [Patch(facecolor=c, edgecolor="#666666", label=t) for c, t in zip(
         _CLASS_COLOURS, ("unknown", "occupied", "free, unsure", f"free, log-odds <= -{confident} (explored)"))]
     for label, xy in paths.items():
         if len(xy):
