@@ -171,3 +171,26 @@ def test_graph_slam_rejects_no_config_key():
     from botlab.config import ConfigError, load_config
     with pytest.raises(ConfigError, match="graph_slam.loop_window"):
         load_config(overrides=["graph_slam.loop_window=0"])
+
+
+def test_the_slam_node_in_graph_mode_publishes_a_pose_for_every_scan_and_the_map(arena):
+    """slam.mode = "graph" on a memq bus: SLAM_POSE for every scan, near the truth; SLAM_MAP
+    about once a second, with the arena's walls."""
+    from test_slam_node import Feeder, Sink
+    from botlab.messages import channels
+    from botlab.runtime.lockstep import LockstepRunner
+    from botlab.slam.slam_node import SlamNode
+    from slam_helpers import lap
+
+    truth = lap(30)
+    cfg = default_config().replace(slam={"mode": "graph", "start_x": float(truth[0, 0]),
+                                         "start_y": float(truth[0, 1]), "start_theta": float(truth[0, 2])})
+    slam, sink = SlamNode(cfg), Sink()
+    runner = LockstepRunner([Feeder(drive(arena, truth)), slam, sink], start_utime=0)
+    runner.run_until(1_000_000 + 30 * 150_000 + 10)
+    got = sink.got
+    assert len(got[channels.SLAM_POSE]) == 30
+    last = got[channels.SLAM_POSE][-1]
+    assert np.hypot(last.x - truth[-1, 0], last.y - truth[-1, 1]) < 0.03
+    assert 4 <= len(got[channels.SLAM_MAP]) <= 6
+    assert sum(1 for c in got[channels.SLAM_MAP][-1].cells if c > 0) > 100

@@ -125,6 +125,9 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
         if channels.MAEBOT_ENCODERS not in counts:
             raise BotlabError(f"{path}: mode {mode} needs {channels.ODOMETRY} (or {channels.MAEBOT_ENCODERS})")
         nodes.append(MaebotOdometry())
+    if mode == GRAPH:
+        # a building's map is large (ACES: 1.6 MB; its log 2 MB): record the final one only
+        config = config.replace(slam={"map_publish_period": 1e9})
     keep = [c for c in counts if c not in OUTPUTS
             or (mode == MAPPING_ONLY and c == pose_channel)]
     replay = LogReplay(path, remap=remap, channels=keep)
