@@ -9,7 +9,7 @@ import pytest
 
 from botlab.config import default_config
 from botlab.geometry import between, compose
-from botlab.slam.graph_slam import GraphSlam
+from botlab.slam.graph_slam import LOOK_ALIKE, GraphSlam, match_loop
 from botlab.slam.moving_laser_scan import LidarScan
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
 from botlab.slam.scan_matcher import Pyramid, Window, refine
@@ -112,22 +112,44 @@ def test_a_loop_closes_and_pulls_the_drift_back(ring):
     assert err.max() < 0.1
 
 
-def test_a_look_alike_corridor_is_not_a_loop():
-    """Along a corridor whose doors repeat every 2 m and back, with odometry stretched by 20 %:
-    every place matches as well 2 m along, so no loop closure is accepted, though searched."""
-    grid = corridor()
-    out = [(x, 0.3, 0.0) for x in np.arange(-6.0, 6.0, 0.1)]
-    turn = [(6.0, 0.3, a) for a in np.linspace(0, math.pi, 8)[1:]]
-    back = [(x, 0.3, math.pi) for x in np.arange(6.0, -6.0, -0.1)]
-    truth = np.array(out + turn + back)
-    c = default_config().replace(graph_slam=dict(submap_scans=10, loop_min_gap=20, max_range=3.0),
-                                 slam={"start_x": -6.0, "start_y": 0.3})
-    slam = GraphSlam(c)
-    run(slam, grid, truth, drift=0.0)
-    stats = slam.stats()
-    assert stats["loop_searches"] > 0
-    assert stats["loops_accepted"] == 0
-    assert stats["loops_ambiguous"] > 0
+def _seen(grid, poses, max_range):
+    """End points (world frame) of 360-ray scans from ``poses``, and the last scan's in the
+    robot frame."""
+    angles = np.arange(360) * math.pi / 180
+    world = []
+    for p in poses:
+        r = cast_rays(grid, p, angles, max_range)
+        keep = r < max_range
+        body = np.column_stack((r * np.cos(angles), r * np.sin(angles)))[keep]
+        c, s = math.cos(p[2]), math.sin(p[2])
+        world.append(np.column_stack((p[0] + c * body[:, 0] - s * body[:, 1], p[1] + s * body[:, 0] + c * body[:, 1])))
+    return np.concatenate(world), body
+
+
+@pytest.mark.parametrize("place", ["corridor", "ring"])
+def test_a_look_alike_corridor_is_rejected_and_a_distinct_place_accepted(place, ring):
+    """A loop-closure search 1.3 m off: in a corridor whose doors repeat every 2 m the scan
+    fits as well at the wrong door, so the match is rejected as a look-alike; at a corner of
+    the ring corridor the same search is accepted, at the right place."""
+    g = default_config().graph_slam
+    if place == "corridor":
+        grid, track = corridor(), [(x, 0.0, 0.0) for x in np.arange(-8.0, 8.01, 0.25)]
+        here = (0.3, 0.0, 0.0)
+    else:
+        grid, track = ring, [(x, -3.25, 0.0) for x in np.arange(2.0, 5.26, 0.25)]
+        here = (4.5, -3.25, 0.0)
+    world, _ = _seen(grid, track, 3.0)
+    _, body = _seen(grid, [here], 3.0)
+    field = likelihood_field(world, g.resolution, g.sigma)
+    pyramid = Pyramid(field, Pyramid.depth_for(g.loop_window, g.resolution))
+    window = Window(g.loop_window, math.radians(g.loop_angle), g.loop_min_score)
+    guess = (here[0] + 1.3, here[1] + 0.1, 0.05)
+    match, why = match_loop(pyramid, body, guess, window, g)
+    if place == "corridor":
+        assert match is None and why == LOOK_ALIKE
+    else:
+        assert match is not None
+        assert math.hypot(match.pose[0] - here[0], match.pose[1] - here[1]) < 0.03
 
 
 def test_the_pose_graph_pulls_a_drifted_loop_back_and_takes_out_a_wrong_closure():

@@ -41,7 +41,7 @@ from botlab.geometry import between, compose, inverse, transform_points
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.moving_laser_scan import LidarScan, MovingLaserScan, PoseHistory, moving_laser_scan
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
-from botlab.slam.scan_matcher import Pyramid, Window, refine
+from botlab.slam.scan_matcher import Match, Pyramid, Window, refine
 from botlab.slam.slam import GRAPH, MAX_PENDING_SCANS, SlamResult
 from botlab.slam.submaps import Submap, thin
 
@@ -250,18 +250,11 @@ class GraphSlam:
             pyramid = self._pyramid(sm)
             guess = between(self._poses[sm.anchor], self._poses[i])
             self.loop_searches += 1
-            m = pyramid.search(points, guess, self.loop_window)
-            if m is None:
-                continue
-            r = refine(pyramid.field, node.points, m.pose, g.translation_weight, g.rotation_weight)
-            if r.score < g.loop_min_score:
-                continue
-            rival = pyramid.search(points, guess, Window(self.loop_window.linear, self.loop_window.angular,
-                                                              g.loop_ambiguity * r.score),
-                                   exclude=r.pose, exclude_radius=g.loop_exclusion)
-            if rival is not None:
+            r, why = match_loop(pyramid, points, guess, self.loop_window, g)
+            if why == LOOK_ALIKE:
                 self.loops_ambiguous += 1
-                continue  # another place fits nearly as well: a look-alike
+            if r is None:
+                continue
             if self.graph.add_loop(LoopClosure(sm.anchor, i, r.pose, r.score)):
                 closed = True
         if closed:
@@ -339,6 +332,27 @@ class GraphSlam:
         if self.nodes and self.graph.loops:
             self._poses[:len(self.nodes)] = self.graph.polish()
             self.map_version += 1
+
+
+LOOK_ALIKE = "look-alike"
+
+
+def match_loop(pyramid: Pyramid, points: np.ndarray, guess, window: Window, g) -> tuple[Match | None, str]:
+    """A loop-closure match of ``points`` ((n, 2), robot frame) in the submap of ``pyramid``
+    around ``guess`` (submap frame), verified: the refined match scoring at least
+    ``g.loop_min_score``, and no pose farther than ``g.loop_exclusion`` m from it scoring
+    ``g.loop_ambiguity`` of it (else a look-alike). Returns the match and "", or None and why."""
+    m = pyramid.search(points, guess, window)
+    if m is None:
+        return None, "no match"
+    r = refine(pyramid.field, points, m.pose, g.translation_weight, g.rotation_weight)
+    if r.score < g.loop_min_score:
+        return None, "low score"
+    rival = pyramid.search(points, guess, window._replace(min_score=g.loop_ambiguity * r.score),
+                           exclude=r.pose, exclude_radius=g.loop_exclusion)
+    if rival is not None:
+        return None, LOOK_ALIKE  # another place fits nearly as well
+    return r, ""
 
 
 def _compact(rays: MovingLaserScan) -> MovingLaserScan:
