@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 
 from botlab.geometry import se2
 from botlab.bridges.metrics import (MetricsError, Trajectory, absolute_trajectory_error, compare_maps,
-                                    compare_trajectories, interpolate, relative_pose_error, umeyama_2d,
+                                    compare_trajectories, interpolate, relation_pairs, relative_error,
+                                    relative_pose_error, umeyama_2d,
                                     wall_thickness)
 from botlab.maps.grid import OccupancyGrid
 from synthetic_room import loop_drive
@@ -172,3 +173,27 @@ def test_cli_compare_trajectory(tmp_path, capsys):
     assert main(["compare", "trajectory", log]) == 2
     assert "no messages on SLAM_POSE; channels: ODOMETRY, TRUE_POSE" in capsys.readouterr().err
     assert main(["compare", "trajectory", log, "--estimate", "ODOMETRY", "--deltas", "x"]) == 2
+
+
+def test_relative_error_on_a_hand_made_trajectory():
+    """A square drive that comes back beside its start; the estimate is right except its last
+    pose, 0.3 m to the side and 0.1 rad turned: one local relation and the one revisit see it."""
+    h = np.pi / 2
+    ref = np.array([[0, 0, 0], [2, 0, h], [2, 2, np.pi], [0, 2, -h], [0, 0.5, -h]], float)
+    est = ref.copy()
+    est[4] = [0.3, 0.5, -h + 0.1]
+    (li, lj), (ri, rj) = relation_pairs(ref, local_m=2.0, revisit_radius_m=1.0, revisit_travel_m=5.0)
+    assert list(zip(li, lj)) == [(0, 1), (1, 2), (2, 3), (3, 4)]
+    assert list(zip(ri, rj)) == [(0, 4)]
+    r = relative_error(ref, est, local_m=2.0, revisit_radius_m=1.0, revisit_travel_m=5.0)
+    local, revisit, both = r["local"], r["revisit"], r["all"]
+    assert local["pairs"] == 4 and revisit["pairs"] == 1 and both["pairs"] == 5
+    assert local["trans_mean"] == pytest.approx(0.075)
+    assert local["trans_std"] == pytest.approx(np.sqrt(0.016875))
+    assert local["rot_mean_rad"] == pytest.approx(0.025)
+    assert revisit["trans_mean"] == pytest.approx(0.3) and revisit["trans_std"] == pytest.approx(0.0)
+    assert revisit["rot_mean_rad"] == pytest.approx(0.1)
+    assert both["trans_mean"] == pytest.approx(0.12)
+    assert r["max_step_error_m"] == pytest.approx(0.3)
+    exact = relative_error(ref, ref, local_m=2.0, revisit_radius_m=1.0, revisit_travel_m=5.0)
+    assert exact["all"]["trans_mean"] == pytest.approx(0.0, abs=1e-12)

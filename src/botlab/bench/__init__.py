@@ -2,6 +2,8 @@
 
 Each benchmark module ``botlab.bench.<name>`` defines ``run(config, quick: bool) -> list[dict]``,
 a list of figures made with :func:`botlab.bench.common.figure`. Register it in :data:`BENCHES`.
+A benchmark that takes ``--datasets`` / ``--modes`` / ``--artifacts`` accepts them as keyword
+arguments ``datasets_``, ``modes``, ``artifacts``.
 """
 
 BENCHES: dict[str, str] = {
@@ -11,6 +13,7 @@ BENCHES: dict[str, str] = {
     "mapping": "botlab.bench.mapping",
     "pf": "botlab.bench.pf",
     "pose_search": "botlab.bench.pose_search",
+    "realdata": "botlab.bench.realdata",
     "sim": "botlab.bench.sim",
     "slam": "botlab.bench.slam",
 }

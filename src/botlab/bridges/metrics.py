@@ -14,6 +14,11 @@ Trajectories (poses ``(x, y, theta)`` in metres and radians, times in microsecon
   each pose i and the first pose j at least ``delta`` metres further along the reference,
   ``E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j)``; translation error ``|E_xy|`` and rotation error
   ``|E_theta|``. Needs no alignment.
+- **relative error** (Kümmerle et al. 2009, sec. 3): the same ``E`` over a set of relations
+  (pairs of reference poses): every pair at most ``local_m`` metres of travel apart (the map's
+  local consistency), and every pair where the robot comes back within ``revisit_radius_m`` of
+  a place after at least ``revisit_travel_m`` of travel (loop closure); mean and standard
+  deviation of the absolute translational and rotational errors of each set.
 
 Maps (:class:`~botlab.maps.grid.OccupancyGrid`, same resolution): the two grids are
 laid on one frame by their origins (to the nearest cell), then over the cells both know a cell
@@ -27,14 +32,18 @@ where two walls meet counts as thicker).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
-from botlab.geometry import se2
+import mbot_lcm_msgs as msgs
 from botlab.errors import BotlabError
-from botlab.geometry import wrap_angle
+from botlab.geometry import se2, wrap_angle
 from botlab.maps.grid import OccupancyGrid
+from botlab.messages import fingerprint
+from botlab.runtime.lcmlog import read_events
 
 
 class MetricsError(BotlabError):
@@ -108,7 +117,7 @@ def absolute_trajectory_error(ref: np.ndarray, est: np.ndarray) -> dict:
 
 def relative_pose_error(ref: np.ndarray, est: np.ndarray, delta: float) -> dict | None:
     """RPE over ``delta`` metres travelled along the reference (None when it never travels that far)."""
-    travelled = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ref[:, :2], axis=0).T))])
+    travelled = _travelled(ref)
     # (less a hair, so that 10 steps of 0.1 m count as 1 m despite rounding)
     j = np.searchsorted(travelled, travelled + delta - 1e-9 * max(delta, 1.0), side="left")
     i = np.flatnonzero(j < len(ref))
@@ -122,6 +131,59 @@ def relative_pose_error(ref: np.ndarray, est: np.ndarray, delta: float) -> dict 
             "trans_max": float(trans.max()), "trans_percent": float(100 * trans.mean() / delta),
             "rot_rmse_rad": float(np.sqrt(np.mean(rot ** 2))), "rot_mean_rad": float(rot.mean()),
             "rot_deg_per_m": float(np.degrees(rot.mean()) / delta)}
+
+
+def _travelled(poses: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
+
+
+def _relation_errors(ref: np.ndarray, est: np.ndarray, i: np.ndarray, j: np.ndarray) -> dict:
+    if len(i) == 0:
+        return {"pairs": 0, "trans_mean": None, "trans_std": None, "trans_max": None,
+                "rot_mean_rad": None, "rot_std_rad": None}
+    e = se2.between(se2.between(ref[i], ref[j]), se2.between(est[i], est[j]))
+    trans, rot = np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2])
+    return {"pairs": int(len(i)), "trans_mean": float(trans.mean()), "trans_std": float(trans.std()),
+            "trans_max": float(trans.max()), "rot_mean_rad": float(rot.mean()),
+            "rot_std_rad": float(rot.std())}
+
+
+def relation_pairs(ref: np.ndarray, local_m: float = 5.0, revisit_radius_m: float = 1.0,
+                   revisit_travel_m: float = 10.0) -> tuple[tuple[np.ndarray, np.ndarray],
+                                                           tuple[np.ndarray, np.ndarray]]:
+    """The relations of :func:`relative_error` as index arrays ``(i, j)``, ``i < j``: the local
+    pairs (travel between them at most ``local_m``) and the revisits."""
+    travelled = _travelled(ref)
+    n = len(ref)
+    # local: for each i, every j > i up to local_m further along (travel is non-decreasing)
+    end = np.searchsorted(travelled, travelled + local_m, side="right")
+    counts = np.maximum(end - np.arange(n) - 1, 0)
+    li = np.repeat(np.arange(n), counts)
+    lj = li + 1 + (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts))
+    pairs = cKDTree(ref[:, :2]).query_pairs(revisit_radius_m, output_type="ndarray")
+    if len(pairs):
+        pairs = np.sort(pairs, axis=1)
+        pairs = pairs[travelled[pairs[:, 1]] - travelled[pairs[:, 0]] >= revisit_travel_m]
+    pairs = pairs.reshape(-1, 2).astype(np.int64)
+    return (li, lj), (pairs[:, 0], pairs[:, 1])
+
+
+def relative_error(ref: np.ndarray, est: np.ndarray, local_m: float = 5.0,
+                   revisit_radius_m: float = 1.0, revisit_travel_m: float = 10.0) -> dict:
+    """Kümmerle et al.'s relative error of matched poses ``est`` against ``ref`` (N, 3), over
+    the local relations and the revisits (see the module's docstring), and the largest
+    translational error between consecutive poses (a jump of the estimate). Needs no alignment."""
+    ref, est = np.asarray(ref, float), np.asarray(est, float)
+    if ref.shape != est.shape or len(ref) < 2:
+        raise MetricsError(f"relative error needs matched poses (N >= 2), got {ref.shape} and {est.shape}")
+    (li, lj), (ri, rj) = relation_pairs(ref, local_m, revisit_radius_m, revisit_travel_m)
+    step = np.arange(len(ref) - 1)
+    return {"local_m": local_m, "revisit_radius_m": revisit_radius_m,
+            "revisit_travel_m": revisit_travel_m,
+            "local": _relation_errors(ref, est, li, lj),
+            "revisit": _relation_errors(ref, est, ri, rj),
+            "all": _relation_errors(ref, est, np.concatenate([li, ri]), np.concatenate([lj, rj])),
+            "max_step_error_m": _relation_errors(ref, est, step, step + 1)["trans_max"]}
 
 
 def compare_trajectories(reference: Trajectory, estimate: Trajectory, deltas=(0.5, 1.0, 2.0),
@@ -139,6 +201,35 @@ def compare_trajectories(reference: Trajectory, estimate: Trajectory, deltas=(0.
     return {"matched": int(ok.sum()), "estimated": len(estimate), "reference": len(reference),
             "duration_s": float((estimate.utime[ok][-1] - estimate.utime[ok][0]) / 1e6),
             "travelled_m": travelled, "ate": absolute_trajectory_error(ref_m, est_m), "rpe": rpe}
+
+
+def read_trajectory(path: str | Path, channel: str) -> Trajectory:
+    """The poses on ``channel`` of an LCM log (pose_xyt_t or odometry_t), by their ``utime``."""
+    known = {fingerprint(msgs.pose_xyt_t), fingerprint(msgs.odometry_t)}
+    rows, seen = [], set()
+    for ev in read_events(path):
+        seen.add(ev.channel)
+        if ev.channel != channel:
+            continue
+        if bytes(ev.data[:8]) not in known:
+            raise BotlabError(f"{path}: channel {channel} does not carry poses (pose_xyt_t / odometry_t)")
+        m = msgs.pose_xyt_t.decode(ev.data)
+        rows.append((m.utime, m.x, m.y, m.theta))
+    if not rows:
+        raise BotlabError(f"{path}: no messages on {channel}; channels: {', '.join(sorted(seen)) or 'none'}")
+    a = np.array(rows, float)
+    return Trajectory(a[:, 0].astype(np.int64), a[:, 1:])
+
+
+def read_reference(path: str | Path) -> Trajectory:
+    """A reference trajectory file: one ``t x y theta`` line per pose (t in s), ``#`` comments."""
+    try:
+        a = np.loadtxt(path, comments="#", ndmin=2)
+    except (OSError, ValueError) as e:
+        raise MetricsError(f"{path}: not a 't x y theta' trajectory file ({e})") from None
+    if a.shape[1] != 4 or len(a) < 2:
+        raise MetricsError(f"{path}: expected lines of 't x y theta', got {a.shape[1]} columns")
+    return Trajectory(np.round(a[:, 0] * 1e6).astype(np.int64), a[:, 1:])
 
 
 # ----- maps ----------------------------------------------------------------------------------

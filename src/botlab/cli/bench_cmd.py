@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import inspect
 import sys
 
 from botlab.bench import BENCHES
@@ -20,8 +21,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
     p.add_argument("--out", metavar="FILE", help="also write the JSON result to FILE")
     p.add_argument("--markdown", metavar="FILE", help="also write the result as Markdown tables to FILE")
+    p.add_argument("--datasets", metavar="A,B", help="realdata: the datasets to run (default: all)")
+    p.add_argument("--modes", metavar="A,B", help="realdata: the SLAM modes to run (default: all)")
+    p.add_argument("--artifacts", metavar="DIR", help="realdata: where maps, logs and pictures go "
+                                                      "(default: bench_realdata)")
     add_json(p)
     p.set_defaults(func=run)
+
+
+def _options(args: argparse.Namespace) -> dict:
+    """The benchmark-specific options given, as ``run`` keyword arguments."""
+    split = lambda v: [x.strip() for x in v.split(",") if x.strip()]  # noqa: E731
+    given = {"datasets_": args.datasets and split(args.datasets), "modes": args.modes and split(args.modes),
+             "artifacts": args.artifacts}
+    return {k: v for k, v in given.items() if v}
 
 
 def _text(res: dict) -> str:
@@ -41,11 +54,16 @@ def run(args: argparse.Namespace) -> int:
     for n in names:
         if n not in BENCHES:
             raise BotlabError(f"unknown benchmark {n!r}; known: {', '.join(sorted(BENCHES))}, all")
+    options = _options(args)
     config = config_from_args(args)
     results = []
     for n in names:
         module = importlib.import_module(BENCHES[n])
-        results.append(result(n, module.run(config, quick=args.quick)))
+        accepted = inspect.signature(module.run).parameters
+        extra = [k for k in options if k not in accepted]
+        if extra:
+            raise BotlabError(f"bench {n} takes no --{extra[0].rstrip('_')}")
+        results.append(result(n, module.run(config, quick=args.quick, **options)))
         for line in results[-1]["missing_peers"]:
             print(f"botlab: bench {n}: {line}", file=sys.stderr)
     out = results[0] if len(results) == 1 else {"bench": "all", "results": results}

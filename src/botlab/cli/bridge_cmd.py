@@ -169,32 +169,6 @@ def compare_map(args: argparse.Namespace) -> int:
     return 0
 
 
-def read_trajectory(path: str | Path, channel: str):
-    """The poses on ``channel`` of an LCM log (pose_xyt_t or odometry_t), by their ``utime``."""
-    import numpy as np
-
-    import mbot_lcm_msgs as msgs
-    from botlab.bridges.metrics import Trajectory
-    from botlab.errors import BotlabError
-    from botlab.messages import fingerprint
-    from botlab.runtime.lcmlog import read_events
-
-    known = {fingerprint(msgs.pose_xyt_t), fingerprint(msgs.odometry_t)}
-    rows, seen = [], set()
-    for ev in read_events(path):
-        seen.add(ev.channel)
-        if ev.channel != channel:
-            continue
-        if bytes(ev.data[:8]) not in known:
-            raise BotlabError(f"{path}: channel {channel} does not carry poses (pose_xyt_t / odometry_t)")
-        m = msgs.pose_xyt_t.decode(ev.data)
-        rows.append((m.utime, m.x, m.y, m.theta))
-    if not rows:
-        raise BotlabError(f"{path}: no messages on {channel}; channels: {', '.join(sorted(seen)) or 'none'}")
-    a = np.array(rows, float)
-    return Trajectory(a[:, 0].astype(np.int64), a[:, 1:])
-
-
 def _trajectory_text(r: dict) -> str:
     a = r["ate"]
     lines = [f"{r['estimate_channel']} against {r['reference_channel']}: {r['matched']} poses over "
@@ -209,7 +183,7 @@ def _trajectory_text(r: dict) -> str:
 
 
 def compare_trajectory(args: argparse.Namespace) -> int:
-    from botlab.bridges.metrics import compare_trajectories
+    from botlab.bridges.metrics import compare_trajectories, read_trajectory
     from botlab.errors import BotlabError
 
     try:
