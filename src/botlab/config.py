@@ -147,6 +147,7 @@ class SlamConfig:
     meters_per_cell: float
     map_origin_x: float
     map_origin_y: float
+    map_grow: bool
     start_x: float
     start_y: float
     start_theta: float

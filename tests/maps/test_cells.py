@@ -1,8 +1,9 @@
-"""The one world <-> cell rule that every grid in botlab uses."""
+"""The one world <-> cell rule that every grid in botlab uses, and grids that grow keeping every cell in its place."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -45,3 +46,23 @@ def test_every_grid_type_converts_alike(x, y):
     assert grid.world_to_cell(x, y) == expect
     assert world.world_to_cell(x, y) == expect
     assert dg.world_to_cell(x, y) == expect
+
+
+@given(st.integers(1, 40), st.integers(1, 40), st.floats(-3, 3), st.floats(-3, 3), st.floats(0, 4),
+       st.floats(0, 4), st.integers(1, 30), st.integers(0, 2**31))
+def test_a_growing_grid_keeps_every_cell_where_it_was(w, h, x, y, bw, bh, block, seed):
+    grid = OccupancyGrid.empty(w, h, 0.05, -0.3, -0.2)
+    grid.cells[:] = np.random.default_rng(seed).integers(-127, 128, grid.cells.shape)
+    before = grid.copy()
+    shift = grid.grow_to_cover(x, y, x + bw, y + bh, block)
+    assert grid.in_grid(*grid.world_to_cell(x, y)) and grid.in_grid(*grid.world_to_cell(x + bw, y + bh))
+    if shift is None:
+        assert np.array_equal(grid.cells, before.cells) and grid.origin_x == before.origin_x
+        return
+    dx, dy = shift
+    assert (grid.width - w) % block == 0 and (grid.height - h) % block == 0 and dx % block == 0
+    assert np.array_equal(grid.cells[dy:dy + h, dx:dx + w], before.cells)
+    assert np.count_nonzero(grid.cells) == np.count_nonzero(before.cells)
+    # the old cells are where they were in the world
+    assert grid.origin_x + dx * 0.05 == pytest.approx(before.origin_x)
+    assert grid.origin_y + dy * 0.05 == pytest.approx(before.origin_y)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.ndimage import distance_transform_edt
 
 from botlab.slam.moving_laser_scan import LidarScan, moving_laser_scan
@@ -88,3 +90,28 @@ def test_endpoint_model_scores_hits_and_near_misses():
                                                              (rays.ex, rays.ey, rays.dx, rays.dy))))[0]
            for i in range(3)]
     assert np.allclose(np.array(one) * 127, [60, 30, 0], atol=1e-3)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31), st.sampled_from(["likelihood-field", "endpoint"]), st.sampled_from([1, 2]),
+       st.lists(st.tuples(st.integers(-30, 90), st.integers(-30, 90), st.integers(1, 25), st.integers(1, 25),
+                          st.integers(-127, 127)), min_size=1, max_size=6))
+def test_the_incremental_table_equals_a_full_recomputation(seed, kind, upsample, edits):
+    """Cells set inside boxes, some boxes past the grid's edges (the grid grows first): the table
+    updated only over each box equals the table built from scratch, after every edit."""
+    rng = np.random.default_rng(seed)
+    grid = OccupancyGrid.empty(60, 60, 0.05)
+    grid.cells[:] = rng.choice(np.array([-50, 0, 0, 0, 80], np.int8), grid.cells.shape)
+    model = SensorModel(kind, max_likelihood_distance=0.3, upsample=upsample)
+    model.set_map(grid)
+    for x, y, w, h, value in edits:
+        shift = grid.grow_to_cover(grid.origin_x + x * 0.05, grid.origin_y + y * 0.05,
+                                   grid.origin_x + (x + w) * 0.05, grid.origin_y + (y + h) * 0.05, block=16)
+        dx, dy = shift or (0, 0)
+        box = (x + dx, y + dy, x + dx + w, y + dy + h)
+        grid.cells[box[1]:box[3], box[0]:box[2]] = np.where(rng.random((h, w)) < 0.3, value, 0)
+        incremental = model.update_map(grid, box, (dx, dy)).table.copy()
+        full = SensorModel(kind, max_likelihood_distance=0.3, upsample=upsample).set_map(grid)
+        np.testing.assert_allclose(incremental, full.table, rtol=0, atol=1e-5)
+        assert model.field.width == full.width and model.field.origin_x == full.origin_x
+        assert model.occupied_cells == int((grid.cells > 0).sum())

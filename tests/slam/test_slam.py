@@ -12,7 +12,7 @@ from botlab.errors import BotlabError
 from botlab.geometry import wrap_angle
 from botlab.slam.moving_laser_scan import LidarScan
 from botlab.slam.slam import MAX_PENDING_SCANS, Slam
-from botlab.slam.synthetic import arena_grid
+from botlab.slam.synthetic import arena_grid, scan_msg
 
 from slam_helpers import drive, lap
 
@@ -113,3 +113,29 @@ def test_global_localization_never_trusts_a_wrong_estimate(arena):
     assert converged[-10:].all() and errors[-10:, 0].max() < 0.05
     # once found, the cloud is cut down to the tracking count
     assert slam.filter.n == cfg.slam.num_particles
+
+
+def test_a_growing_map_is_the_map_a_big_enough_one_makes(arena):
+    """Scans past each edge of a 1 m grid (the robot looking east, north, west, south): the
+    grid grows each time, and after every scan it is the map a fixed 10 m grid makes of the
+    same scans, cell for cell (so every earlier cell was kept, in its place)."""
+    poses = [(0.3, 0.0, 0.0), (0.0, 0.3, math.pi / 2), (-0.3, 0.0, math.pi), (0.0, -0.3, -math.pi / 2)]
+    small = default_config().replace(slam={"map_width": 20, "map_height": 20, "map_origin_x": -0.5,
+                                           "map_origin_y": -0.5})
+    fixed = default_config().replace(slam={"map_grow": False})
+    grown, big = Slam(small, "mapping-only"), Slam(fixed, "mapping-only")
+    sizes = []
+    for k, pose in enumerate(poses):
+        msg = scan_msg(arena, pose, utime=1_000_000 * (k + 1), period_us=0)
+        for slam in (grown, big):
+            slam.add_pose(1_000_000 * (k + 1) - 1, pose)
+            slam.add_pose(1_000_000 * (k + 1) + 1, pose)
+            slam.add_scan(LidarScan.from_msg(msg))
+        g, b = grown.grid, big.grid
+        sizes.append((g.origin_x, g.origin_y, g.width, g.height))
+        ox, oy = round((g.origin_x - b.origin_x) / 0.05), round((g.origin_y - b.origin_y) / 0.05)
+        x0, y0, x1, y1 = max(ox, 0), max(oy, 0), min(ox + g.width, b.width), min(oy + g.height, b.height)
+        assert np.array_equal(g.cells[y0 - oy:y1 - oy, x0 - ox:x1 - ox], b.cells[y0:y1, x0:x1])
+        assert np.count_nonzero(g.cells) == np.count_nonzero(b.cells)  # and nothing beyond
+    # each scan reached past another edge: east, north, west, south
+    assert sizes[0][2] > 20 and sizes[1][3] > 20 and sizes[2][0] < -0.5 and sizes[3][1] < -0.5

@@ -53,6 +53,11 @@ def cell_to_world(cx, cy, origin_x, origin_y, meters_per_cell):
     return x, y
 
 
+# A growing grid extends itself by this many cells at a time (5 m at 5 cm): copying the grid
+# is rare, and a scan that reaches the edge gets room for several more metres of driving.
+GROW_BLOCK_CELLS = 100
+
+
 class MapFileError(BotlabError):
     """A map file is malformed; the message names the file and the line."""
 
@@ -124,6 +129,27 @@ class OccupancyGrid:
         cx, cy = np.asarray(cx), np.asarray(cy)
         inside = (cx >= 0) & (cx < self.width) & (cy >= 0) & (cy < self.height)
         return bool(inside) if inside.ndim == 0 else inside
+
+    def grow_to_cover(self, x_min: float, y_min: float, x_max: float, y_max: float,
+                      block: int = GROW_BLOCK_CELLS) -> tuple[int, int] | None:
+        """Extend the grid (in place, in whole blocks of ``block`` cells on each side that
+        needs it) until it covers the world box [x_min, x_max] x [y_min, y_max] (m). Every
+        cell keeps its value and its place in the world: the origin moves by whole cells.
+        Returns the shift (dx, dy) in cells of the old cells inside the new array (cells added
+        below and left), or None when the box was covered already."""
+        lo_x, lo_y = self.world_to_cell(x_min, y_min)
+        hi_x, hi_y = self.world_to_cell(x_max, y_max)
+        if lo_x >= 0 and lo_y >= 0 and hi_x < self.width and hi_y < self.height:
+            return None
+        blocks = lambda short: -(-short // block) * block if short > 0 else 0  # noqa: E731
+        left, below = blocks(-lo_x), blocks(-lo_y)
+        right, above = blocks(hi_x - self.width + 1), blocks(hi_y - self.height + 1)
+        cells = np.zeros((self.height + below + above, self.width + left + right), np.int8)
+        cells[below:below + self.height, left:left + self.width] = self.cells
+        self.cells = cells
+        self.origin_x -= left * self.meters_per_cell
+        self.origin_y -= below * self.meters_per_cell
+        return left, below
 
     def occupied(self) -> np.ndarray:
         return self.cells > 0

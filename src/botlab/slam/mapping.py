@@ -152,6 +152,20 @@ class Mapping:
         return cls(slam.hit_odds, slam.miss_odds, slam.min_laser_distance, slam.max_laser_distance,
                    slam.hit_gap, slam.outlier_tolerance, slam.wall_odds)
 
+    def footprint(self, scan: MovingLaserScan) -> tuple[float, float, float, float] | None:
+        """The world box (x_min, y_min, x_max, y_max, m) holding every cell :meth:`update`
+        may change for the map-frame ``scan`` (ray origins and ends, capped at max_range);
+        None when no ray is long enough to be mapped."""
+        r = scan.ranges
+        use = r >= self.min_range
+        if not use.any():
+            return None
+        d = np.minimum(r[use], self.max_range)
+        ox, oy, th = scan.x[use], scan.y[use], scan.theta[use]
+        ex, ey = ox + d * np.cos(th), oy + d * np.sin(th)
+        return (float(min(ox.min(), ex.min())), float(min(oy.min(), ey.min())),
+                float(max(ox.max(), ex.max())), float(max(oy.max(), ey.max())))
+
     def update(self, grid: OccupancyGrid, scan: MovingLaserScan) -> None:
         """Integrate a map-frame moving laser scan into ``grid`` (in place), isolated returns
         dropped."""

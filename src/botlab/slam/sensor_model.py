@@ -13,6 +13,8 @@ so scoring a ray is a rigid transform of its body-frame end point and one table 
 is ``likelihood_upsample`` times finer than the map, filled by bilinear interpolation between
 the cell centres: a nearest-cell field is flat across each 5 cm cell, which costs the
 estimate centimetres and degrees; the finer table gives nearly bilinear accuracy for one read.
+After mapping, the table is updated only around the cells whose occupancy changed
+(:meth:`SensorModel.update_map`), so a scan costs the same in a map of any size.
 
 ``endpoint`` (the lab's simple scoring): a ray whose end cell is occupied scores that cell's
 log-odds; otherwise it scores half the larger positive log-odds of the cells just before and
@@ -112,22 +114,23 @@ def _cell(px, py, fw, fh, width, outside):
 
 
 @njit(cache=True)
-def _upsample(coarse, k, out):
+def _upsample(coarse, k, out, x0, y0, x1, y1):
     """Bilinear interpolation of ``coarse`` (values at cell centres) at the centres of a grid
-    ``k`` times finer; beyond the outer centres the edge values hold."""
+    ``k`` times finer, over the fine cells of coarse cells [x0, x1) x [y0, y1); beyond the
+    outer centres the edge values hold."""
     h, w = coarse.shape
-    for fy in range(h * k):
+    for fy in range(y0 * k, y1 * k):
         v = (fy + 0.5) / k - 0.5
-        y0 = min(max(int(np.floor(v)), 0), h - 1)
-        y1 = min(y0 + 1, h - 1)
-        ty = min(max(v - y0, 0.0), 1.0)
-        for fx in range(w * k):
+        ya = min(max(int(np.floor(v)), 0), h - 1)
+        yb = min(ya + 1, h - 1)
+        ty = min(max(v - ya, 0.0), 1.0)
+        for fx in range(x0 * k, x1 * k):
             u = (fx + 0.5) / k - 0.5
-            x0 = min(max(int(np.floor(u)), 0), w - 1)
-            x1 = min(x0 + 1, w - 1)
-            tx = min(max(u - x0, 0.0), 1.0)
-            top = coarse[y0, x0] * (1 - tx) + coarse[y0, x1] * tx
-            bottom = coarse[y1, x0] * (1 - tx) + coarse[y1, x1] * tx
+            xa = min(max(int(np.floor(u)), 0), w - 1)
+            xb = min(xa + 1, w - 1)
+            tx = min(max(u - xa, 0.0), 1.0)
+            top = coarse[ya, xa] * (1 - tx) + coarse[ya, xb] * tx
+            bottom = coarse[yb, xa] * (1 - tx) + coarse[yb, xb] * tx
             out[fy * w * k + fx] = top * (1 - ty) + bottom * ty
 
 
@@ -140,6 +143,10 @@ def _score(kind, x, y, theta, ex, ey, dx, dy, table, width, height, ox, oy, cpm,
         s = np.float32(math.sin(theta[i]))
         out[i] = pose_log_likelihood(kind, gx, gy, c, s, ex, ey, dx, dy, table, width, height)
 
+
+
+def _geometry(grid: OccupancyGrid) -> tuple:
+    return (grid.width, grid.height, grid.origin_x, grid.origin_y, grid.meters_per_cell)
 
 
 class SensorModel:
@@ -158,6 +165,7 @@ class SensorModel:
         self.min_range, self.max_range = float(min_range), float(max_range)
         self.upsample = max(1, int(upsample))
         self.field: Field | None = None
+        self.occupied_cells = 0  # in the map the table was built from
         self._occupied: np.ndarray | None = None
         self._geometry: tuple | None = None
 
@@ -174,42 +182,118 @@ class SensorModel:
         return np.log(self.z_hit * gauss + self.z_rand / self.max_range)
 
     def set_map(self, grid: OccupancyGrid) -> Field:
-        """Build the table the rays read from ``grid``. The likelihood field depends only on
-        which cells are occupied, so it is rebuilt only when that set changed."""
-        geometry = (grid.width, grid.height, grid.origin_x, grid.origin_y, grid.meters_per_cell)
-        if self.kind_id == LIKELIHOOD_FIELD:
-            occupied = grid.cells > 0
-            if (self.field is not None and self._geometry == geometry
-                    and np.array_equal(occupied, self._occupied)):
-                return self.field
-            self._occupied, self._geometry = occupied, geometry
-            far = float(self.ray_log_likelihood(self.max_likelihood_distance))
-            k = self.upsample
-            table = np.empty(grid.cells.size * k * k + 1, dtype=np.float32)
-            table[-1] = far
-            # the coarse field is the table itself unless a finer table is interpolated from it
-            coarse = table[:-1].reshape(grid.cells.shape) if k == 1 else np.empty(grid.cells.shape)
-            coarse.fill(far)
-            rows, cols = np.flatnonzero(occupied.any(axis=1)), np.flatnonzero(occupied.any(axis=0))
-            if rows.size:
-                # Only cells within max_likelihood_distance of an obstacle differ from ``far``,
-                # and they all lie in the obstacles' bounding box grown by that distance: the
-                # distance transform of that window is exact for them.
-                pad = int(math.ceil(self.max_likelihood_distance / grid.meters_per_cell)) + 1
-                y0, y1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, grid.height)
-                x0, x1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, grid.width)
-                dist = distance_transform_edt(~occupied[y0:y1, x0:x1]) * grid.meters_per_cell
-                coarse[y0:y1, x0:x1] = self.ray_log_likelihood(dist)
-            if k > 1:
-                _upsample(coarse, k, table)
-        else:
-            k = 1
-            table = np.empty(grid.cells.size + 1, dtype=np.float32)
-            table[:-1] = grid.cells.ravel()
-            table[-1] = 0.0
-        self.field = Field(table, grid.width * k, grid.height * k, float(grid.origin_x),
-                           float(grid.origin_y), float(grid.cells_per_meter) * k)
+        """Build the table the rays read from the whole of ``grid``. The likelihood field
+        depends only on which cells are occupied, so it is rebuilt only when that set changed."""
+        occupied = grid.cells > 0
+        if (self.kind_id == LIKELIHOOD_FIELD and self.field is not None
+                and self._geometry == _geometry(grid) and np.array_equal(occupied, self._occupied)):
+            return self.field
+        self._occupied, self.occupied_cells = occupied, int(occupied.sum())
+        self._allocate(grid)
+        self._refresh(grid, 0, 0, grid.width, grid.height)
         return self.field
+
+    def update_map(self, grid: OccupancyGrid, box: tuple[int, int, int, int],
+                   shift: tuple[int, int] = (0, 0)) -> Field:
+        """Bring the table up to date after mapping changed cells only inside ``box``
+        (x0, y0, x1, y1: cells of ``grid``, ends excluded) and the grid grew by ``shift`` (the
+        cells (dx, dy) the old ones moved by; :meth:`OccupancyGrid.grow_to_cover`) since the
+        last update. The work is bounded by the box (and, after a growth, the old grid's
+        border), never the whole map: the likelihood field is recomputed only within
+        ``max_likelihood_distance`` of cells whose occupancy changed, from a distance
+        transform of a window that holds every obstacle that near. Falls back to
+        :meth:`set_map` when the table was never built."""
+        if self.field is None:
+            return self.set_map(grid)
+        if shift != (0, 0) or self._geometry != _geometry(grid):
+            self._grow(grid, shift)
+        h, w = grid.cells.shape
+        x0, y0 = max(int(box[0]), 0), max(int(box[1]), 0)
+        x1, y1 = min(int(box[2]), w), min(int(box[3]), h)
+        if x0 >= x1 or y0 >= y1:
+            return self.field
+        new = grid.cells[y0:y1, x0:x1] > 0
+        old = self._occupied[y0:y1, x0:x1]
+        if self.kind_id == ENDPOINT:
+            self._coarse[y0:y1, x0:x1] = grid.cells[y0:y1, x0:x1]
+        changed = new != old
+        if not changed.any():
+            return self.field
+        self.occupied_cells += int(new.sum()) - int(old.sum())
+        self._occupied[y0:y1, x0:x1] = new
+        if self.kind_id == LIKELIHOOD_FIELD:
+            rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
+            pad = self._pad(grid)
+            self._refresh(grid, x0 + cols[0] - pad, y0 + rows[0] - pad,
+                          x0 + cols[-1] + 1 + pad, y0 + rows[-1] + 1 + pad)
+        return self.field
+
+    # ----- the table ------------------------------------------------------------------------
+
+    def _pad(self, grid: OccupancyGrid) -> int:
+        """Cells beyond which an obstacle no longer changes the likelihood field."""
+        return int(math.ceil(self.max_likelihood_distance / grid.meters_per_cell)) + 1
+
+    def _allocate(self, grid: OccupancyGrid) -> None:
+        """An empty table for ``grid`` (every entry ``far``), and its Field."""
+        self._geometry = _geometry(grid)
+        self._k = k = self.upsample if self.kind_id == LIKELIHOOD_FIELD else 1
+        self._far = far = (float(self.ray_log_likelihood(self.max_likelihood_distance))
+                           if self.kind_id == LIKELIHOOD_FIELD else 0.0)
+        self._table = np.full(grid.cells.size * k * k + 1, far, dtype=np.float32)
+        # the coarse field is the table itself unless a finer table is interpolated from it
+        self._coarse = (self._table[:-1].reshape(grid.cells.shape) if k == 1
+                        else np.full(grid.cells.shape, far, dtype=np.float32))
+        self.field = Field(self._table, grid.width * k, grid.height * k, float(grid.origin_x),
+                           float(grid.origin_y), float(grid.cells_per_meter) * k)
+
+    def _refresh(self, grid: OccupancyGrid, x0: int, y0: int, x1: int, y1: int) -> None:
+        """Recompute the table over cells [x0, x1) x [y0, y1) (clipped to the grid) from
+        ``self._occupied``."""
+        h, w = grid.cells.shape
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+        if x0 >= x1 or y0 >= y1:
+            return
+        if self.kind_id == ENDPOINT:
+            self._coarse[y0:y1, x0:x1] = grid.cells[y0:y1, x0:x1]
+            return
+        pad = self._pad(grid)
+        wx0, wy0, wx1, wy1 = max(x0 - pad, 0), max(y0 - pad, 0), min(x1 + pad, w), min(y1 + pad, h)
+        window = self._occupied[wy0:wy1, wx0:wx1]
+        if window.any():
+            # every obstacle within ``pad`` of the box lies in the window: the window's
+            # distance transform is exact wherever the field is not saturated
+            dist = distance_transform_edt(~window)[y0 - wy0:y1 - wy0, x0 - wx0:x1 - wx0]
+            self._coarse[y0:y1, x0:x1] = self.ray_log_likelihood(dist * grid.meters_per_cell)
+        else:
+            self._coarse[y0:y1, x0:x1] = self._far
+        k = self._k
+        if k > 1:  # fine cells read the coarse centres one cell around
+            _upsample(self._coarse, k, self._table, max(x0 - 1, 0), max(y0 - 1, 0),
+                      min(x1 + 1, w), min(y1 + 1, h))
+
+    def _grow(self, grid: OccupancyGrid, shift: tuple[int, int]) -> None:
+        """Lay the table onto ``grid``, which grew around the old one (its cells moved by
+        ``shift``), and refresh the band along the old border: the new cells there may lie
+        near the old obstacles."""
+        dx, dy = int(shift[0]), int(shift[1])
+        oh, ow = self._occupied.shape
+        old_occupied, old_coarse = self._occupied, self._coarse
+        old_fine = self._table[:-1].reshape(oh * self._k, ow * self._k)
+        self._allocate(grid)
+        k = self._k
+        self._occupied = np.zeros(grid.cells.shape, bool)
+        self._occupied[dy:dy + oh, dx:dx + ow] = old_occupied
+        self._coarse[dy:dy + oh, dx:dx + ow] = old_coarse
+        if k > 1:
+            fine = self._table[:-1].reshape(grid.height * k, grid.width * k)
+            fine[dy * k:(dy + oh) * k, dx * k:(dx + ow) * k] = old_fine
+        pad = 2 * self._pad(grid)
+        for bx0, by0, bx1, by1 in ((dx - pad, dy - pad, dx + ow + pad, dy + pad),
+                                   (dx - pad, dy + oh - pad, dx + ow + pad, dy + oh + pad),
+                                   (dx - pad, dy, dx + pad, dy + oh),
+                                   (dx + ow - pad, dy, dx + ow + pad, dy + oh)):
+            self._refresh(grid, bx0, by0, bx1, by1)
 
     def rays(self, body_scan: MovingLaserScan) -> Rays:
         """The rays to score, from a scan in the robot's frame at the scan's end."""

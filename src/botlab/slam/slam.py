@@ -101,6 +101,12 @@ class Slam:
         self.dropped_scans = 0
         self.scans = 0
         self.map_version = 0
+        self.grow = s.map_grow and mode != LOCALIZATION_ONLY
+        # What mapping changed since the sensor model's table was last brought up to date:
+        # the box of cells the scans reached (x0, y0, x1, y1) and how far the grid's old cells
+        # moved as it grew.
+        self._dirty: tuple[int, int, int, int] | None = None
+        self._shift = (0, 0)
         self._field_version = -1
         self._sampler: tuple[int, FreeSpaceSampler] | None = None
         self._last_odometry: np.ndarray | None = None
@@ -190,11 +196,10 @@ class Slam:
         elif pf.action.moved(self._last_odometry, odom_end):
             motion = pf.action.motion(self._last_odometry, odom_end)
             rays = None
-            if self.mode in (FULL, LOCALIZATION_ONLY) and self.grid.occupied().any():
-                if self._field_version != self.map_version:
-                    pf.sensor.set_map(self.grid)
-                    self._field_version = self.map_version
-                rays = pf.sensor.rays(body)
+            if self.mode in (FULL, LOCALIZATION_ONLY):
+                self._update_field()
+                if pf.sensor.occupied_cells:
+                    rays = pf.sensor.rays(body)
             pf.update(motion, rays)
             step = math.hypot(odom_end[0] - self._last_odometry[0], odom_end[1] - self._last_odometry[1])
             self._last_odometry = odom_end
@@ -333,8 +338,40 @@ class Slam:
         self._reported = (pose, odom)
         return self._jump_utime is not None and utime - self._jump_utime < s.lost_hold * 1e6
 
+    def _update_field(self) -> None:
+        """Bring the sensor model's table up to date with the map, where the map changed."""
+        sensor = self.filter.sensor
+        if self._field_version == self.map_version and sensor.field is not None:
+            return
+        if sensor.field is None or self._dirty is None:
+            sensor.set_map(self.grid)
+        else:
+            sensor.update_map(self.grid, self._dirty, self._shift)
+        self._dirty, self._shift = None, (0, 0)
+        self._field_version = self.map_version
+
     def _map(self, world_scan) -> None:
-        self.mapping.update(self.grid, world_scan)
+        """Add a map-frame scan to the map, growing the grid first where the scan reaches
+        past its edge; remember the cells it reached for the sensor model's update."""
+        box = self.mapping.footprint(world_scan)
+        if box is None:
+            return
+        grid = self.grid
+        if self.grow:
+            margin = self.filter.sensor.max_likelihood_distance if self.filter else 0.0
+            shift = grid.grow_to_cover(box[0] - margin, box[1] - margin, box[2] + margin, box[3] + margin)
+            if shift is not None:
+                self._shift = (self._shift[0] + shift[0], self._shift[1] + shift[1])
+                if self._dirty is not None:
+                    d = self._dirty
+                    self._dirty = (d[0] + shift[0], d[1] + shift[1], d[2] + shift[0], d[3] + shift[1])
+        self.mapping.update(grid, world_scan)
+        x0, y0 = grid.world_to_cell(box[0], box[1])
+        x1, y1 = grid.world_to_cell(box[2], box[3])
+        cells = (x0 - 1, y0 - 1, x1 + 2, y1 + 2)
+        d = self._dirty
+        self._dirty = cells if d is None else (min(d[0], cells[0]), min(d[1], cells[1]),
+                                               max(d[2], cells[2]), max(d[3], cells[3]))
         self.map_version += 1
 
     def _random_poses(self, k: int, rng: np.random.Generator) -> np.ndarray:
