@@ -13,7 +13,7 @@ from botlab.fileio import check_outputs
 from botlab.maps.files import load_grid
 from botlab.messages import channels
 from botlab.runtime.lcmlog import LogReader
-from botlab.slam.replay import slam_on_log
+from botlab.slam.replay import MAP_LOG_SHARE, slam_on_log
 from botlab.slam.slam import MAPPING_ONLY, MODES
 
 
@@ -33,6 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out-trajectory", metavar="FILE",
                    help="graph mode: write every scan's optimized pose as 't x y theta' lines (s, m, rad)")
     p.add_argument("--log-particles", action="store_true", help="also record SLAM_PARTICLES (large)")
+    p.add_argument("--all-maps", action="store_true",
+                   help=f"record every SLAM_MAP (default: maps up to {MAP_LOG_SHARE:g}x the input log's size)")
     p.add_argument("--remap", action="append", default=[], metavar="OLD=NEW",
                    help="rename a log channel, e.g. ODO=ODOMETRY (repeatable)")
     p.add_argument("--no-aliases", action="store_true",
@@ -65,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
                          global_localization=args.global_localization or None,
                          out_map=out_map, out_log=out_log,
                          remap={**aliases, **remap}, log_particles=args.log_particles,
-                         out_trajectory=Path(args.out_trajectory) if args.out_trajectory else None)
+                         all_maps=args.all_maps, out_trajectory=Path(args.out_trajectory) if args.out_trajectory else None)
     result["aliases"] = aliases
     result["reference"] = (f"{channels.SLAM_POSE} of the log (its own SLAM), read as {channels.TRUE_POSE}"
                            if aliases.get(channels.SLAM_POSE) == channels.TRUE_POSE else channels.TRUE_POSE)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from botlab.runtime.bus import Bus
@@ -14,13 +14,16 @@ from botlab.runtime.node import Node
 class LogRecorder(Node):
     """Writes every message on the given channels (all when empty) to an LCM log, stamped with
     the runtime clock. The file appears when the node stops, or, with ``keep`` (a recording),
-    when the program is interrupted (SIGINT, SIGTERM), with everything recorded until then."""
+    when the program is interrupted (SIGINT, SIGTERM), with everything recorded until then.
+    With ``select``, only the messages for which ``select(channel, data)`` is true."""
 
     name = "recorder"
 
-    def __init__(self, path: str | Path, channels: Iterable[str] = (), keep: bool = True) -> None:
+    def __init__(self, path: str | Path, channels: Iterable[str] = (), keep: bool = True,
+                 select: Callable[[str, bytes], bool] | None = None) -> None:
         super().__init__()
         self.writer = LogWriter(path, keep=keep)
+        self.select = select
         chans = list(channels)
         # LCM anchors the whole pattern, so the alternatives must be grouped: "A|B" would
         # match "AX" and "XB" too.
@@ -31,7 +34,8 @@ class LogRecorder(Node):
         bus.subscribe_raw(self._pattern, self._on_message)
 
     def _on_message(self, channel: str, data: bytes) -> None:
-        self.writer.write(channel, data, self.now())
+        if self.select is None or self.select(channel, data):
+            self.writer.write(channel, data, self.now())
 
     def stop(self, utime: int) -> None:
         self.writer.close()
@@ -61,6 +65,7 @@ class LogReplay(Node):
         self.events = iter(self.reader)
         self.done = False
         self.count = 0
+        self.bytes = 0  # of the messages published so far
         self._first: int | None = None
         self._start_utime = 0
 
@@ -102,3 +107,4 @@ class LogReplay(Node):
     def publish_event(self, ev: Event) -> None:
         self.publish(ev.channel, ev.data)
         self.count += 1
+        self.bytes += len(ev.data)

@@ -93,10 +93,35 @@ def _utime(t: type, data: bytes) -> int | None:
     return int.from_bytes(data[8:16], "big", signed=True)
 
 
+# SLAM_MAP messages in the output log take at most this many times the bytes of the input
+# replayed so far (the last map always goes in): a long run's log stays a few times its input.
+MAP_LOG_SHARE = 2.0
+
+
+class MapShare:
+    """Which SLAM_MAP messages go into the output log (a :class:`LogRecorder` ``select``):
+    those whose bytes, with the maps kept before, stay within ``share`` times the bytes
+    ``replay`` has published so far; every map once ``final`` is set. Other channels all go in."""
+
+    def __init__(self, replay: LogReplay, share: float = MAP_LOG_SHARE) -> None:
+        self.replay, self.share = replay, share
+        self.bytes = 0
+        self.final = False
+
+    def __call__(self, channel: str, data: bytes) -> bool:
+        if channel != channels.SLAM_MAP:
+            return True
+        if self.final or self.bytes + len(data) <= self.share * self.replay.bytes:
+            self.bytes += len(data)
+            return True
+        return False
+
+
 def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: str | None = None,
                 grid: OccupancyGrid | None = None, num_particles: int | None = None,
                 global_localization: bool | None = None, remap: dict[str, str] | None = None,
-                log_particles: bool = False, out_trajectory: Path | None = None) -> dict:
+                log_particles: bool = False, out_trajectory: Path | None = None,
+                all_maps: bool = False) -> dict:
     """Replay the log at ``path`` into the SLAM node as fast as possible (a progress bar on
     stderr); write the final map to ``out_map`` and the outputs (SLAM_POSE, SLAM_MAP,
     SLAM_STATUS, with ``log_particles`` SLAM_PARTICLES, and ODOMETRY and TRUE_POSE) to
@@ -132,7 +157,9 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
                     global_localization=global_localization)
     recorded = [c for c in OUTPUTS if c != channels.SLAM_PARTICLES or log_particles]
     # an output, not a recording: an interrupted run leaves none
-    recorder = LogRecorder(out_log, recorded + [channels.ODOMETRY, channels.TRUE_POSE], keep=False)
+    maps = None if all_maps else MapShare(replay)
+    recorder = LogRecorder(out_log, recorded + [channels.ODOMETRY, channels.TRUE_POSE], keep=False,
+                           select=maps)
     collector = _PoseCollector((channels.SLAM_POSE, channels.ODOMETRY, channels.TRUE_POSE))
     nodes += [slam, collector, recorder]
     # replayed on the messages' own clock, so that each message's utime is near the nodes' now
@@ -150,7 +177,9 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
     log_span = (runner.utime - start) / 1e6
     if mode == GRAPH:
         slam.slam.finish()
-    slam.publish_map(runner.utime)  # the final map, into the output log
+    if maps is not None:
+        maps.final = True
+    slam.publish_map(runner.utime, changed_only=False)  # the final map, into the output log
     runner.bus.handle_pending()
     runner.stop()
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0

@@ -1,6 +1,7 @@
 """The SLAM node: LIDAR + ODOMETRY (+ a pose channel in mapping-only mode) in; SLAM_POSE and
 SLAM_STATUS (lost, converged, w_fast / w_slow as ``fit``, the best cluster's spread) for every
-scan, SLAM_PARTICLES for every filter update and SLAM_MAP every ``map_publish_period`` out.
+scan, SLAM_PARTICLES for every filter update and SLAM_MAP out: at most once a
+``map_publish_period``, when the map changed (and every MAP_REFRESH_PERIODS periods regardless).
 
 In mapping-only mode with ``slam.mapping_pose_channel = "SLAM_POSE"`` (mapping from a log's own
 SLAM poses) the node does not publish SLAM_POSE, which it reads.
@@ -31,6 +32,9 @@ from botlab.slam.moving_laser_scan import LidarScan
 from botlab.maps.grid import MapFileError, OccupancyGrid
 from botlab.slam.graph_slam import GraphSlam
 from botlab.slam.slam import GRAPH, MAPPING_ONLY, Slam, SlamResult
+
+# An unchanged map is sent again after this many map periods.
+MAP_REFRESH_PERIODS = 10
 
 
 def save_checkpoint(path: Path, grid: OccupancyGrid, utime: int, pose, odometry) -> None:
@@ -93,6 +97,7 @@ class SlamNode(Node):
         self.results: int = 0
         self._last_result: tuple[SlamResult, tuple] | None = None
         self._published_map_version = -1
+        self._periods_unsent = 0
         self.subscribe(channels.LIDAR, msgs.lidar_t, self._on_lidar)
         if mode == MAPPING_ONLY:
             self.subscribe(s.mapping_pose_channel, msgs.pose_xyt_t, self._on_pose)
@@ -144,9 +149,16 @@ class SlamNode(Node):
         if results and self._published_map_version < 0:
             self.publish_map(self.now())
 
-    def publish_map(self, utime: int) -> None:
-        """SLAM_MAP about once a period, only once there is a map (stamped with the runtime clock)."""
+    def publish_map(self, utime: int, changed_only: bool = True) -> None:
+        """SLAM_MAP (stamped with the runtime clock), called once a period: only once there is
+        a map, and (``changed_only``) only when it changed since it was last sent, or
+        MAP_REFRESH_PERIODS periods have passed (a viewer that joined late gets one)."""
         if self.slam.scans == 0 and self.slam.mode != "localization-only":
+            return
+        self._periods_unsent += 1
+        if (changed_only and self._published_map_version == self.slam.map_version
+                and self._periods_unsent < MAP_REFRESH_PERIODS):
             return
         self.publish(channels.SLAM_MAP, encode_grid(utime, self.slam.grid))
         self._published_map_version = self.slam.map_version
+        self._periods_unsent = 0
