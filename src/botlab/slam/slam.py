@@ -49,6 +49,11 @@ MODES = (FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY, GRAPH)
 
 # Scans waiting for their poses beyond this many are dropped, oldest first (a stalled pose stream).
 MAX_PENDING_SCANS = 20
+# An estimate's move beyond odometry within this many standard deviations of the action
+# model's noise for the motion is the filter's own correction, not a jump.
+JUMP_SIGMAS = 4.0
+# The robot stands when its odometry moved less than this (m, rad) in the last second.
+STANDING_DISTANCE, STANDING_ANGLE = 0.05, 0.1
 # The pose search judges nothing by fewer scan-history points than this.
 MIN_SEARCH_POINTS = 30
 
@@ -267,25 +272,30 @@ class Slam:
 
     def _recover(self, jumped: bool, body, pose, odom, utime: int) -> bool:
         """Tracking (full mode, localization from a known start): when the filter's fit
-        collapses, or falls below ``slam.doubt_threshold`` of its long-term level (at most
-        once a second), or its estimate jumps (augmented MCL's random particles took over),
-        search the map for where the robot is, from the scans seen since (the robot stands
-        while SLAM is lost, so one view is what there is). A place that fits
-        ``slam.recover_margin`` better than every other takes the particles. Otherwise the
-        track is kept while no place fits that much better than it (the robot was more likely
-        not carried off): after a collapse the estimate, after a jump the pose the track would
-        have had without it, or, ``slam.search_patience`` s on (a standing robot's view will not
-        change), the estimate. Failing that, SLAM stays lost, the particles spread over the
-        places that fit, and the search repeats every second; augmented MCL's random particles
-        are held back meanwhile. Returns whether SLAM is lost (``jumped``: the estimate jumped
-        lately)."""
+        collapses, or (the robot standing) falls below ``slam.doubt_threshold`` of its
+        long-term level (at most once a second), or its estimate jumps (augmented MCL's random
+        particles took over), search the map for where the robot is, from the scans seen
+        since. A place that fits ``slam.recover_margin`` better than every other, the tracked
+        estimate included, takes the particles. Otherwise the track is kept while no place fits
+        that much better than it (the robot was more likely not carried off): after a collapse
+        the estimate, after a jump the pose the track would have had without it, or,
+        ``slam.search_patience`` s on (a standing robot's view will not change), the estimate.
+        Failing that, a driving robot keeps its track (its few views since the collapse do not
+        tell look-alike places apart; it is lost while the fit stays collapsed, and searched
+        for again at most once a second); a standing one stays lost, the particles spread over
+        the places that fit, and the search repeats every second; augmented MCL's random
+        particles are held back meanwhile. A fit that sinks while the robot drives is the map
+        not yet holding what it sees (a building being explored), not a kidnapping: no search.
+        Returns whether SLAM is lost (``jumped``: the estimate jumped lately)."""
         pf = self.filter
+        standing = self._standing(utime, odom)
         if self._search_since is None:
             jumped_now = self._jump_utime == utime
-            doubt = (pf.w_slow > 0 and pf.w_fast < self.config.slam.doubt_threshold * pf.w_slow
-                     and (self._search_utime is None or utime - self._search_utime >= 1e6))
-            if not (pf.lost or jumped_now or doubt):
-                return jumped
+            rested = self._search_utime is None or utime - self._search_utime >= 1e6
+            doubt = (standing and rested and pf.w_slow > 0
+                     and pf.w_fast < self.config.slam.doubt_threshold * pf.w_slow)
+            if not (doubt or ((pf.lost or jumped_now) and (standing or rested))):
+                return jumped or pf.lost
             self._search_since, self._search_utime = utime, None
             self._search_after_jump = jumped_now
             if not self._standing_since_search(odom):
@@ -306,14 +316,30 @@ class Slam:
             mine = verdict.place_of(verdict.estimate)
         if len(verdict.hypotheses) == 1 or mine is not None:
             self._reseed((mine or verdict.best,), odom)
-            self._search_since, self._search_end_odometry = None, odom
-            self.filter.random_injection = self.config.slam.random_injection
+            self._end_search(odom)
             if mine is None:  # moved to another place: lost for slam.lost_hold, not a new jump
                 self._reported, self._jump_utime = None, utime
                 return True
             return jumped
+        if not standing:
+            # A driving robot's few views since the collapse do not tell look-alike places
+            # apart: keep the track (after a jump, where it would have been without it), lost
+            # while the fit stays collapsed; the robot that stops for it is searched for again.
+            if self._search_after_jump:
+                self._reseed((Hypothesis(*self._jumped_from, 0.0),), odom)
+            self._end_search(odom)
+            return pf.lost
         self._reseed(verdict.hypotheses, odom)
         return True
+
+    def _end_search(self, odom) -> None:
+        self._search_since, self._search_end_odometry = None, odom
+        self.filter.random_injection = self.config.slam.random_injection
+
+    def _standing(self, utime: int, odom) -> bool:
+        """Whether the odometry moved less than STANDING_DISTANCE / STANDING_ANGLE in the last
+        second (a robot standing while SLAM is lost; on a log the robot drives on)."""
+        return not moved(self.odometry.at(utime - 1_000_000), odom, STANDING_DISTANCE, STANDING_ANGLE)
 
     def _standing_since_search(self, odom) -> bool:
         """Whether the robot has not moved since the last search ended (its scans still hold)."""
@@ -323,16 +349,22 @@ class Slam:
     def _relocalizing(self, utime: int, pose, odom) -> bool:
         """Whether the estimate jumped within the last ``slam.lost_hold`` s: moved more than
         ``slam.jump_distance`` (or turned more than ``slam.jump_angle``) beyond what odometry
-        moved since the last scan. Augmented MCL's random particles taking over after a
+        moved since the last scan, and beyond JUMP_SIGMAS standard deviations of the action
+        model's noise for that motion (a correction the filter may make when scans are far
+        apart, as in a keyframe log). Augmented MCL's random particles taking over after a
         kidnapping do that: until the new estimate has held, SLAM counts as lost."""
         if not self._watch_jumps:
             return False
         s = self.config.slam
         if self._reported is not None:
             last, last_odom = self._reported
-            expected = compose(last, between(last_odom, odom))
-            if (math.hypot(pose[0] - expected[0], pose[1] - expected[1]) > s.jump_distance
-                    or abs(wrap_angle(pose[2] - expected[2])) > s.jump_angle):
+            step = between(last_odom, odom)
+            expected = compose(last, step)
+            m = self.filter.action.motion(last_odom, odom)
+            reach = JUMP_SIGMAS * (m.std_trans + abs(m.trans) * (m.std_rot1 + m.std_rot2))
+            turn = JUMP_SIGMAS * (m.std_rot1 + m.std_rot2)
+            if (math.hypot(pose[0] - expected[0], pose[1] - expected[1]) > s.jump_distance + reach
+                    or abs(wrap_angle(pose[2] - expected[2])) > s.jump_angle + turn):
                 self._jump_utime, self._jumped_from = utime, expected
                 self.jumps += 1
         self._reported = (pose, odom)
