@@ -52,8 +52,11 @@ MAX_PENDING_SCANS = 20
 # An estimate's move beyond odometry within this many standard deviations of the action
 # model's noise for the motion is the filter's own correction, not a jump.
 JUMP_SIGMAS = 4.0
-# The robot stands when its odometry moved less than this (m, rad) in the last second.
-STANDING_DISTANCE, STANDING_ANGLE = 0.05, 0.1
+# The robot stands (or turns in place) when its odometry moved less than this (m) in the last second.
+STANDING_DISTANCE = 0.05
+# Augmented MCL's random particles are drawn from the free cells of a map this many mapped
+# scans old at most.
+SAMPLER_REFRESH_SCANS = 50
 # The pose search judges nothing by fewer scan-history points than this.
 MIN_SEARCH_POINTS = 30
 
@@ -200,6 +203,12 @@ class Slam:
             self._last_odometry = odom_end
         elif pf.action.moved(self._last_odometry, odom_end):
             motion = pf.action.motion(self._last_odometry, odom_end)
+            if self._watch_jumps and self._search_since is None:
+                # Augmented MCL's random particles only for a robot that stands (or turns in
+                # place): one driving through a building it is still mapping fits its scans
+                # poorly at times, and random particles at look-alike places would take over.
+                pf.random_injection = (self.config.slam.random_injection
+                                       and self._standing(scan.end_time, odom_end))
             rays = None
             if self.mode in (FULL, LOCALIZATION_ONLY):
                 self._update_field()
@@ -276,13 +285,13 @@ class Slam:
         long-term level (at most once a second), or its estimate jumps (augmented MCL's random
         particles took over), search the map for where the robot is, from the scans seen
         since. A place that fits ``slam.recover_margin`` better than every other, the tracked
-        estimate included, takes the particles. Otherwise the track is kept while no place fits
+        estimate included, takes the particles once the robot stands. Otherwise the track is kept while no place fits
         that much better than it (the robot was more likely not carried off): after a collapse
         the estimate, after a jump the pose the track would have had without it, or,
         ``slam.search_patience`` s on (a standing robot's view will not change), the estimate.
-        Failing that, a driving robot keeps its track (its few views since the collapse do not
-        tell look-alike places apart; it is lost while the fit stays collapsed, and searched
-        for again at most once a second); a standing one stays lost, the particles spread over
+        Failing that, a driving robot keeps its track (its views since the collapse are of a
+        place it is still mapping, and look-alike places fit them; it is lost while the fit
+        stays collapsed, and searched for again at most once a second); a standing one stays lost, the particles spread over
         the places that fit, and the search repeats every second; augmented MCL's random
         particles are held back meanwhile. A fit that sinks while the robot drives is the map
         not yet holding what it sees (a building being explored), not a kidnapping: no search.
@@ -314,7 +323,7 @@ class Slam:
                 mine = verdict.place_of(verdict.estimate)  # no view will tell: the filter's choice
         else:
             mine = verdict.place_of(verdict.estimate)
-        if len(verdict.hypotheses) == 1 or mine is not None:
+        if mine is not None or (len(verdict.hypotheses) == 1 and standing):
             self._reseed((mine or verdict.best,), odom)
             self._end_search(odom)
             if mine is None:  # moved to another place: lost for slam.lost_hold, not a new jump
@@ -322,9 +331,10 @@ class Slam:
                 return True
             return jumped
         if not standing:
-            # A driving robot's few views since the collapse do not tell look-alike places
-            # apart: keep the track (after a jump, where it would have been without it), lost
-            # while the fit stays collapsed; the robot that stops for it is searched for again.
+            # A driving robot's views since the collapse are of a place it is still mapping:
+            # keep the track (after a jump, where it would have been without it), lost while
+            # the fit stays collapsed; a robot that stops for it is searched for again, and only
+            # a standing one is moved to another place (a carried robot is set down).
             if self._search_after_jump:
                 self._reseed((Hypothesis(*self._jumped_from, 0.0),), odom)
             self._end_search(odom)
@@ -337,9 +347,10 @@ class Slam:
         self.filter.random_injection = self.config.slam.random_injection
 
     def _standing(self, utime: int, odom) -> bool:
-        """Whether the odometry moved less than STANDING_DISTANCE / STANDING_ANGLE in the last
-        second (a robot standing while SLAM is lost; on a log the robot drives on)."""
-        return not moved(self.odometry.at(utime - 1_000_000), odom, STANDING_DISTANCE, STANDING_ANGLE)
+        """Whether the odometry moved less than STANDING_DISTANCE in the last second (a robot
+        that stops, or turns in place, while SLAM is lost; on a log the robot drives on)."""
+        before = self.odometry.at(utime - 1_000_000)
+        return math.hypot(odom[0] - before[0], odom[1] - before[1]) < STANDING_DISTANCE
 
     def _standing_since_search(self, odom) -> bool:
         """Whether the robot has not moved since the last search ended (its scans still hold)."""
@@ -407,7 +418,8 @@ class Slam:
         self.map_version += 1
 
     def _random_poses(self, k: int, rng: np.random.Generator) -> np.ndarray:
-        """Augmented MCL's random particles, over the current map's free space."""
-        if self._sampler is None or self._sampler[0] != self.map_version:
+        """Augmented MCL's random particles, over the map's free space (as it was at most
+        SAMPLER_REFRESH_SCANS mapped scans ago: listing the free cells costs the whole map)."""
+        if self._sampler is None or self.map_version - self._sampler[0] >= SAMPLER_REFRESH_SCANS:
             self._sampler = (self.map_version, FreeSpaceSampler(self.grid))
         return self._sampler[1].sample(k, rng)
