@@ -92,3 +92,20 @@ def test_fast_encoders_match_the_generated_ones():
     gm.width, gm.height, gm.num_cells = g.width, g.height, g.cells.size
     gm.cells = g.cells.ravel().tolist()
     assert encode_grid(5, g) == gm.encode()
+
+
+def test_the_map_is_sent_only_when_it_changed(arena):
+    """4.5 s of scans, then 30 s without any: SLAM_MAP about once a second while mapping, then
+    only the refresh every MAP_REFRESH_PERIODS seconds."""
+    from botlab.slam.slam_node import MAP_REFRESH_PERIODS
+
+    truth = lap(30)
+    cfg = default_config().replace(slam={"start_x": float(truth[0, 0]), "start_y": float(truth[0, 1]),
+                                         "start_theta": float(truth[0, 2]), "num_particles": 100})
+    slam, sink = SlamNode(cfg), Sink()
+    runner = LockstepRunner([Feeder(drive(arena, truth)), slam, sink], start_utime=0)
+    runner.run_until(6_000_000)
+    while_mapping = len(sink.got[channels.SLAM_MAP])
+    runner.run_until(36_000_000)
+    assert 4 <= while_mapping <= 7
+    assert len(sink.got[channels.SLAM_MAP]) - while_mapping == 30 // MAP_REFRESH_PERIODS
