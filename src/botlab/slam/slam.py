@@ -53,7 +53,7 @@ MAX_PENDING_SCANS = 20
 # model's noise for the motion is the filter's own correction, not a jump.
 JUMP_SIGMAS = 4.0
 # The robot stands (or turns in place) when its odometry moved less than this (m) in the last second.
-STANDING_DISTANCE = 0.05
+STANDING_DISTANCE, STANDING_ANGLE = 0.05, 0.1
 # Augmented MCL's random particles are drawn from the free cells of a map this many mapped
 # scans old at most.
 SAMPLER_REFRESH_SCANS = 50
@@ -152,6 +152,7 @@ class Slam:
                 self.filter.initialize(self.start)
             if mode in (FULL, LOCALIZATION_ONLY):
                 self.filter.sampler = self._random_poses
+            self._random_injection = s.random_injection
 
     # ----- input ----------------------------------------------------------------------------
 
@@ -203,12 +204,11 @@ class Slam:
             self._last_odometry = odom_end
         elif pf.action.moved(self._last_odometry, odom_end):
             motion = pf.action.motion(self._last_odometry, odom_end)
-            if self._watch_jumps and self._search_since is None:
-                # Augmented MCL's random particles only for a robot that stands (or turns in
-                # place): one driving through a building it is still mapping fits its scans
-                # poorly at times, and random particles at look-alike places would take over.
-                pf.random_injection = (self.config.slam.random_injection
-                                       and self._standing(scan.end_time, odom_end))
+            if self.mode == FULL and self._search_since is None:
+                # Augmented MCL's random particles only for a robot that stands: one driving
+                # through a building it is still mapping fits its scans poorly at times, and
+                # random particles at look-alike places would take over.
+                pf.random_injection = self._random_injection and self._standing(scan.end_time, odom_end)
             rays = None
             if self.mode in (FULL, LOCALIZATION_ONLY):
                 self._update_field()
@@ -301,7 +301,7 @@ class Slam:
         if self._search_since is None:
             jumped_now = self._jump_utime == utime
             rested = self._search_utime is None or utime - self._search_utime >= 1e6
-            doubt = (standing and rested and pf.w_slow > 0
+            doubt = (rested and pf.w_slow > 0
                      and pf.w_fast < self.config.slam.doubt_threshold * pf.w_slow)
             if not (doubt or ((pf.lost or jumped_now) and (standing or rested))):
                 return jumped or pf.lost
@@ -331,25 +331,29 @@ class Slam:
                 return True
             return jumped
         if not standing:
-            # A driving robot's views since the collapse are of a place it is still mapping:
-            # keep the track (after a jump, where it would have been without it), lost while
-            # the fit stays collapsed; a robot that stops for it is searched for again, and only
-            # a standing one is moved to another place (a carried robot is set down).
+            # Another place fits the scans clearly better than the track: lost (nothing is
+            # mapped, and a robot stops for it). A driving robot's views are of a place it is
+            # still mapping, and look-alike places may fit them: keep the track (after a jump,
+            # where it would have been without it) and search again a second on; only a
+            # standing robot is moved to another place (a carried robot is set down).
             if self._search_after_jump:
                 self._reseed((Hypothesis(*self._jumped_from, 0.0),), odom)
             self._end_search(odom)
-            return pf.lost
+            return True
         self._reseed(verdict.hypotheses, odom)
         return True
 
     def _end_search(self, odom) -> None:
         self._search_since, self._search_end_odometry = None, odom
-        self.filter.random_injection = self.config.slam.random_injection
+        self.filter.random_injection = self._random_injection
 
     def _standing(self, utime: int, odom) -> bool:
-        """Whether the odometry moved less than STANDING_DISTANCE in the last second (a robot
-        that stops, or turns in place, while SLAM is lost; on a log the robot drives on)."""
+        """Whether the odometry moved less than STANDING_DISTANCE in the last second, and in
+        full mode also turned less than STANDING_ANGLE (a robot that stops while SLAM is lost;
+        on a log the robot drives on; with a known map, turning in place is standing too)."""
         before = self.odometry.at(utime - 1_000_000)
+        if self.mode == FULL and abs(wrap_angle(odom[2] - before[2])) >= STANDING_ANGLE:
+            return False
         return math.hypot(odom[0] - before[0], odom[1] - before[1]) < STANDING_DISTANCE
 
     def _standing_since_search(self, odom) -> bool:
