@@ -61,6 +61,7 @@ class Mode:
 
 MODES: dict[str, Mode] = {
     "full": Mode(("--mode", "full")),
+    "graph": Mode(("--mode", "graph")),
 }
 
 
