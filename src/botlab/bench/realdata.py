@@ -36,7 +36,6 @@ from botlab.bench.common import SHARED_DATA, figure
 from botlab.bridges.carmen import import_carmen
 from botlab.bridges.metrics import (Trajectory, absolute_trajectory_error, interpolate, read_reference,
                                     read_trajectory, relative_error)
-from botlab.cli.config_cmd import _toml
 from botlab.config import Config
 from botlab.errors import BotlabError
 from botlab.geometry import se2
@@ -258,7 +257,7 @@ def run(config: Config, quick: bool = False, datasets_: list[str] | None = None,
     folder = Path(artifacts or "bench_realdata")
     folder.mkdir(parents=True, exist_ok=True)
     config_file = folder / "config.toml"  # the configuration this bench was given, for every run
-    config_file.write_text(_toml(config.to_dict()))
+    config_file.write_text(config.to_toml())
     figures, rows = [], []
     for name in names:
         print(f"bench realdata: {name} ({', '.join(modes)})", file=sys.stderr)
