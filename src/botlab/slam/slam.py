@@ -49,6 +49,14 @@ MODES = (FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY, GRAPH)
 
 # Scans waiting for their poses beyond this many are dropped, oldest first (a stalled pose stream).
 MAX_PENDING_SCANS = 20
+# An estimate's move beyond odometry within this many standard deviations of the action
+# model's noise for the motion is the filter's own correction, not a jump.
+JUMP_SIGMAS = 4.0
+# The robot stands (or turns in place) when its odometry moved less than this (m) in the last second.
+STANDING_DISTANCE, STANDING_ANGLE = 0.05, 0.1
+# Augmented MCL's random particles are drawn from the free cells of a map this many mapped
+# scans old at most.
+SAMPLER_REFRESH_SCANS = 50
 # The pose search judges nothing by fewer scan-history points than this.
 MIN_SEARCH_POINTS = 30
 
@@ -101,6 +109,12 @@ class Slam:
         self.dropped_scans = 0
         self.scans = 0
         self.map_version = 0
+        self.grow = s.map_grow and mode != LOCALIZATION_ONLY
+        # What mapping changed since the sensor model's table was last brought up to date:
+        # the box of cells the scans reached (x0, y0, x1, y1) and how far the grid's old cells
+        # moved as it grew.
+        self._dirty: tuple[int, int, int, int] | None = None
+        self._shift = (0, 0)
         self._field_version = -1
         self._sampler: tuple[int, FreeSpaceSampler] | None = None
         self._last_odometry: np.ndarray | None = None
@@ -138,6 +152,7 @@ class Slam:
                 self.filter.initialize(self.start)
             if mode in (FULL, LOCALIZATION_ONLY):
                 self.filter.sampler = self._random_poses
+            self._random_injection = s.random_injection
 
     # ----- input ----------------------------------------------------------------------------
 
@@ -189,12 +204,16 @@ class Slam:
             self._last_odometry = odom_end
         elif pf.action.moved(self._last_odometry, odom_end):
             motion = pf.action.motion(self._last_odometry, odom_end)
+            if self.mode == FULL and self._search_since is None:
+                # Augmented MCL's random particles only for a robot that stands: one driving
+                # through a building it is still mapping fits its scans poorly at times, and
+                # random particles at look-alike places would take over.
+                pf.random_injection = self._random_injection and self._standing(scan.end_time, odom_end)
             rays = None
-            if self.mode in (FULL, LOCALIZATION_ONLY) and self.grid.occupied().any():
-                if self._field_version != self.map_version:
-                    pf.sensor.set_map(self.grid)
-                    self._field_version = self.map_version
-                rays = pf.sensor.rays(body)
+            if self.mode in (FULL, LOCALIZATION_ONLY):
+                self._update_field()
+                if pf.sensor.occupied_cells:
+                    rays = pf.sensor.rays(body)
             pf.update(motion, rays)
             step = math.hypot(odom_end[0] - self._last_odometry[0], odom_end[1] - self._last_odometry[1])
             self._last_odometry = odom_end
@@ -262,25 +281,30 @@ class Slam:
 
     def _recover(self, jumped: bool, body, pose, odom, utime: int) -> bool:
         """Tracking (full mode, localization from a known start): when the filter's fit
-        collapses, or falls below ``slam.doubt_threshold`` of its long-term level (at most
-        once a second), or its estimate jumps (augmented MCL's random particles took over),
-        search the map for where the robot is, from the scans seen since (the robot stands
-        while SLAM is lost, so one view is what there is). A place that fits
-        ``slam.recover_margin`` better than every other takes the particles. Otherwise the
-        track is kept while no place fits that much better than it (the robot was more likely
-        not carried off): after a collapse the estimate, after a jump the pose the track would
-        have had without it, or, ``slam.search_patience`` s on (a standing robot's view will not
-        change), the estimate. Failing that, SLAM stays lost, the particles spread over the
-        places that fit, and the search repeats every second; augmented MCL's random particles
-        are held back meanwhile. Returns whether SLAM is lost (``jumped``: the estimate jumped
-        lately)."""
+        collapses, or (the robot standing) falls below ``slam.doubt_threshold`` of its
+        long-term level (at most once a second), or its estimate jumps (augmented MCL's random
+        particles took over), search the map for where the robot is, from the scans seen
+        since. A place that fits ``slam.recover_margin`` better than every other, the tracked
+        estimate included, takes the particles once the robot stands. Otherwise the track is kept while no place fits
+        that much better than it (the robot was more likely not carried off): after a collapse
+        the estimate, after a jump the pose the track would have had without it, or,
+        ``slam.search_patience`` s on (a standing robot's view will not change), the estimate.
+        Failing that, a driving robot keeps its track (its views since the collapse are of a
+        place it is still mapping, and look-alike places fit them; it is lost while the fit
+        stays collapsed, and searched for again at most once a second); a standing one stays lost, the particles spread over
+        the places that fit, and the search repeats every second; augmented MCL's random
+        particles are held back meanwhile. A fit that sinks while the robot drives is the map
+        not yet holding what it sees (a building being explored), not a kidnapping: no search.
+        Returns whether SLAM is lost (``jumped``: the estimate jumped lately)."""
         pf = self.filter
+        standing = self._standing(utime, odom)
         if self._search_since is None:
             jumped_now = self._jump_utime == utime
-            doubt = (pf.w_slow > 0 and pf.w_fast < self.config.slam.doubt_threshold * pf.w_slow
-                     and (self._search_utime is None or utime - self._search_utime >= 1e6))
-            if not (pf.lost or jumped_now or doubt):
-                return jumped
+            rested = self._search_utime is None or utime - self._search_utime >= 1e6
+            doubt = (rested and pf.w_slow > 0
+                     and pf.w_fast < self.config.slam.doubt_threshold * pf.w_slow)
+            if not (doubt or ((pf.lost or jumped_now) and (standing or rested))):
+                return jumped or pf.lost
             self._search_since, self._search_utime = utime, None
             self._search_after_jump = jumped_now
             if not self._standing_since_search(odom):
@@ -299,16 +323,38 @@ class Slam:
                 mine = verdict.place_of(verdict.estimate)  # no view will tell: the filter's choice
         else:
             mine = verdict.place_of(verdict.estimate)
-        if len(verdict.hypotheses) == 1 or mine is not None:
+        if mine is not None or (len(verdict.hypotheses) == 1 and standing):
             self._reseed((mine or verdict.best,), odom)
-            self._search_since, self._search_end_odometry = None, odom
-            self.filter.random_injection = self.config.slam.random_injection
+            self._end_search(odom)
             if mine is None:  # moved to another place: lost for slam.lost_hold, not a new jump
                 self._reported, self._jump_utime = None, utime
                 return True
             return jumped
+        if not standing:
+            # Another place fits the scans clearly better than the track: lost (nothing is
+            # mapped, and a robot stops for it). A driving robot's views are of a place it is
+            # still mapping, and look-alike places may fit them: keep the track (after a jump,
+            # where it would have been without it) and search again a second on; only a
+            # standing robot is moved to another place (a carried robot is set down).
+            if self._search_after_jump:
+                self._reseed((Hypothesis(*self._jumped_from, 0.0),), odom)
+            self._end_search(odom)
+            return True
         self._reseed(verdict.hypotheses, odom)
         return True
+
+    def _end_search(self, odom) -> None:
+        self._search_since, self._search_end_odometry = None, odom
+        self.filter.random_injection = self._random_injection
+
+    def _standing(self, utime: int, odom) -> bool:
+        """Whether the odometry moved less than STANDING_DISTANCE in the last second, and in
+        full mode also turned less than STANDING_ANGLE (a robot that stops while SLAM is lost;
+        on a log the robot drives on; with a known map, turning in place is standing too)."""
+        before = self.odometry.at(utime - 1_000_000)
+        if self.mode == FULL and abs(wrap_angle(odom[2] - before[2])) >= STANDING_ANGLE:
+            return False
+        return math.hypot(odom[0] - before[0], odom[1] - before[1]) < STANDING_DISTANCE
 
     def _standing_since_search(self, odom) -> bool:
         """Whether the robot has not moved since the last search ended (its scans still hold)."""
@@ -318,27 +364,66 @@ class Slam:
     def _relocalizing(self, utime: int, pose, odom) -> bool:
         """Whether the estimate jumped within the last ``slam.lost_hold`` s: moved more than
         ``slam.jump_distance`` (or turned more than ``slam.jump_angle``) beyond what odometry
-        moved since the last scan. Augmented MCL's random particles taking over after a
+        moved since the last scan, and beyond JUMP_SIGMAS standard deviations of the action
+        model's noise for that motion (a correction the filter may make when scans are far
+        apart, as in a keyframe log). Augmented MCL's random particles taking over after a
         kidnapping do that: until the new estimate has held, SLAM counts as lost."""
         if not self._watch_jumps:
             return False
         s = self.config.slam
         if self._reported is not None:
             last, last_odom = self._reported
-            expected = compose(last, between(last_odom, odom))
-            if (math.hypot(pose[0] - expected[0], pose[1] - expected[1]) > s.jump_distance
-                    or abs(wrap_angle(pose[2] - expected[2])) > s.jump_angle):
+            step = between(last_odom, odom)
+            expected = compose(last, step)
+            m = self.filter.action.motion(last_odom, odom)
+            reach = JUMP_SIGMAS * (m.std_trans + abs(m.trans) * (m.std_rot1 + m.std_rot2))
+            turn = JUMP_SIGMAS * (m.std_rot1 + m.std_rot2)
+            if (math.hypot(pose[0] - expected[0], pose[1] - expected[1]) > s.jump_distance + reach
+                    or abs(wrap_angle(pose[2] - expected[2])) > s.jump_angle + turn):
                 self._jump_utime, self._jumped_from = utime, expected
                 self.jumps += 1
         self._reported = (pose, odom)
         return self._jump_utime is not None and utime - self._jump_utime < s.lost_hold * 1e6
 
+    def _update_field(self) -> None:
+        """Bring the sensor model's table up to date with the map, where the map changed."""
+        sensor = self.filter.sensor
+        if self._field_version == self.map_version and sensor.field is not None:
+            return
+        if sensor.field is None or self._dirty is None:
+            sensor.set_map(self.grid)
+        else:
+            sensor.update_map(self.grid, self._dirty, self._shift)
+        self._dirty, self._shift = None, (0, 0)
+        self._field_version = self.map_version
+
     def _map(self, world_scan) -> None:
-        self.mapping.update(self.grid, world_scan)
+        """Add a map-frame scan to the map, growing the grid first where the scan reaches
+        past its edge; remember the cells it reached for the sensor model's update."""
+        box = self.mapping.footprint(world_scan)
+        if box is None:
+            return
+        grid = self.grid
+        if self.grow:
+            margin = self.filter.sensor.max_likelihood_distance if self.filter else 0.0
+            shift = grid.grow_to_cover(box[0] - margin, box[1] - margin, box[2] + margin, box[3] + margin)
+            if shift is not None:
+                self._shift = (self._shift[0] + shift[0], self._shift[1] + shift[1])
+                if self._dirty is not None:
+                    d = self._dirty
+                    self._dirty = (d[0] + shift[0], d[1] + shift[1], d[2] + shift[0], d[3] + shift[1])
+        self.mapping.update(grid, world_scan)
+        x0, y0 = grid.world_to_cell(box[0], box[1])
+        x1, y1 = grid.world_to_cell(box[2], box[3])
+        cells = (x0 - 1, y0 - 1, x1 + 2, y1 + 2)
+        d = self._dirty
+        self._dirty = cells if d is None else (min(d[0], cells[0]), min(d[1], cells[1]),
+                                               max(d[2], cells[2]), max(d[3], cells[3]))
         self.map_version += 1
 
     def _random_poses(self, k: int, rng: np.random.Generator) -> np.ndarray:
-        """Augmented MCL's random particles, over the current map's free space."""
-        if self._sampler is None or self._sampler[0] != self.map_version:
+        """Augmented MCL's random particles, over the map's free space (as it was at most
+        SAMPLER_REFRESH_SCANS mapped scans ago: listing the free cells costs the whole map)."""
+        if self._sampler is None or self.map_version - self._sampler[0] >= SAMPLER_REFRESH_SCANS:
             self._sampler = (self.map_version, FreeSpaceSampler(self.grid))
         return self._sampler[1].sample(k, rng)
