@@ -122,6 +122,28 @@ def test_a_robot_that_cannot_plan_from_where_it_stands_waits_instead_of_going_ho
     assert "cannot plan from here" in d.reason and d.path.path_length == 1
 
 
+def test_frontiers_none_can_reach_yet_are_waited_for_before_going_home():
+    """A spurious wall across the room at the start: the frontier behind it is unreachable
+    until the map clears it."""
+    ex = explorer(frontier_patience=5.0)
+    blocked = room(unknown_from=30)
+    blocked[1:-1, 15] = WALL
+    g = grid(blocked)
+    d = ex.update(0, g, HOME, map_version=0)
+    assert d.state == State.EXPLORING_MAP and d.path.path_length == 1
+    assert "1 unreachable" in d.reason and "waiting for the map to settle" in d.reason
+    for k in range(1, 5):
+        assert ex.update(k * S, g, HOME, map_version=k).state == State.EXPLORING_MAP
+    d = ex.update(5 * S, grid(room(unknown_from=30)), HOME, map_version=5)   # cleared
+    assert d.state == State.EXPLORING_MAP and d.path.path_length > 1
+    # never cleared: home once the patience is out, saying what was left
+    ex = explorer(frontier_patience=5.0)
+    for k in range(8):
+        d = ex.update(k * S, g, HOME, map_version=k)
+    assert ex.state in (State.RETURNING_HOME, State.COMPLETED_EXPLORATION)
+    assert "1 unreachable" in ex.left
+
+
 def test_no_progress_bans_the_target_and_a_ban_lapses_once_the_map_grows():
     ex = explorer(stuck_timeout=5.0, retry_growth=0.25, ban_retries=1, blacklist_radius=1.0)
     g = grid(room(unknown_from=30))       # one frontier, at x = 1.5 m
@@ -190,7 +212,7 @@ def test_lost_slam_stops_the_robot_and_the_mission_resumes_once_found():
     assert not ex.paused and d.state == State.EXPLORING_MAP and d.path.path_length > 1
 
 
-@pytest.mark.parametrize("key,value", [("plan_patience", 0.0), ("home_clearance", -0.1),
+@pytest.mark.parametrize("key,value", [("plan_patience", 0.0), ("frontier_patience", 0.0), ("home_clearance", -0.1),
                                        ("ban_retries", -1), ("retry_growth", 0.0)])
 def test_the_patience_and_retry_keys_are_bounded(key, value):
     with pytest.raises(ConfigError, match=f"exploration.{key}"):

@@ -22,7 +22,8 @@ latest SLAM map and pose and answers what to do:
   only if the map there has no reachable frontier left (else it explores again).
 - a goal that cannot be planned to (a spurious return near home, a doubtful cell, a robot that
   cannot plan from where it stands) stops the robot while the map settles and is tried again;
-  the mission fails only once that has lasted ``plan_patience`` s.
+  the mission fails only once that has lasted ``plan_patience`` s. Frontiers left that none can
+  reach are waited for, the robot standing, ``frontier_patience`` s before it turns home.
 - while SLAM says it is **lost**, the robot is stopped and the mission pauses; it resumes when
   SLAM is found again.
 """
@@ -140,6 +141,7 @@ class Exploration:
         self.paused = False
         self.reason = ""
         self._waiting_since: int | None = None   # first failed plan toward the current goal
+        self._unreachable_since: int | None = None  # first time frontiers were left, none reachable
         self._known_m2 = 0.0
         self._last_plan_utime = -(10**18)
         self._map_version: object = None
@@ -370,8 +372,9 @@ class Exploration:
             else:
                 return self._decision()
         moving = self.path is not None and self.path.path_length > 1
+        waiting = self._waiting_since is not None or self._unreachable_since is not None
         if utime - self._last_plan_utime < self.cfg.replan_period * 1e6 and not changed \
-                and (moving or self._waiting_since is not None):
+                and (moving or waiting):
             return self._decision()
         return self._next_target(utime, grid, pose)
 
@@ -384,6 +387,16 @@ class Exploration:
                 self._last_plan_utime = utime
                 return self._wait(pose, utime, f"cannot plan from here: {choice.why}")
             self._waiting_since = None
+            if choice.target is None and choice.unreachable:
+                # frontiers none can reach yet (a spurious return, a doubtful cell in the way):
+                # stand still while the map settles, then give them up
+                if self._unreachable_since is None:
+                    self._unreachable_since = self._last_plan_utime = utime
+                    return self._decision(self._send(stop_path(pose, utime), utime),
+                                          f"{choice.left()}: waiting for the map to settle")
+                if utime - self._unreachable_since <= self.cfg.frontier_patience * 1e6:
+                    self._last_plan_utime = utime
+                    return self._decision()
             if choice.target is None:
                 self.state = State.RETURNING_HOME
                 self.target = None
@@ -396,6 +409,7 @@ class Exploration:
     def _go(self, choice: Choice, pose, utime: int) -> Decision:
         """Follow the path to the chosen frontier target."""
         target, path = choice.target, choice.path
+        self._unreachable_since = None
         target.since_utime = target.progress_utime = utime
         target.best_distance = math.hypot(pose[0] - target.x, pose[1] - target.y)
         self.target = target
