@@ -273,6 +273,7 @@ class ExplorationConfig:
     plan_patience: float
     frontier_patience: float
     home_clearance: float
+    home_backoff: float
     ban_retries: int
     retry_growth: float
 
@@ -520,7 +521,7 @@ _RULES.update({
     "faults.restart_downtime": (0.0, None, True), "faults.recovery_error": (0.0, None, True),
     "motion_controller.slip_threshold": (0.0, None, True), "motion_controller.slip_window": (0.0, None, True),
     "motion_controller.slip_hold": (0.0, None, False), "motion_controller.slip_speed_scale": (0.0, 1.0, True),
-    "exploration.plan_patience": (0.0, None, True), "exploration.frontier_patience": (0.0, None, True), "exploration.home_clearance": (0.0, None, True),
+    "exploration.plan_patience": (0.0, None, True), "exploration.frontier_patience": (0.0, None, True), "exploration.home_clearance": (0.0, None, True), "exploration.home_backoff": (0.0, None, False),
     "exploration.ban_retries": (0, None, False), "exploration.retry_growth": (0.0, None, True),
 })
 # Keys that size memory or work: upper bounds far above any sane use, below what hangs or

@@ -16,6 +16,7 @@ from botlab.planning.exploration import Ban, Exploration, State
 S = 1_000_000  # us per s
 FREE, WALL = -100, 100
 HOME = (0.14, 0.75, 0.0)   # 0.09 m from the west wall's face: inside the 0.15 m clearance
+OPEN = (0.5, 0.75, 0.0)    # well clear of the walls
 
 
 def room(unknown_from: int | None = None) -> np.ndarray:
@@ -39,9 +40,9 @@ def poses(path) -> np.ndarray:
     return np.array([(p.x, p.y) for p in path.path])
 
 
-def start_at_home(ex: Exploration, g: OccupancyGrid, version: int = 0):
-    d = ex.update(0, g, HOME, map_version=version)
-    assert ex.home == HOME
+def start_at_home(ex: Exploration, g: OccupancyGrid, version: int = 0, home=HOME):
+    d = ex.update(0, g, home, map_version=version)
+    assert ex.home == home
     return d
 
 
@@ -54,17 +55,19 @@ def test_home_inside_the_clearance_is_reached():
     d = ex.update(S, g, far, map_version=1)
     assert d.state == State.RETURNING_HOME and d.path is not None and d.path.path_length > 2
     xy = poses(d.path)
-    assert np.allclose(xy[0], far[:2]) and np.allclose(xy[-1], HOME[:2])
+    # it ends home_backoff short of the start, away from the wall (west of it)
+    assert np.allclose(xy[0], far[:2]) and np.allclose(xy[-1], ex.goal[:2])
+    assert math.dist(ex.goal[:2], HOME[:2]) == pytest.approx(ex.cfg.home_backoff) and ex.goal[0] > HOME[0]
     # every pose but the last keeps the planning clearance; the last stretch only home_clearance
     dist = ex.planner.distances
     for x, y in xy[1:-1]:
         assert dist(*dist.world_to_cell(x, y)) > ex.cfg.planning_clearance
     t = 2 * S
-    for _ in range(20):                   # the robot drove home and stands there
-        d = ex.update(t, g, HOME, map_version=1)
+    for _ in range(20):                   # the robot drove there and stands there
+        d = ex.update(t, g, ex.goal, map_version=1)
         t += S // 10
     assert d.state == State.COMPLETED_EXPLORATION, d.reason
-    assert "home, 0.000 m from the start" in ex.reason
+    assert "home, 0.020 m from the start" in ex.reason
 
 
 def test_a_robot_stopped_short_beside_the_wall_drives_the_last_stretch_from_where_it_stands():
@@ -73,7 +76,8 @@ def test_a_robot_stopped_short_beside_the_wall_drives_the_last_stretch_from_wher
     ex.planner.set_map(grid(room()))
     short = (0.2, 0.75, math.pi)          # 6 cm short of home, itself inside the clearance
     plan = ex.plan_home(short)
-    assert plan.found and np.allclose(plan.poses[:, :2], [short[:2], HOME[:2]])
+    assert plan.found and np.allclose(plan.poses[:, :2], [short[:2], ex.goal[:2]])
+    assert math.dist(ex.goal[:2], HOME[:2]) == pytest.approx(ex.cfg.home_backoff) and ex.goal[0] > HOME[0]
 
 
 def test_a_spurious_obstacle_at_home_does_not_end_the_mission():
@@ -93,7 +97,7 @@ def test_a_spurious_obstacle_at_home_does_not_end_the_mission():
         assert d.state == State.RETURNING_HOME, d.reason
     d = ex.update(9 * S, clean, far, map_version=9)          # the map cleared the doubtful cells
     assert d.state == State.RETURNING_HOME and d.path is not None
-    assert np.allclose(poses(d.path)[-1], HOME[:2])
+    assert np.allclose(poses(d.path)[-1], ex.goal[:2])
 
 
 def test_a_goal_blocked_for_longer_than_the_patience_fails_the_mission_and_says_why():
@@ -147,27 +151,27 @@ def test_frontiers_none_can_reach_yet_are_waited_for_before_going_home():
 def test_no_progress_bans_the_target_and_a_ban_lapses_once_the_map_grows():
     ex = explorer(stuck_timeout=5.0, retry_growth=0.25, ban_retries=1, blacklist_radius=1.0)
     g = grid(room(unknown_from=30))       # one frontier, at x = 1.5 m
-    d = start_at_home(ex, g)
+    d = start_at_home(ex, g, home=OPEN)
     assert d.state == State.EXPLORING_MAP and d.path is not None
     t = 0
     while not ex.bans:                    # the robot never moves
         t += S // 10
-        d = ex.update(t, g, HOME, map_version=0)
+        d = ex.update(t, g, OPEN, map_version=0)
     assert [b.why for b in ex.bans] == ["no progress"] and 5 * S < t < 6 * S
     while ex.state == State.EXPLORING_MAP and t < 100 * S:  # each spot of the long frontier in turn
         t += S // 10
-        d = ex.update(t, g, HOME, map_version=0)
+        d = ex.update(t, g, OPEN, map_version=0)
     assert {b.why for b in ex.bans} == {"no progress"}
     assert d.state == State.RETURNING_HOME and "1 banned" in ex.left
     # the same map once more at home, at rest: nothing new, done
     done = copy.deepcopy(ex)
     for k in range(10):
-        d2 = done.update(t + (k + 1) * S // 10, g, HOME, map_version=1 + k)
+        d2 = done.update(t + (k + 1) * S // 10, g, OPEN, map_version=1 + k)
     assert d2.state == State.COMPLETED_EXPLORATION and "1 banned" in done.reason
     # the map grows (another 0.5 m of the room seen): the banned frontier is tried again
     grown = grid(room(unknown_from=35))
     for k in range(10):
-        d = ex.update(t + (k + 1) * S // 10, grown, HOME, map_version=100 + k)
+        d = ex.update(t + (k + 1) * S // 10, grown, OPEN, map_version=100 + k)
         if d.state == State.EXPLORING_MAP:
             break
     assert d.state == State.EXPLORING_MAP and d.path is not None, d.reason

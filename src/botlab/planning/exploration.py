@@ -134,6 +134,7 @@ class Exploration:
     def reset(self) -> None:
         self.state = State.INITIALIZING
         self.home: tuple[float, float, float] | None = None
+        self.goal: tuple[float, float, float] | None = None   # where the way home ends
         self.target: Target | None = None
         self.path: msgs.robot_path_t | None = None
         self.bans: list[Ban] = []
@@ -418,8 +419,9 @@ class Exploration:
         return self._decision(self._send(path, utime), f"to a frontier at ({target.x:.2f}, {target.y:.2f})")
 
     def _return_home(self, utime: int, grid: OccupancyGrid, pose, changed: bool, reason: str = "") -> Decision:
-        hx, hy, hth = self.home
-        d = math.hypot(pose[0] - hx, pose[1] - hy)
+        hx, hy, _ = self.home
+        gx, gy, _ = self.goal or self.home
+        d = math.hypot(pose[0] - gx, pose[1] - gy)
         at_rest = self._at_rest(pose, utime)
         if d <= self.arrival and (at_rest or self.path is None or self.path.path_length <= 1):
             # Home, at rest: done, unless the map learnt since has a frontier to go to.
@@ -430,7 +432,8 @@ class Exploration:
                 self.left = choice.left()
             self.state = State.COMPLETED_EXPLORATION
             return self._decision(self._send(stop_path(pose, utime), utime),
-                                  f"home, {d:.3f} m from the start; {self.left or 'no frontier left'}")
+                                  f"home, {math.hypot(pose[0] - hx, pose[1] - hy):.3f} m from the start; "
+                                  f"{self.left or 'no frontier left'}")
         stale = self.path is None or self.path.path_length <= 1 or changed and self.planner.path_blocked(self.path)
         stopped_short = at_rest and d > self.arrival
         if self._waiting_since is not None:
@@ -448,27 +451,35 @@ class Exploration:
         """A path from ``pose`` to the start. When the start lies inside the planning clearance,
         A* goes to the nearest cell that meets it (within ``start_escape_radius``), and a straight
         last stretch, clear by ``home_clearance`` but for the start's own cell, goes on to the
-        start; a robot already that close drives the stretch from where it stands."""
+        start; a robot already that close drives the stretch from where it stands. That stretch
+        ends ``home_backoff`` m short of the start (:attr:`goal`): the robot comes at the wall
+        head on, and stopping past the start would touch it."""
         home = self.home
+        self.goal = home
         plan = self._plan(pose, home, utime)
         if plan.found or self.planner.check(home[0], home[1], "home")[1] == "":
             return plan
         near = self.planner.escape_start(home, self.cfg.start_escape_radius)
         if near is None:
             return plan
+        gap = math.hypot(near[0] - home[0], near[1] - home[1])
+        k = min(self.cfg.home_backoff, gap) / gap if gap > 0 else 0.0
+        end = (home[0] + k * (near[0] - home[0]), home[1] + k * (near[1] - home[1]), home[2])
         if math.hypot(pose[0] - home[0], pose[1] - home[1]) <= self.cfg.start_escape_radius \
                 and self._stretch_clear(home, pose):
-            head = np.array([[pose[0], pose[1], math.atan2(home[1] - pose[1], home[0] - pose[0])], home])
-            return Plan(head, utime, "", math.hypot(pose[0] - home[0], pose[1] - home[1]))
+            self.goal = end
+            head = np.array([[pose[0], pose[1], math.atan2(end[1] - pose[1], end[0] - pose[0])], end])
+            return Plan(head, utime, "", math.hypot(pose[0] - end[0], pose[1] - end[1]))
         if not self._stretch_clear(home, near):
             return replace(plan, reason=f"{plan.reason}; the last stretch from ({near[0]:.3f}, {near[1]:.3f}) "
                                         f"is not clear by {self.cfg.home_clearance:g} m")
         to_near = self._plan(pose, near, utime)
         if not to_near.found:
             return to_near
+        self.goal = end
         poses = to_near.poses.copy()
-        poses[-1, 2] = math.atan2(home[1] - poses[-1, 1], home[0] - poses[-1, 0])
-        return Plan(np.vstack([poses, [home]]), utime, "", to_near.cost + math.hypot(near[0] - home[0], near[1] - home[1]))
+        poses[-1, 2] = math.atan2(end[1] - poses[-1, 1], end[0] - poses[-1, 0])
+        return Plan(np.vstack([poses, [end]]), utime, "", to_near.cost + math.hypot(near[0] - end[0], near[1] - end[1]))
 
     def _stretch_clear(self, home, other) -> bool:
         """Whether the straight segment from ``home`` to ``other`` keeps ``home_clearance`` from
