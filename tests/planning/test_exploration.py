@@ -154,13 +154,14 @@ def test_no_progress_bans_the_target_and_a_ban_lapses_once_the_map_grows():
     d = start_at_home(ex, g, home=OPEN)
     assert d.state == State.EXPLORING_MAP and d.path is not None
     t = 0
+    stand = (0.8, 0.75, 0.0)               # the robot stands here, away from home, not moving
     while not ex.bans:                    # the robot never moves
         t += S // 10
-        d = ex.update(t, g, OPEN, map_version=0)
+        d = ex.update(t, g, stand, map_version=0)
     assert [b.why for b in ex.bans] == ["no progress"] and 5 * S < t < 6 * S
     while ex.state == State.EXPLORING_MAP and t < 100 * S:  # each spot of the long frontier in turn
         t += S // 10
-        d = ex.update(t, g, OPEN, map_version=0)
+        d = ex.update(t, g, stand, map_version=0)
     assert {b.why for b in ex.bans} == {"no progress"}
     assert d.state == State.RETURNING_HOME and "1 banned" in ex.left
     # the same map once more at home, at rest: nothing new, done
