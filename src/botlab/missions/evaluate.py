@@ -22,6 +22,7 @@ import ctypes
 import hashlib
 import json
 import math
+import os
 import re
 import signal
 import tempfile
@@ -240,18 +241,21 @@ def run_jobs(jobs: list[Job], config: Config, time_limit_s: float, out_dir: Path
     return results
 
 
-def _die_with_parent() -> None:
-    """Have the kernel kill this process when its parent dies (Linux; elsewhere a no-op)."""
+def _die_with_parent(parent_pid: int) -> None:
+    """Have the kernel kill this process when its parent dies (Linux; elsewhere a no-op), and
+    end now if the parent died already (while this process was still starting)."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass  # not Linux: workers then end when they next read from the closed pipe
+    if os.getppid() != parent_pid:
+        os._exit(1)
 
 
-def _worker(conn: connection.Connection) -> None:
+def _worker(conn: connection.Connection, parent_pid: int) -> None:
     """A worker process: run the jobs sent on ``conn`` until it sends None or closes."""
-    _die_with_parent()
+    _die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     while True:
         try:
@@ -282,7 +286,7 @@ def _run_local(todo: list[Job], cfg: dict, time_limit_s: float, workers: int,
 
     def start() -> tuple:
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_worker, args=(child,), daemon=True)
+        proc = ctx.Process(target=_worker, args=(child, os.getpid()), daemon=True)
         proc.start()
         child.close()
         return proc, parent

@@ -146,8 +146,8 @@ class Exploration:
         self._known_m2 = 0.0
         self._last_plan_utime = -(10**18)
         self._map_version: object = None
-        self._rest_pose: tuple[float, float, float] | None = None
-        self._rest_utime = 0
+        # per use of _at_rest ("home", "short"): the pose the robot rests at and since when
+        self._rest: dict[str, tuple[tuple[float, float, float], int]] = {}
 
     # ----- helpers -----------------------------------------------------------------------
 
@@ -226,15 +226,16 @@ class Exploration:
         path.path_length = len(path.path)
         return path
 
-    def _at_rest(self, pose, utime: int) -> bool:
+    def _at_rest(self, pose, utime: int, slot: str = "home") -> bool:
         """Whether the robot has moved less than 5 mm and 0.02 rad for ``settle_time`` seconds
-        since the path was sent."""
-        last = self._rest_pose
+        since the path was sent (each ``slot``, one per question asked, keeps its own rest)."""
+        last = self._rest.get(slot)
+        last = last[0] if last else None
         if last is None or math.hypot(pose[0] - last[0], pose[1] - last[1]) > 0.005 \
                 or abs(wrap_angle(pose[2] - last[2])) > 0.02:
-            self._rest_pose, self._rest_utime = pose, utime
+            self._rest[slot] = (pose, utime)
             return False
-        return utime - max(self._rest_utime, self._last_plan_utime) >= self.cfg.settle_time * 1e6
+        return utime - max(self._rest[slot][1], self._last_plan_utime) >= self.cfg.settle_time * 1e6
 
     # ----- frontier choice ---------------------------------------------------------------
 
@@ -362,7 +363,7 @@ class Exploration:
                     return self._decision(self._send(plan.path, utime), "re-planned around a change")
                 self._ban(t, "blocked, no other path")
                 self.target = None
-            elif self._at_rest(pose, utime):
+            elif self._at_rest(pose, utime, "short"):
                 # stopped short of the target (the motion controller dropped its path on a pose
                 # jump): the same target again, planned from where the robot is
                 plan = self._plan(pose, (t.x, t.y, 0.0), utime)
