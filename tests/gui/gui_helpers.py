@@ -53,6 +53,37 @@ def new_page(browser, viewport: dict, csp: bool = False):
     return browser.new_context(viewport=viewport, bypass_csp=not csp).new_page()
 
 
+# Canvas pixels compared in the page (a whole canvas through Playwright is megabytes of JSON).
+KEEP_CANVAS = """() => { const c = document.getElementById('canvas');
+    window.__kept = c.getContext('2d').getImageData(0, 0, c.width, c.height).data; }"""
+# Pixels that differ from the kept ones (summed |RGB difference| over 60), and of those, the
+# ones the kept canvas shows in the particles' purple (red and blue well above green).
+CANVAS_CHANGES = """() => { const c = document.getElementById('canvas'), a = window.__kept;
+    const b = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let changed = 0, purple = 0;
+    for (let i = 0; i < a.length; i += 4) {
+        const d = Math.abs(a[i] - b[i]) + Math.abs(a[i + 1] - b[i + 1]) + Math.abs(a[i + 2] - b[i + 2]);
+        if (d <= 60) continue;
+        changed++;
+        if (a[i] - a[i + 1] > 40 && a[i + 2] - a[i + 1] > 40) purple++;
+    }
+    return {changed, purple}; }"""
+
+
+def canvas_changes(page, toggle) -> dict:
+    """How the map canvas changes when ``toggle()`` runs, between two renders of one state
+    (the page holds its frames meanwhile): ``{changed, purple}`` pixel counts."""
+    page.evaluate("botgui.hold(true)")
+    try:
+        page.wait_for_timeout(100)
+        page.evaluate(KEEP_CANVAS)
+        toggle()
+        page.wait_for_timeout(200)
+        return page.evaluate(CANVAS_CHANGES)
+    finally:
+        page.evaluate("botgui.hold(false)")
+
+
 def screenshot(page, name: str) -> Path:
     """Save a screenshot of ``page`` as a test artefact (artifacts/gui/NAME.png)."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)

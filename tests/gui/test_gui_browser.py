@@ -21,7 +21,7 @@ from botlab.runtime.recorder import LogRecorder
 from botlab.sim.sim_node import SimNode
 from botlab.sim.worlds import load_world
 from botlab.slam.slam_node import SlamNode
-from gui_helpers import new_page, screenshot, serve
+from gui_helpers import canvas_changes, new_page, screenshot, serve
 
 pytestmark = pytest.mark.browser
 WORLD = "square"  # a 2.5 m room round a central block, the robot at (0, 0) facing +x
@@ -127,22 +127,15 @@ def test_particles_visible_with_every_trace_on(stack, page):
     p = page.evaluate("botgui.state.poses.SLAM_POSE")
     page.evaluate(f"() => {{ botgui.view.touched = true; botgui.view.scale = 1500; botgui.view.cx = {p[1]}; "
                   f"botgui.view.cy = {p[2]}; }}")
-    snap = """() => { const c = document.getElementById('canvas');
-        return Array.from(c.getContext('2d').getImageData(0, 0, c.width, c.height).data); }"""
     color = page.evaluate("botgui.colors.particle")
     assert color.lower() not in ("#e02020", "#ff9900", "#3050e0")  # not ODOMETRY's red, nor a trace's
     page.wait_for_timeout(300)
-    on = np.array(page.evaluate(snap), np.int16).reshape(-1, 4)[:, :3]
-    page.uncheck("#show-particles")
-    page.wait_for_timeout(150)
-    off = np.array(page.evaluate(snap), np.int16).reshape(-1, 4)[:, :3]
+    # Purple where the particles were (red and blue well above green), gone without them.
+    seen = canvas_changes(page, lambda: page.uncheck("#show-particles"))
     page.check("#show-particles")
-    changed = np.abs(on - off).sum(axis=1) > 60
-    # Purple where the particles are: red and blue well above green.
-    purple = changed & (on[:, 0] - on[:, 1] > 40) & (on[:, 2] - on[:, 1] > 40)
     screenshot(page, "particles_zoomed")
     page.click("#fit")
-    assert purple.sum() > 100, (int(changed.sum()), int(purple.sum()))
+    assert seen["purple"] > 100, seen
     assert page.evaluate("botgui.state.particles.length / 4") == default_config().slam.num_particles
 
 

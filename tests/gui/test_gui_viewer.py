@@ -22,7 +22,7 @@ from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder
 from gui_fake_robot import FakeRobot, room_grid
-from gui_helpers import new_page, screenshot
+from gui_helpers import canvas_changes, new_page, screenshot
 
 pytestmark = pytest.mark.browser
 VIEWPORT = {"width": 1280, "height": 860}
@@ -277,3 +277,20 @@ def test_page_works_under_its_own_content_security_policy(live_gui, playwright_c
     framed.set_content(f'<iframe id="f" src="{lg.gui.url}"></iframe>')
     framed.wait_for_timeout(1500)
     assert len(framed.frames) == 2 and not framed.frames[1].evaluate("!!window.botgui")
+
+
+def test_grid_axes_rays_and_legend_are_drawn_on_request(live_gui, playwright_chromium):
+    lg = live_gui([FakeRobot()])
+    page, errors = open_page(playwright_chromium(), lg.gui.url)
+    page.wait_for_function("botgui.state.map && botgui.state.rays", timeout=10_000)
+    page.evaluate("() => { Object.assign(botgui.view, {touched: true}); }")
+
+    def pixels_changed_by(box):
+        n = canvas_changes(page, lambda: page.click(box))["changed"]
+        page.click(box)
+        return n
+
+    for box, least in (("#show-grid", 2000), ("#show-axes", 100), ("#show-rays", 2000), ("#show-legend", 3000)):
+        n = pixels_changed_by(box)
+        assert n > least, (box, n)
+    assert not errors, errors

@@ -12,6 +12,7 @@ still for its gyro bias. The log holds the channels the lab's logs carried
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import time
 
@@ -149,8 +150,6 @@ def run(args: argparse.Namespace) -> int:
             runner.run(limit, stop=stop)
             published = runner.bus.published
         elif args.gui or args.host or args.port is not None or args.speed_up != 1.0 or args.foxglove:
-            import contextlib
-
             from botlab.runtime.pacing import PacedRunner
             from botlab.slam.slam_node import SlamNode
 

@@ -55,6 +55,15 @@
     ready: false,
   };
 
+  // Frames kept unapplied while the view is held (for comparing two renders of one state).
+  let held = null;
+  api.hold = (on) => {
+    if (on) { held = held || []; return; }
+    const queue = held || [];
+    held = null;
+    queue.forEach(onFrame);
+  };
+
   // ----- connection ----------------------------------------------------------------------
   const token = new URLSearchParams(location.search).get("token");
   let ws = null;
@@ -73,6 +82,7 @@
     };
     ws.onmessage = (ev) => {
       if (typeof ev.data === "string") onText(JSON.parse(ev.data));
+      else if (held) held.push(ev.data);
       else onFrame(ev.data);
     };
   }
