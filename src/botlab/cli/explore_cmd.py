@@ -49,6 +49,7 @@ def _text(r: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from botlab.missions.explore import build_mission, install_mission_faults, mission_succeeded, run_mission
+    from botlab.report.map_picture import mission_picture
     from botlab.sim.worlds import load_world
 
     if not args.time_limit > 0:
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         try:
-            summary = run_mission(mission, args.time_limit, on_progress, stepper)
+            summary = run_mission(mission, args.time_limit, on_progress, stepper, picture=mission_picture)
         finally:
             bar.close()
         emit(args, summary, _text)

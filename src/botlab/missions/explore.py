@@ -14,8 +14,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.control.motion_controller_node import MotionControllerNode
@@ -23,7 +21,6 @@ from botlab.fileio import atomic_open
 from botlab.messages import channels
 from botlab.missions.scoring import score_map
 from botlab.planning.exploration import State
-from botlab.report.map_picture import map_picture
 from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
@@ -130,11 +127,17 @@ def _finished(m: Mission) -> bool:
     return m.exploration.core.state in (State.COMPLETED_EXPLORATION, State.FAILED_EXPLORATION)
 
 
+# Draws the mission's map picture: picture(mission, summary, png path); the front ends pass
+# botlab.report.map_picture.mission_picture (missions sit below report).
+Picture = Callable[["Mission", dict, Path], object]
+
+
 def run_mission(m: Mission, time_limit_s: float, on_progress: Callable[[float], None] | None = None,
-                stepper: Callable[[Mission, float], None] | None = None) -> dict:
+                stepper: Callable[[Mission, float], None] | None = None, picture: Picture | None = None) -> dict:
     """Run until exploration completes or fails, or ``time_limit_s`` simulated seconds pass;
     return the summary. ``stepper(mission, seconds)`` advances the runner (default: as fast as
-    possible; the GUI passes a paced one)."""
+    possible; the GUI passes a paced one); with an output folder, ``picture`` draws
+    ``map.png`` there."""
     wall0 = time.perf_counter()
     step = stepper or (lambda mission, s: mission.runner.run_for(s, stop=lambda: _finished(mission)))
     sim_s = 0.0
@@ -151,10 +154,10 @@ def run_mission(m: Mission, time_limit_s: float, on_progress: Callable[[float], 
     if _finished(m):
         step(m, 1.0)  # let the robot come to rest before judging where it stopped
     m.runner.stop()
-    return summarize(m, time.perf_counter() - wall0)
+    return summarize(m, time.perf_counter() - wall0, picture)
 
 
-def summarize(m: Mission, wall_s: float) -> dict:
+def summarize(m: Mission, wall_s: float, picture: Picture | None = None) -> dict:
     """The run's summary (``summary.json``; its fields are described in the README): every
     distance says what it measures against what, ``*_true_*`` by the simulator's true pose,
     ``*_slam_*`` by the SLAM pose."""
@@ -188,10 +191,10 @@ def summarize(m: Mission, wall_s: float) -> dict:
     }
     if m.out_dir is not None:
         grid.save_map(m.out_dir / "map.map")
-        map_picture(grid, m.out_dir / "map.png",
-                    f"{m.out_dir.name}/map.map: {m.world.name}, {status} in {summary['sim_seconds']:.0f} s simulated",
-                    paths={c: np.array(p) for c, p in m.monitor.paths.items()}, start=home)
-        summary["files"] = {"map": str(m.out_dir / "map.map"), "png": str(m.out_dir / "map.png"),
+        if picture is not None:
+            picture(m, summary, m.out_dir / "map.png")
+        summary["files"] = {"map": str(m.out_dir / "map.map"),
+                            "png": str(m.out_dir / "map.png") if picture is not None else None,
                             "log": str(m.out_dir / "run.log") if m.recorder else None,
                             "summary": str(m.out_dir / "summary.json")}
         with atomic_open(m.out_dir / "summary.json", "w") as fh:

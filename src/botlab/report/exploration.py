@@ -21,7 +21,7 @@ from botlab.report.common import (
     new_figure,
     save,
 )
-from botlab.report.map_picture import map_picture
+from botlab.report.map_picture import mission_picture
 from botlab.runtime.node import Node
 from botlab.sim.worlds import load_world
 from botlab.messages import decode_particles
@@ -44,12 +44,9 @@ def explore(ctx: Context) -> list[Item]:
     mission = build_mission(ctx.config, world, ctx.seed, out_dir=out)
     status = Collector({channels.EXPLORATION_STATUS: msgs.exploration_status_t})
     mission.runner.add(status)
-    s = run_mission(mission, time_limit_s=600.0)
+    s = run_mission(mission, time_limit_s=600.0, picture=mission_picture)
     command = f"botlab explore --world {world_name} --seed {ctx.seed} --time-limit 600 --out {ctx.rel(out)}"
-    map_png = map_picture(mission.slam.slam.grid, ctx.out / "explore_map.png",
-                          f"{ctx.rel(out)}/map.map: exploration of {world_name}, {s['status']} in "
-                          f"{s['sim_seconds']:.0f} s simulated",
-                          paths={c: np.array(p) for c, p in mission.monitor.paths.items()}, start=world.start)
+    map_png = mission_picture(mission, s, ctx.out / "explore_map.png")
     fig, ax = new_figure(size=(8, 4))
     hist = s["coverage_over_time"]
     ax.plot([h["sim_s"] for h in hist], [h["coverage"] for h in hist], "o-", label="coverage")

@@ -5,7 +5,8 @@ metres, a scale bar, the start and the driven paths where known, and a title nam
 Cells are drawn in four classes: occupied (log-odds > 0) black, free with confidence (log-odds
 at most ``-confident``, what coverage counts as explored) white, free but unsure (between)
 light grey-blue, unknown (0) grey. ``map show``, ``explore``'s ``map.png``, ``slam --png`` and
-the report all draw with :func:`draw_map` / :func:`map_picture`.
+the report all draw with :func:`draw_map` / :func:`map_picture` (a mission's with
+:func:`mission_picture`).
 """
 
 from __future__ import annotations
@@ -132,3 +133,12 @@ def map_picture(grid: OccupancyGrid, out: str | Path, title: str, *,
     with atomic_path(out) as tmp:
         fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")
     return out
+
+
+def mission_picture(m, summary: dict, out: str | Path) -> Path:
+    """The picture of an exploration mission (:class:`botlab.missions.explore.Mission`): the map
+    SLAM built with the true and SLAM paths and the start, titled with the map file's name."""
+    name = f"{m.out_dir.name}/map.map" if m.out_dir is not None else "map"
+    return map_picture(m.slam.slam.grid, out,
+                       f"{name}: {m.world.name}, {summary['status']} in {summary['sim_seconds']:.0f} s simulated",
+                       paths={c: np.array(p) for c, p in m.monitor.paths.items()}, start=m.world.start)
