@@ -117,6 +117,9 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return _main(argv)
+    except (KeyboardInterrupt, Terminated) as exc:   # while still importing the commands
+        print("botlab: interrupted", file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
     finally:
         signal.signal(signal.SIGTERM, previous)
 
