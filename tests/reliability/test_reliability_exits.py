@@ -22,7 +22,7 @@ def _explore(tmp_path, *sets: str, limit: float = 20.0) -> tuple[int, dict]:
 def test_a_mission_that_makes_no_map_fails(tmp_path):
     code, s = _explore(tmp_path, "lidar.min_range=11.9")  # every return below the lidar's range
     assert code == 1 and s["coverage"] == 0 and s["status"] == "failed"
-    assert s["reason"] == "no map was made (coverage 0)"
+    assert s["reason_by_slam"] == "no map was made (coverage 0)"
     # and evaluate's success test agrees, whatever the status says
     assert not mission_succeeded({**s, "status": "completed", "collisions": 0, "home_error_m": 0.0})
 
