@@ -6,10 +6,11 @@ import contextlib
 import io
 import json
 
+import numpy as np
 import pytest
 from PIL import Image
 
-from botlab.bench.common import figure, result, rows, to_markdown
+from botlab.bench.common import Timings, figure, result, rows, to_markdown
 from botlab.cli import main
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -75,7 +76,11 @@ def test_bench_rows_give_peer_ratios_and_markdown():
                           figure("count", [20000.0], "particles")])
     r = rows(res)
     assert r[0][:5] == ["ours", "2", "ms", "1.5-2.5", "3"]
-    assert r[0][5] == "peer: 4 ms (2x ours)"
-    assert r[1][1] == "20,000" and r[1][5] == ""
+    assert r[0][5] == "" and r[0][6] == "peer: 4 ms (2x ours)"
+    assert r[1][1] == "20,000" and r[1][6] == ""
+    timed = figure("timed", Timings(np.array([3.0, 3.0]), np.array([1.0, 1.0])), "ms",
+                   peers={"peer": figure("peer", Timings(np.array([9.0]), np.array([4.0])), "ms")})
+    assert timed["median"] == 1.0 and timed["wall"]["median"] == 3.0 and timed["clock"] == "process cpu"
+    assert rows(result("t", [timed]))[0][5:] == ["3", "peer: 4 ms (4x ours)"]
     md = to_markdown({"bench": "all", "results": [res]})
     assert md.startswith("### demo") and "| ours | 2 | ms |" in md

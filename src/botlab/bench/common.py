@@ -4,6 +4,14 @@ A result is ``{"bench", "machine", "figures": [figure...]}``; a figure is
 ``{"name", "unit", "median", "spread": {"min", "max", "p25", "p75"}, "n", "params", "peers"}``,
 ``peers`` mapping each peer's name to a figure of its own measured in the same run, so that
 ratios are between numbers taken side by side. Medians, never means: machines are shared.
+
+Timed figures are made from :class:`Timings`: each call's wall time and the process's CPU time
+over it. The figure's ``median`` and ``spread`` are then the CPU time (``"clock": "process
+cpu"``) and ``wall`` holds the same statistics of the wall time: on a loaded machine a call's
+wall time includes whatever the scheduler gave other processes meanwhile, and a long call is
+pre-empted far more often than a short one, so ratios between a fast and a slow program are
+taken on CPU time. Latency (what a 10 Hz loop waits for, or threads against one thread) is a
+wall-time question, and the wall figures stay beside the CPU ones.
 """
 
 from __future__ import annotations
@@ -15,6 +23,7 @@ import platform
 import time
 from pathlib import Path
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -39,32 +48,70 @@ def machine() -> dict[str, Any]:
             "platform": platform.platform(), "load_average_1min": round(os.getloadavg()[0], 2)}
 
 
-def timings(fn: Callable[[], Any], repeats: int, warmup: int = 1, setup: Callable[[], Any] | None = None) -> np.ndarray:
-    """Seconds taken by each of ``repeats`` calls of ``fn`` (``setup`` runs untimed before each)."""
+@dataclass(frozen=True)
+class Timings:
+    """Seconds of wall time and of this process's CPU time (all its threads) per call."""
+
+    wall: np.ndarray
+    cpu: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.wall.size)
+
+    @property
+    def median_cpu(self) -> float:
+        return float(np.median(self.cpu))
+
+    @property
+    def median_wall(self) -> float:
+        return float(np.median(self.wall))
+
+    def __add__(self, other: "Timings") -> "Timings":
+        return Timings(np.concatenate([self.wall, other.wall]), np.concatenate([self.cpu, other.cpu]))
+
+
+def timings(fn: Callable[[], Any], repeats: int, warmup: int = 1, setup: Callable[[], Any] | None = None) -> Timings:
+    """Wall and CPU seconds of each of ``repeats`` calls of ``fn`` (``setup`` runs untimed
+    before each)."""
     for _ in range(warmup):
         if setup:
             setup()
         fn()
-    out = np.empty(repeats)
+    wall, cpu = np.empty(repeats), np.empty(repeats)
     for i in range(repeats):
         if setup:
             setup()
-        t0 = time.perf_counter()
+        c0 = time.process_time_ns()
+        t0 = time.perf_counter_ns()
         fn()
-        out[i] = time.perf_counter() - t0
-    return out
+        t1 = time.perf_counter_ns()
+        c1 = time.process_time_ns()
+        wall[i], cpu[i] = (t1 - t0) * 1e-9, (c1 - c0) * 1e-9
+    return Timings(wall, cpu)
+
+
+def _stats(s: np.ndarray) -> dict[str, float]:
+    return {"median": float(np.median(s)), "min": float(s.min()), "max": float(s.max()),
+            "p25": float(np.percentile(s, 25)), "p75": float(np.percentile(s, 75))}
 
 
 def figure(name: str, samples, unit: str, params: dict | None = None,
            peers: dict[str, dict] | None = None, scale: float = 1.0, **extra: Any) -> dict[str, Any]:
-    """A figure from raw samples (multiplied by ``scale``, e.g. 1e3 for seconds -> ms)."""
+    """A figure from raw samples (multiplied by ``scale``, e.g. 1e3 for seconds -> ms); from
+    :class:`Timings` its median is the CPU time and ``wall`` the wall time's statistics."""
+    wall = None
+    if isinstance(samples, Timings):
+        wall = _stats(samples.wall * scale)
+        samples = samples.cpu
     s = np.asarray(samples, dtype=float) * scale
+    st = _stats(s)
     fig = {
-        "name": name, "unit": unit, "median": float(np.median(s)),
-        "spread": {"min": float(s.min()), "max": float(s.max()),
-                   "p25": float(np.percentile(s, 25)), "p75": float(np.percentile(s, 75))},
+        "name": name, "unit": unit, "median": st.pop("median"), "spread": st,
         "n": int(s.size), "params": params or {}, "peers": peers or {},
     }
+    if wall is not None:
+        fig["clock"] = "process cpu"
+        fig["wall"] = wall
     fig.update(extra)
     return fig
 
@@ -85,9 +132,13 @@ def peer(module: str):
         return None
 
 
-def result(bench: str, figures: list[dict]) -> dict[str, Any]:
+def result(bench: str, figures: list[dict], started: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A bench's result; ``started``: :func:`machine` taken when it began (the load then and now)."""
     missing = [_MISSING_PEERS.pop(k) for k in sorted(_MISSING_PEERS)]
-    return {"bench": bench, "machine": machine(), "figures": figures, "missing_peers": missing}
+    m = dict(started) if started else machine()
+    if started:
+        m["load_average_1min_end"] = round(os.getloadavg()[0], 2)
+    return {"bench": bench, "machine": m, "figures": figures, "missing_peers": missing}
 
 
 def _fmt(v: float) -> str:
@@ -95,23 +146,26 @@ def _fmt(v: float) -> str:
 
 
 def rows(res: dict[str, Any]) -> list[list[str]]:
-    """One row per figure of a result: name, median, unit, p25-p75, n, and each peer's median
-    with ours as a fraction of it (for times: how many times faster we are)."""
+    """One row per figure of a result: name, median, unit, p25-p75, n, the wall-time median
+    (timed figures), and each peer's median with ours as a fraction of it (for times: how many
+    times faster we are, on the clock both figures share: CPU time where both have it)."""
     out = []
     for f in res["figures"]:
         peers = []
         for name, p in f["peers"].items():
             text = f"{name}: {_fmt(p['median'])} {p['unit']}"
             if p["unit"] == f["unit"] and f["unit"] in ("ms", "s", "us") and f["median"] > 0:
-                text += f" ({p['median'] / f['median']:.3g}x ours)"
+                same_clock = p.get("clock") == f.get("clock")
+                text += f" ({p['median'] / f['median']:.3g}x ours{'' if same_clock else ', mixed clocks'})"
             peers.append(text)
         s = f["spread"]
+        wall = f"{_fmt(f['wall']['median'])}" if "wall" in f else ""
         out.append([f["name"], _fmt(f["median"]), f["unit"], f"{_fmt(s['p25'])}-{_fmt(s['p75'])}", str(f["n"]),
-                    "; ".join(peers)])
+                    wall, "; ".join(peers)])
     return out
 
 
-ROW_HEADER = ["figure", "median", "unit", "p25-p75", "n", "peers (same run)"]
+ROW_HEADER = ["figure", "median (CPU where timed)", "unit", "p25-p75", "n", "wall median", "peers (same run)"]
 
 
 def to_markdown(res: dict[str, Any]) -> str:
@@ -119,9 +173,11 @@ def to_markdown(res: dict[str, Any]) -> str:
     out = []
     for r in res.get("results", [res]):
         m = r["machine"]
+        load = f"load average {m.get('load_average_1min', '?')} at the start"
+        if "load_average_1min_end" in m:
+            load += f", {m['load_average_1min_end']} at the end"
         out += [f"### {r['bench']}", "",
-                f"{m['cpu']}, {m['cores']} cores, Python {m['python']}, load average {m.get('load_average_1min', '?')} "
-                "at the start", "",
+                f"{m['cpu']}, {m['cores']} cores, Python {m['python']}, {load}", "",
                 "| " + " | ".join(ROW_HEADER) + " |", "|" + "---|" * len(ROW_HEADER)]
         out += ["| " + " | ".join(c.replace("|", "/") for c in row) + " |" for row in rows(r)]
         out.append("")

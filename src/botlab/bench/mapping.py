@@ -30,8 +30,9 @@ def run(config: Config, quick: bool = False) -> list[dict]:
     ranges = np.full(n, 4.999)
     samples = timings(lambda: integrate_rays(grid, x, y, theta, ranges, s.hit_odds, s.miss_odds,
                                              s.min_laser_distance, 5.0, s.hit_gap), 5 if quick else 30)
-    raw = figure("mapping rays per second, 5 m rays on 5 cm cells", n / samples, "rays/s",
-                 params={"rays_per_call": n, "cells_per_ray": 100, "grid": "400x400 @ 0.05 m"})
+    raw = figure("mapping rays per second (CPU time), 5 m rays on 5 cm cells", n / samples.cpu, "rays/s",
+                 params={"rays_per_call": n, "cells_per_ray": 100, "grid": "400x400 @ 0.05 m"},
+                 wall_median=float(np.median(n / samples.wall)))
 
     arena = arena_grid()
     scan = LidarScan.from_msg(scan_msg(arena, (-0.2, 0.0, 0.3), num_rays=290))

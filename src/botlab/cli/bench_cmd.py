@@ -7,7 +7,7 @@ import importlib
 import sys
 
 from botlab.bench import BENCHES
-from botlab.bench.common import result, to_markdown
+from botlab.bench.common import machine, result, to_markdown
 from botlab.cli.common import add_json, config_from_args, emit
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_open
@@ -45,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
     results = []
     for n in names:
         module = importlib.import_module(BENCHES[n])
-        results.append(result(n, module.run(config, quick=args.quick)))
+        started = machine()
+        results.append(result(n, module.run(config, quick=args.quick), started))
         for line in results[-1]["missing_peers"]:
             print(f"botlab: bench {n}: {line}", file=sys.stderr)
     out = results[0] if len(results) == 1 else {"bench": "all", "results": results}
