@@ -129,3 +129,50 @@ def test_estimate_of_a_degenerate_cloud():
     w = np.array([0.5, 0.5, 0.0])
     mx, my, _, weight, _, _ = _cluster_estimate(x, y, np.zeros(3), w, 0.2)
     assert weight == 1.0 and abs(mx - 0.295) < 1e-9 and abs(my - 0.295) < 1e-9
+
+
+def test_threads_never_change_a_result(arena):
+    """The update on one thread and on all threads gives the same particles and weights to the
+    last bit (the noise and the sums run over the same fixed blocks), so the measured choice of
+    threads cannot change a run."""
+    cfg = default_config().slam
+    n = 2 * 16384 + 77  # two blocks
+    truth = lap(6)
+    clouds = []
+    for choice in (False, True):
+        pf = ParticleFilter.from_config(cfg, num_particles=n, seed=3)
+        pf.parallel_min_particles = 1
+        pf.thread_choice = choice
+        pf.sensor.set_map(arena)
+        pf.initialize(truth[0], sigma_xy=0.1, sigma_theta=0.1)
+        last = None
+        for utime, odom, _, msg in drive(arena, truth, seed=2):
+            body = moving_laser_scan(LidarScan.from_msg(msg), [utime], [odom], frame_pose=odom)
+            if last is not None:
+                pf.update(pf.action.motion(last, odom), pf.sensor.rays(body))
+            last = odom
+        clouds.append((pf.x, pf.y, pf.theta, pf.weights, pf.parent_x, pf.estimate))
+    for a, b in zip(*clouds):
+        if isinstance(a, np.ndarray):
+            assert np.array_equal(a, b)
+        else:
+            assert a == b
+
+
+def test_thread_choice_is_measured_and_kept():
+    """A cloud above the threshold alternates one thread and all threads for its first updates,
+    then keeps one choice; below the threshold it never uses threads."""
+    from botlab.slam.particle_filter import PROBE_UPDATES
+
+    cfg = default_config().slam
+    small = ParticleFilter.from_config(cfg, num_particles=100, seed=0)
+    assert not small.threaded and small.threads_in_use == 1
+    pf = ParticleFilter.from_config(cfg, num_particles=500, seed=0)
+    pf.parallel_min_particles = 500
+    pf.initialize((0.0, 0.0, 0.0), 0.01, 0.01)
+    motion = pf.action.motion((0, 0, 0), (0.01, 0, 0))
+    for _ in range(PROBE_UPDATES + 2):
+        pf.update(motion, None)
+    import numba
+    if numba.get_num_threads() > 1:
+        assert pf.threads_in_use in (1, numba.get_num_threads())

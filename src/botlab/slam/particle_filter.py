@@ -18,21 +18,52 @@ circular mean. A cloud split between two places thus reports the heavier place, 
 empty middle.
 
 Resampling, action and sensor models run fused, one pass over the particles in a Numba
-kernel (threaded over particles for large clouds); no per-particle Python.
+kernel; no per-particle Python.
+
+Threads: a cloud of at least ``parallel_min_particles`` may run its update on all of numba's
+threads (the fused kernel, the random numbers, the normalisation), but only where that is
+measured to be faster: its first updates alternate one thread and all threads, timed by the
+wall clock, and the filter keeps the faster (threads only when at least 10 % faster), measuring
+again every ``REPROBE_UPDATES`` updates, since the machine's load moves. Both ways compute the
+same numbers: the noise comes from ``_chunks(n)`` generators, one per fixed block of particles,
+and the sums run over the same blocks, so the choice of threads never changes a result.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+import numba
 from numba import njit, prange
 
 from botlab.geometry import wrap_angle
 from botlab.slam.action_model import ActionModel, Motion, sample_motion
 from botlab.slam.sensor_model import Rays, SensorModel, pose_log_likelihood
+
+CHUNK_PARTICLES = 16384  # particles per block of the noise generators and of the sums
+MAX_CHUNKS = 16
+PROBE_UPDATES = 8        # updates timed (alternately) before the thread choice
+REPROBE_UPDATES = 500    # updates between two measurements
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _chunks(n: int) -> np.ndarray:
+    """Bounds of the fixed blocks of a cloud of ``n`` (one block below 2 * CHUNK_PARTICLES)."""
+    k = max(1, min(MAX_CHUNKS, n // CHUNK_PARTICLES))
+    return np.linspace(0, n, k + 1).astype(np.int64)
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=max(1, numba.config.NUMBA_NUM_THREADS),
+                                   thread_name_prefix="pf-noise")
+    return _POOL
 
 
 
@@ -74,9 +105,13 @@ def low_variance_indices(weights: np.ndarray, u: float, count: int = 0) -> np.nd
 
 @njit(cache=True, fastmath=True, inline="always")
 def _update_particle(i, parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex, ey,
-                     dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw):
+                     dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw,
+                     par_x, par_y, par_t):
     rot1, trans, rot2, s_rot1, s_trans, s_rot2 = motion
     j = parents[i]
+    par_x[i] = px[j]
+    par_y[i] = py[j]
+    par_t[i] = pt[j]
     x, y, t = sample_motion(px[j], py[j], pt[j], rot1, trans, rot2, s_rot1 * noise[0, i],
                             s_trans * noise[1, i], s_rot2 * noise[2, i])
     out_x[i] = x
@@ -94,33 +129,88 @@ def _update_particle(i, parents, prior_logw, px, py, pt, noise, motion, use_sens
 # serial and a parallel build of the same function would overwrite each other's cache entry.
 @njit(cache=True, fastmath=True)
 def _update_serial(parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex, ey, dx,
-                   dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw):
+                   dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw, par_x,
+                   par_y, par_t):
     for i in range(parents.size):
         _update_particle(i, parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex,
-                         ey, dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw)
+                         ey, dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw,
+                         par_x, par_y, par_t)
 
 
 @njit(cache=True, fastmath=True, parallel=True)
 def _update_parallel(parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex, ey, dx,
-                     dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw):
+                     dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw, par_x,
+                     par_y, par_t):
     for i in prange(parents.size):
         _update_particle(i, parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex,
-                         ey, dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw)
+                         ey, dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw,
+                         par_x, par_y, par_t)
 
 
-@njit(cache=True)
-def _normalize(logw, out_w):
-    """Weights from log-weights; returns log of the mean unnormalised weight."""
+@njit(cache=True, inline="always")
+def _block_max(logw, a, b):
     m = -np.inf
-    for i in range(logw.size):
+    for i in range(a, b):
         if logw[i] > m:
             m = logw[i]
+    return m
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _block_exp(logw, out_w, m, a, b):
     total = 0.0
-    for i in range(logw.size):
+    for i in range(a, b):
         out_w[i] = math.exp(logw[i] - m)
         total += out_w[i]
-    for i in range(logw.size):
-        out_w[i] /= total
+    return total
+
+
+@njit(cache=True, inline="always")
+def _block_scale(out_w, f, a, b):
+    for i in range(a, b):
+        out_w[i] *= f
+
+
+@njit(cache=True, inline="always")
+def _combined_max(part):
+    m = -np.inf
+    for k in range(part.size):
+        if part[k] > m:
+            m = part[k]
+    return m
+
+
+# As the update kernel: a serial and a parallel twin over the same blocks (``_chunks``), so
+# both give the same sums to the last bit.
+@njit(cache=True)
+def _normalize_serial(logw, out_w, bounds):
+    """Weights from log-weights; returns log of the mean unnormalised weight."""
+    k = bounds.size - 1
+    part = np.empty(k)
+    for c in range(k):
+        part[c] = _block_max(logw, bounds[c], bounds[c + 1])
+    m = _combined_max(part)
+    for c in range(k):
+        part[c] = _block_exp(logw, out_w, m, bounds[c], bounds[c + 1])
+    total = part.sum()
+    for c in range(k):
+        _block_scale(out_w, 1.0 / total, bounds[c], bounds[c + 1])
+    return m + math.log(total / logw.size)
+
+
+@njit(cache=True, parallel=True)
+def _normalize_parallel(logw, out_w, bounds):
+    """:func:`_normalize_serial` over the blocks in parallel."""
+    k = bounds.size - 1
+    part = np.empty(k)
+    for c in prange(k):
+        part[c] = _block_max(logw, bounds[c], bounds[c + 1])
+    m = _combined_max(part)
+    for c in prange(k):
+        part[c] = _block_exp(logw, out_w, m, bounds[c], bounds[c + 1])
+    total = part.sum()
+    for c in prange(k):
+        _block_scale(out_w, 1.0 / total, bounds[c], bounds[c + 1])
     return m + math.log(total / logw.size)
 
 
@@ -207,10 +297,16 @@ class ParticleFilter:
         self.resample_threshold = float(resample_threshold)
         self.cluster_radius = float(cluster_radius)
         self.random_injection = bool(random_injection)
-        # Clouds this large run on all of numba's threads (0: never). Smaller ones stay on one:
-        # on a busy 2-core machine a threaded update waits on whichever thread lost its core.
+        # Clouds this large may run on all of numba's threads, where measured faster (0: never).
+        # Smaller ones stay on one: a threaded update waits on whichever thread lost its core.
         self.parallel_min_particles = int(parallel_min_particles)
+        self._use_threads = False
+        # None: threads where measured faster; True / False: always / never (for benchmarks)
+        self.thread_choice: bool | None = None
+        self._probe: list[list[float]] = [[], []]  # wall seconds of updates on one / all threads
+        self._since_probe = 0
         self.rng = np.random.default_rng(seed)
+        self._noise_rngs: list[np.random.Generator] = []
         self.x = np.zeros(self.n)
         self.y = np.zeros(self.n)
         self.theta = np.zeros(self.n)
@@ -222,6 +318,7 @@ class ParticleFilter:
         # Random poses for augmented MCL: ``sampler(k, rng) -> (k, 3)``; None disables injection.
         self.sampler: Callable[[int, np.random.Generator], np.ndarray] | None = None
         self._buf = [np.empty(self.n) for _ in range(4)]
+        self._bounds = _chunks(self.n)
 
     @classmethod
     def from_config(cls, slam, num_particles: int | None = None, seed: int | None = None) -> "ParticleFilter":
@@ -262,14 +359,67 @@ class ParticleFilter:
         self.parent_x, self.parent_y, self.parent_theta = self.x.copy(), self.y.copy(), self.theta.copy()
         self.weights = np.full(self.n, 1.0 / self.n)
         self._buf = [np.empty(self.n) for _ in range(4)]
+        self._bounds = _chunks(self.n)
+        self._noise_rngs = []
+        self._probe, self._since_probe = [[], []], 0
         self.estimate = self._estimate()
 
     # ----- the update -----------------------------------------------------------------------
 
     @property
     def threaded(self) -> bool:
-        """Whether updates run on all of numba's threads."""
-        return 0 < self.parallel_min_particles <= self.n
+        """Whether the cloud is large enough that updates may run on all of numba's threads."""
+        return 0 < self.parallel_min_particles <= self.n and numba.get_num_threads() > 1
+
+    @property
+    def threads_in_use(self) -> int:
+        """Threads the next update runs on (after the measurement: the faster choice)."""
+        on = self._use_threads if self.thread_choice is None else self.thread_choice
+        return numba.get_num_threads() if self.threaded and on else 1
+
+    def _choose_threads(self) -> bool:
+        """Whether this update runs threaded: alternate while measuring, then the faster."""
+        if not self.threaded:
+            return False
+        if self.thread_choice is not None:
+            return self.thread_choice
+        if self._since_probe >= REPROBE_UPDATES:
+            self._probe, self._since_probe = [[], []], 0
+        if len(self._probe[1]) < PROBE_UPDATES // 2:
+            return len(self._probe[0]) > len(self._probe[1])
+        self._since_probe += 1
+        return self._use_threads
+
+    def _record(self, threaded: bool, seconds: float) -> None:
+        probe = self._probe
+        if len(probe[1]) < PROBE_UPDATES // 2 and self.threaded and self.thread_choice is None:
+            probe[int(threaded)].append(seconds)
+            if len(probe[1]) == PROBE_UPDATES // 2:
+                self._use_threads = float(np.median(probe[1])) < 0.9 * float(np.median(probe[0]))
+
+    def _noise(self, threaded: bool) -> np.ndarray:
+        """(3, n) standard normal noise, one generator per block (``_chunks``), the blocks
+        filled on the thread pool when ``threaded`` (numpy's generators release the GIL)."""
+        n = self.n
+        bounds = self._bounds
+        if bounds.size == 2:
+            return self.rng.standard_normal((3, n))
+        if len(self._noise_rngs) != bounds.size - 1:
+            seeds = self.rng.integers(0, 2**63, size=bounds.size - 1)
+            self._noise_rngs = [np.random.default_rng(int(v)) for v in seeds]
+        noise = np.empty((3, n))
+
+        def fill(k: int) -> None:
+            g = self._noise_rngs[k]
+            for r in range(3):
+                g.standard_normal(out=noise[r, bounds[k]:bounds[k + 1]])
+
+        if threaded:
+            list(_pool().map(fill, range(bounds.size - 1)))
+        else:
+            for k in range(bounds.size - 1):
+                fill(k)
+        return noise
 
     @property
     def lost(self) -> bool:
@@ -280,6 +430,15 @@ class ParticleFilter:
 
     def update(self, motion: Motion, rays: Rays | None) -> Estimate:
         """Resample, move every particle by ``motion``, weigh by ``rays`` (None: action only)."""
+        if not 0 < self.parallel_min_particles <= self.n:
+            return self._update(motion, rays, False)
+        threaded = self._choose_threads()
+        t0 = time.perf_counter()
+        estimate = self._update(motion, rays, threaded)
+        self._record(threaded, time.perf_counter() - t0)
+        return estimate
+
+    def _update(self, motion: Motion, rays: Rays | None, threaded: bool) -> Estimate:
         n = self.n
         resample = (self.resample_threshold >= 1.0
                     or self.effective_sample_size() < self.resample_threshold * n)
@@ -289,7 +448,7 @@ class ParticleFilter:
         else:
             parents = np.arange(n)
             prior_logw = np.log(self.weights)
-        noise = self.rng.standard_normal((3, n))
+        noise = self._noise(threaded)
         out_x, out_y, out_t, out_logw = self._buf
         use_sensor = rays is not None and len(rays) > 0
         if use_sensor:
@@ -302,13 +461,13 @@ class ParticleFilter:
             width = height = 1
             ox = oy = 0.0
             cpm = 1.0
-        kernel = _update_parallel if self.threaded else _update_serial
+        kernel = _update_parallel if threaded else _update_serial
         m = (float(motion.rot1), float(motion.trans), float(motion.rot2), float(motion.std_rot1),
              float(motion.std_trans), float(motion.std_rot2))
+        self.parent_x, self.parent_y, self.parent_theta = np.empty(n), np.empty(n), np.empty(n)
         kernel(parents, prior_logw, self.x, self.y, self.theta, noise, m, use_sensor,
                self.sensor.kind_id, ex, ey, dx, dy, table, width, height, ox, oy, cpm,
-               out_x, out_y, out_t, out_logw)
-        self.parent_x, self.parent_y, self.parent_theta = self.x[parents], self.y[parents], self.theta[parents]
+               out_x, out_y, out_t, out_logw, self.parent_x, self.parent_y, self.parent_theta)
         self.x, out_x = out_x, self.x
         self.y, out_y = out_y, self.y
         self.theta, out_t = out_t, self.theta
@@ -316,7 +475,7 @@ class ParticleFilter:
         self.injected = 0
         if use_sensor and resample:
             self._inject(out_logw, rays)
-        log_mean = _normalize(out_logw, self.weights)
+        log_mean = (_normalize_parallel if threaded else _normalize_serial)(out_logw, self.weights, self._bounds)
         if use_sensor:
             self._track_fit(self.sensor.fit(log_mean, len(rays)))
         self.estimate = self._estimate()
