@@ -260,3 +260,36 @@ def test_planning_through_the_field_and_to_the_nearest_of_many():
     goals[20, 70] = goals[20, 20] = True
     near = planner.plan_to_nearest((0.5, 1.0), goals)
     assert near.found and near.path.path[-1].x == pytest.approx(1.025)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), block=st.booleans(), size=st.integers(1, 14))
+def test_map_update_plans_as_a_rebuilt_map(seed, block, size):
+    """A map changed in one square and brought up to date by ``Planner.update`` (the changed
+    window only) gives the same regions and the same plan costs as a planner built afresh on
+    the changed map, whether walls appeared (landmarks kept) or opened (landmarks dropped)."""
+    rng = np.random.default_rng(seed)
+    grid = OccupancyGrid.empty(60, 50, MPC, 0.0, 0.0)
+    grid.cells[:] = np.where(rng.random((50, 60)) < 0.15, 100, -100).astype(np.int8)
+    params = SearchParams(0.1, 0.3, 2.0)
+    planner = Planner(params, 0.1, landmarks=2)
+    planner.set_map(grid)
+    planner.prepare()
+    changed = grid.copy()
+    x, y = rng.integers(0, 60 - size), rng.integers(0, 50 - size)
+    changed.cells[y:y + size, x:x + size] = 100 if block else -100
+    assert planner.set_map(changed) == bool((changed.cells != grid.cells).any())
+    fresh = Planner(params, 0.1, landmarks=2)
+    fresh.set_map(changed)
+    reach = params.max_distance_with_cost + 2 * MPC
+    assert np.allclose(np.minimum(planner.distances.distances, reach), np.minimum(fresh.distances.distances, reach))
+    pairs = set(zip(planner.regions.ravel().tolist(), fresh.regions.ravel().tolist()))
+    assert len(pairs) == len(np.unique(planner.regions)) == len(np.unique(fresh.regions))  # one partition
+    free = np.argwhere(fresh.regions > 0)
+    for _ in range(5):
+        (ay, ax), (by, bx) = free[rng.integers(len(free), size=2)]
+        a, b = grid.cell_to_world(ax, ay), grid.cell_to_world(bx, by)
+        got, want = planner.plan(a, b), fresh.plan(a, b)
+        assert got.found == want.found
+        if want.found:
+            assert math.isclose(got.cost, want.cost, rel_tol=1e-9)

@@ -90,21 +90,27 @@ def maze_layout(cols: int, rows: int, seed: int = 0, cell_size: float = 0.6,
     east, north = carve(cols, rows, rng, loops)
     if cols > 1:
         east[0, 0] = False   # start facing +x
-    walls = np.zeros((rows * k + 1, cols * k + 1), bool)
-    walls[0, :] = walls[-1, :] = True
-    walls[:, 0] = walls[:, -1] = True
-    for r in range(rows):
-        for c in range(cols):
-            if east[r, c]:
-                walls[r * k:(r + 1) * k + 1, (c + 1) * k] = True
-            if north[r, c]:
-                walls[(r + 1) * k, c * k:(c + 1) * k + 1] = True
+    walls = wall_cells(east, north, k)
     # the start cell's free interior is grid cells 1..k-1; put its centre at (0, 0)
     centre = (1 + k) / 2 * resolution
     theta = 0.0 if not east[0, 0] else math.pi / 2
     cell = k * resolution
     tour = tuple((c * cell, r * cell) for c, r in depth_first_tour(east, north))
     return MazeLayout(walls, -centre, resolution, theta, tour)
+
+
+def wall_cells(east: np.ndarray, north: np.ndarray, k: int) -> np.ndarray:
+    """The walls of :func:`carve` as a boolean grid of ``rows * k + 1`` by ``cols * k + 1``
+    cells (index [y, x]): one cell thick on the maze cells' edges, ``k`` grid cells apart."""
+    rows, cols = east.shape
+    walls = np.zeros((rows * k + 1, cols * k + 1), bool)
+    walls[0, :] = walls[-1, :] = True
+    walls[:, 0] = walls[:, -1] = True
+    for r, c in zip(*np.nonzero(east)):
+        walls[r * k:(r + 1) * k + 1, (c + 1) * k] = True
+    for r, c in zip(*np.nonzero(north)):
+        walls[(r + 1) * k, c * k:(c + 1) * k + 1] = True
+    return walls
 
 
 def depth_first_tour(east: np.ndarray, north: np.ndarray) -> list[tuple[int, int]]:

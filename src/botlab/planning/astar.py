@@ -45,7 +45,11 @@ from scipy import ndimage
 import mbot_lcm_msgs as msgs
 from botlab.config import Config, PlannerConfig
 from botlab.geometry import wrap, wrap_angle
-from botlab.planning.obstacle_distance_grid import ObstacleDistanceGrid, obstacle_distances
+from botlab.planning.obstacle_distance_grid import (
+    ObstacleDistanceGrid,
+    obstacle_distances,
+    update_obstacle_distances,
+)
 from botlab.maps.grid import OccupancyGrid, cell_coordinate, world_to_cell
 
 SQRT2 = math.sqrt(2.0)
@@ -669,6 +673,8 @@ class Planner:
         self.landmarks: np.ndarray = _NO_LANDMARKS  # (k, cells) costs from the landmarks
         self._n_regions = 0
         self._landmarks_ready = True
+        self._auto_landmarks = True
+        self._cells: np.ndarray | None = None  # the map the distances were made from
         self._dist: np.ndarray | None = None
         self._version: object = None
         self._ws: Workspace | None = None
@@ -680,29 +686,66 @@ class Planner:
                    config.planner.unknown_is_obstacle, config.planner.landmarks)
 
     def set_map(self, grid: OccupancyGrid, version: object = None) -> bool:
-        """Use ``grid``; returns whether the distance grid was rebuilt."""
+        """Use ``grid``; returns whether the distance grid changed. A map on the same cells as
+        the last one (same size, origin and cell size: SLAM's growing map) is brought up to
+        date where it changed (:meth:`update`), any other is built afresh."""
         key = version if version is not None else (
             grid.origin_x, grid.origin_y, grid.meters_per_cell, grid.cells.shape, hash(grid.cells.tobytes()))
         self.grid = grid
         if self.distances is not None and key == self._version:
             return False
+        same_cells = (self.distances is not None and self._cells is not None and self._cells.shape == grid.cells.shape
+                      and (self.distances.origin_x, self.distances.origin_y, self.distances.meters_per_cell)
+                      == (grid.origin_x, grid.origin_y, grid.meters_per_cell))
+        self._version = key
+        if same_cells:
+            return self.update(grid)
         self.distances = ObstacleDistanceGrid(
             grid.origin_x, grid.origin_y, grid.meters_per_cell,
             obstacle_distances(grid.cells, grid.meters_per_cell, self.unknown_is_obstacle))
         self._dist = self.distances.distances
-        self.regions, n_regions = ndimage.label(self._dist > self.params.threshold)
-        self._version = key
+        self._cells = grid.cells.copy()
         if self._ws is None or self._ws.g.size != self._dist.size:
             self._ws = Workspace(self._dist.size)
-        self._n_regions = n_regions
+        self._label()
         self._landmarks_ready = self.n_landmarks <= 0
+        self._auto_landmarks = True
         self.landmarks = _NO_LANDMARKS
         return True
 
+    def update(self, grid: OccupancyGrid) -> bool:
+        """Bring the distance grid and regions up to date with ``grid``, on the same cells as
+        the current map, where its cells changed
+        (:func:`~botlab.planning.obstacle_distance_grid.update_obstacle_distances`, exact up to
+        the distances the search compares), and relabel the regions. The landmark costs stay
+        while no distance grew (only obstacles came: every cost rose or stayed, so the old
+        landmark bounds still hold); otherwise they are dropped and plans use the octile
+        heuristic until :meth:`prepare` is called, so no plan waits for the floods. Returns
+        whether anything changed."""
+        changed = self._cells != grid.cells
+        if not changed.any():
+            return False
+        reach = max(self.params.max_distance_with_cost, self.params.threshold) + 2 * grid.meters_per_cell
+        before = self._dist.copy() if self._landmarks_ready and self.landmarks.size else None
+        rows, cols = update_obstacle_distances(self._dist, grid.cells, changed, grid.meters_per_cell, reach,
+                                               self.unknown_is_obstacle)
+        self._cells[rows, cols] = grid.cells[rows, cols]
+        self._label()
+        if before is not None and np.any(np.minimum(self._dist[rows, cols], reach)
+                                         > np.minimum(before[rows, cols], reach)):
+            self.landmarks = _NO_LANDMARKS
+            self._landmarks_ready = False
+            self._auto_landmarks = False
+        return True
+
+    def _label(self) -> None:
+        self.regions, self._n_regions = ndimage.label(self._dist > self.params.threshold)
+
     def prepare(self) -> None:
         """Compute the landmark costs of the current map if not yet done (``plan`` does this on
-        its first call per map; a caller that times plans, as the lab's harness times
-        ``planPath`` after ``setMap``, calls it after :meth:`set_map`)."""
+        its first call on a newly built map, not after :meth:`update` dropped them; a caller
+        that times plans, as the lab's harness times ``planPath`` after ``setMap``, calls it
+        after :meth:`set_map`)."""
         self._require_map()
         if not self._landmarks_ready:
             self.landmarks = self._landmark_costs(self._n_regions)
@@ -763,14 +806,15 @@ class Planner:
     def plan(self, start, goal, utime: int = 0) -> Plan:
         """Path from pose ``start`` to pose ``goal`` (``pose_xyt_t`` or (x, y[, theta]))."""
         dg = self._require_map()
-        self.prepare()
+        if self._auto_landmarks:
+            self.prepare()
         sx, sy, sth = _pose(start)
         gx, gy, gth = _pose(goal)
         ws = self._ws
         ws.next_generation()
         p = self.params
         status, expanded, cost, poses, flat = _plan(
-            self._dist, self.regions, self.landmarks, dg.meters_per_cell, dg.origin_x, dg.origin_y, p.threshold,
+            self._dist, self.regions, self.landmarks if self._landmarks_ready else _NO_LANDMARKS, dg.meters_per_cell, dg.origin_x, dg.origin_y, p.threshold,
             p.max_distance_with_cost, p.cost_exponent, sx, sy, sth, gx, gy, gth, ws.g, ws.parent,
             ws.state, ws.gen, ws.hf, ws.hh, ws.hn, ws.pos)
         if status == 0:

@@ -25,6 +25,7 @@ has infinite distances.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,6 +53,36 @@ def obstacle_distances(cells: np.ndarray, meters_per_cell: float,
     if unknown_is_obstacle:
         dist = dist[1:-1, 1:-1]
     return dist.astype(np.float32)
+
+
+def update_obstacle_distances(dist: np.ndarray, cells: np.ndarray, changed: np.ndarray, meters_per_cell: float,
+                              reach: float, unknown_is_obstacle: bool = True) -> tuple[slice, slice]:
+    """Bring ``dist`` (from :func:`obstacle_distances` of an earlier map) up to date with
+    ``cells`` where the boolean mask ``changed`` marks the cells that differ, in place, exactly
+    up to ``reach`` metres: a cell farther than ``reach`` from every changed cell keeps its
+    distance, and in the window round the changes (their bounding box grown by ``reach``,
+    recomputed over a margin of another ``reach``) distances beyond ``reach`` read ``reach``.
+    Below ``reach`` every distance is the exact one, so a planner comparing distances only with
+    thresholds up to ``reach`` plans as on a full rebuild. Returns the window (rows, columns)."""
+    h, w = cells.shape
+    rows = np.flatnonzero(changed.any(axis=1))
+    cols = np.flatnonzero(changed.any(axis=0))
+    r = int(math.ceil(reach / meters_per_cell)) + 1
+    y0, y1 = max(rows[0] - r, 0), min(rows[-1] + r + 1, h)
+    x0, x1 = max(cols[0] - r, 0), min(cols[-1] + r + 1, w)
+    cy0, cy1, cx0, cx1 = max(y0 - r, 0), min(y1 + r, h), max(x0 - r, 0), min(x1 + r, w)
+    blocked = obstacle_mask(cells[cy0:cy1, cx0:cx1], unknown_is_obstacle)
+    if unknown_is_obstacle:  # beyond the map's edge is unknown: a ring of obstacles there only
+        blocked = np.pad(blocked, ((int(cy0 == 0), int(cy1 == h)), (int(cx0 == 0), int(cx1 == w))),
+                         constant_values=True)
+    oy, ox = int(unknown_is_obstacle and cy0 == 0), int(unknown_is_obstacle and cx0 == 0)
+    if blocked.any():
+        local = ndimage.distance_transform_edt(~blocked, sampling=meters_per_cell)
+    else:
+        local = np.full(blocked.shape, np.inf)
+    inner = local[oy + y0 - cy0:oy + y1 - cy0, ox + x0 - cx0:ox + x1 - cx0]
+    dist[y0:y1, x0:x1] = np.minimum(inner, reach)
+    return slice(y0, y1), slice(x0, x1)
 
 
 @dataclass(frozen=True)
