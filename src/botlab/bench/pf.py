@@ -1,27 +1,31 @@
 """``botlab bench pf``: one full particle-filter update (resampling + action model + sensor model
-+ estimate) on a 200 x 200 map with a 290-ray scan, for 100 to 100000 particles, and the most
-particles that fit in 100 ms (10 Hz); then the localization error on a recorded drive.
++ estimate) on a 200 x 200 map with a 290-ray scan, for 100 to 100000 particles, beside nav2's
+AMCL core on the same map, scan, rays and particle count; the most particles that fit in 100 ms
+(10 Hz); then the localization error on a recorded drive.
 
-Peer, measured in the same run where installed: the ``amcl`` package (Python bindings of nav2's
-AMCL core) on the same map, scan and particle count. The package reaches only nav2's beam model
-(``nav2_amcl::BeamModel``), not its likelihood field. Its ``min_particles = max_particles``, so
-KLD sampling keeps the count fixed, and ``max_beams`` = the scan's 290 rays, no more: it loops
-forever when asked for more beams than the scan has. The peer is timed at every count up to
-100000 (up to 3000 quick; once from 30000, where one of its updates takes seconds). botlab is
-timed with numba's default threads and again on one thread (the peer's core is
-single-threaded): ``speedup_vs_peer`` and ``speedup_vs_peer_single_thread`` are the peer's
-median over ours, from this run.
+Like with like: botlab's likelihood field (one table read per ray) against nav2's likelihood
+field (``nav2_amcl::LikelihoodFieldModel``, nav2's default laser model), and botlab's end-point
+model (a few cell reads per ray) against nav2's beam model (a ray traced cell by cell). nav2
+is compiled from the ``amcl`` package's sources (:mod:`botlab.bench.nav2`) and given exactly
+the rays botlab scores (those within slam.min/max_laser_distance: ``max_beams`` = their count),
+botlab's z_hit, z_rand and sigma_hit (z_short = z_max = 0 for the beam model), the likelihood
+field saturating at slam.max_likelihood_distance as botlab's does, min = max particles so that
+KLD sampling keeps the count fixed. Beside them, the floor: a bare filter in one compiled
+function (:mod:`botlab.bench.bare_pf`) on botlab's own table and rays. nav2's update also resamples with a linear search per
+particle, quadratic in the count, so its sensor update alone is timed too
+(``nav2 ... sensor update only``).
 
-Localization error: the simulated MBot drives the obstacle arena's tour (``botlab sim --world
-obstacle_arena --drive tour``), recorded; botlab replays it in localization-only mode on the
-world's known map from the known start (``botlab slam LOG --mode localization-only --map MAP``,
-1000 particles, 100 quick), and the peer gets the same scans, map, odometry, start and particle
-count with nav2's default beam-model parameters (60 beams). Both are scored by the RMS position
-and heading error against TRUE_POSE, each pose at its scan's last ray.
+Clocks: every figure's median is process CPU time per update, its ``wall`` the wall time, and
+ratios (``speedup_vs``) are on CPU time: botlab on one thread, as nav2 runs. The thread
+figures are wall time (latency is what threads buy): one thread, two threads and the
+configuration's own choice (``slam.parallel_min_particles`` and its measured choice), their
+samples interleaved so that all three see the same load, the configured filter's first updates
+(its measurement of both ways, ``PROBE_UPDATES``) run before its samples.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tempfile
 import time
@@ -31,7 +35,8 @@ from pathlib import Path
 import numpy as np
 
 import mbot_lcm_msgs as msgs
-from botlab.bench.common import figure, peer, timings
+from botlab.bench import nav2
+from botlab.bench.common import Timings, figure, timings
 from botlab.config import Config
 from botlab.messages import channels
 from botlab.runtime.lcmlog import read_events
@@ -42,16 +47,19 @@ from botlab.slam.moving_laser_scan import (
     moving_laser_scan,
 )
 from botlab.maps.grid import OccupancyGrid
-from botlab.slam.particle_filter import ParticleFilter
+from botlab.slam.particle_filter import PROBE_UPDATES, ParticleFilter
 from botlab.slam.pose_error import pose_errors, rms
 from botlab.slam.synthetic import arena_grid, scan_msg
 
 COUNTS = (100, 300, 500, 1000, 3000, 10000, 30000, 100000)
-PEER_MAX_QUICK = 3000  # amcl needs ~40 ms per 1000 particles: a quick run times it up to here
+PEER_MAX_QUICK = 3000  # nav2 needs 10-40 ms per 1000 particles: a quick run times it up to here
 NAV2_BEAMS = 60       # nav2 amcl's default max_beams
 BUDGET_S = 0.1
 POSE = (-0.2, 0.0, 0.3)
 PEER = "amcl (nav2 AMCL core)"
+NAV2_LF, NAV2_BEAM = "nav2 likelihood field", "nav2 beam model"
+NAV2_LF_SENSOR = "nav2 likelihood field, sensor update only"
+BARE = "bare numba filter"
 
 
 def _setup(config: Config):
@@ -64,15 +72,44 @@ def _setup(config: Config):
     return grid, scan, body, motions
 
 
-def _botlab_update(config: Config, n: int, grid, body, motions) -> Callable[[], object]:
-    pf = ParticleFilter.from_config(config.slam, num_particles=n, seed=0)
+def _botlab_update(config: Config, n: int, grid, body, motions, model: str | None = None,
+                   parallel_min: int | None = None) -> Callable[[], object]:
+    """One botlab update of ``n`` particles (``model``: the sensor model, else the config's;
+    ``parallel_min``: slam.parallel_min_particles, else the config's)."""
+    s = dataclasses.replace(config.slam, **{k: v for k, v in (("sensor_model", model),
+                                                              ("parallel_min_particles", parallel_min))
+                                            if v is not None})
+    pf = ParticleFilter.from_config(s, num_particles=n, seed=0)
     pf.sensor.set_map(grid)
     pf.initialize(POSE, sigma_xy=0.05, sigma_theta=0.05)
+    rays = pf.sensor.rays(body)
     step = [0]
 
     def update():
         step[0] += 1
-        return pf.update(motions[step[0] % 2], pf.sensor.rays(body))
+        return pf.update(motions[step[0] % 2], rays)
+
+    update.filter = pf
+    return update
+
+
+def _bare_update(config: Config, n: int, grid, body, motions) -> Callable[[], object]:
+    """The bare one-function filter (:mod:`botlab.bench.bare_pf`) on botlab's table and rays."""
+    from botlab.bench.bare_pf import bare_update
+
+    pf = _botlab_update(config, n, grid, body, motions, model="likelihood-field", parallel_min=0).filter
+    f, rays = pf.sensor.field, pf.sensor.rays(body)
+    rng = np.random.default_rng(0)
+    x, y, t = (v + 0.05 * rng.standard_normal(n) for v in POSE)
+    w = np.full(n, 1.0 / n)
+    out = np.zeros(3)
+    ms = [np.array([m.rot1, m.trans, m.rot2, m.std_rot1, m.std_trans, m.std_rot2], float) for m in motions]
+    step = [0]
+
+    def update():
+        step[0] += 1
+        bare_update(x, y, t, w, rng.standard_normal((3, n)), rng.random(), ms[step[0] % 2], rays.ex, rays.ey,
+                    f.table, f.width, f.height, f.origin_x, f.origin_y, f.cells_per_meter, out)
 
     return update
 
@@ -83,45 +120,51 @@ def _amcl_grid(amcl, grid: OccupancyGrid):
     return amcl.create_occupancy_grid_from_list(ros.tolist(), grid.meters_per_cell, grid.origin_x, grid.origin_y)
 
 
-def _amcl_update(config: Config, n: int, grid, scan: LidarScan) -> Callable[[], object] | None:
-    amcl = peer("amcl")
-    if amcl is None:
-        return None
+def _scored_rays(config: Config, scan: LidarScan) -> tuple[np.ndarray, np.ndarray]:
+    """The ranges and angles of the scan's rays that botlab scores."""
     s = config.slam
-    loc = amcl.AMCL(n, n, s.alpha_slow, s.alpha_fast, amcl.MotionParameters(0.05, 0.05, 0.05, 0.05, 0.05),
-                    amcl.LaserParameters(s.z_hit, 0.0, 0.0, s.z_rand, s.sigma_hit, 0.1, 0.05, int(scan.ranges.size)),
-                    "differential")
-    loc.set_map(_amcl_grid(amcl, grid))
-    loc.set_laser_pose(amcl.Vector3D(0.0, 0.0, 0.0))
-    loc.set_initial_pose(amcl.Vector3D(*POSE), amcl.create_diagonal_covariance(0.0025, 0.0025, 0.0025))
-    ascan = amcl.create_laser_scan_from_list(
-        [[float(r), float(a)] for r, a in zip(scan.ranges, scan.angles)], 12.0)
+    r = scan.ranges[::s.ray_stride]
+    keep = (r >= s.min_laser_distance) & (r <= s.max_laser_distance)
+    return r[keep], scan.angles[::s.ray_stride][keep]
+
+
+def _nav2_update(config: Config, model: int, n: int, grid, scan: LidarScan,
+                 sensor_only: bool = False) -> Callable[[], object]:
+    s = config.slam
+    ranges, angles = _scored_rays(config, scan)
+    peer = nav2.Nav2Amcl(model, n, grid, z_hit=s.z_hit, z_short=0.0, z_max=0.0, z_rand=s.z_rand,
+                         sigma_hit=s.sigma_hit, max_beams=int(ranges.size), pose=POSE, variance=0.0025,
+                         alphas=(0.05,) * 5, alpha_slow=s.alpha_slow, alpha_fast=s.alpha_fast,
+                         max_occ_dist=s.max_likelihood_distance)
     step = [0]
 
     def update():
         step[0] += 1
-        loc.update(ascan, amcl.Vector3D(0.02 * (step[0] % 2), 0.0, 0.02 * (step[0] % 2)))
+        d = 0.02 * (step[0] % 2)
+        peer.update(ranges, angles, config.lidar.max_range, (d, 0.0, d), sensor_only=sensor_only)
 
     return update
 
 
-def _repeats(fn: Callable[[], object], quick: bool) -> int:
-    t0 = time.perf_counter()
+def _repeats(fn: Callable[[], object], quick: bool, budget: float | None = None, most: int = 300) -> int:
+    """Samples for a stable median: as many as fit ``budget`` seconds, 7 at least (5 quick)."""
+    t0 = time.process_time()
     fn()
-    dt = time.perf_counter() - t0
-    budget = 0.3 if quick else 1.5
-    return int(min(300 if not quick else 30, max(5, budget / max(dt, 1e-6))))
+    dt = time.process_time() - t0
+    budget = budget or (0.3 if quick else 1.5)
+    return int(min(30 if quick else most, max(5 if quick else 7, budget / max(dt, 1e-6))))
 
 
 def _most_within(make: Callable[[int], Callable[[], object]], n_ref: int, t_ref: float,
                  quick: bool) -> tuple[int, float]:
-    """The largest particle count whose median update takes at most ``BUDGET_S``, searched from
-    a linear guess; returns (count, its median seconds)."""
+    """The largest particle count whose median update (wall time: a 10 Hz loop waits for the
+    wall clock) takes at most ``BUDGET_S``, searched from a linear guess; returns (count, its
+    median seconds)."""
     n = max(100, int(n_ref * BUDGET_S / t_ref))
     best = (0, 0.0)
     for _ in range(3 if quick else 5):
         fn = make(n)
-        t = float(np.median(timings(fn, 3 if quick else 7)))
+        t = timings(fn, 3 if quick else 7).median_wall
         if t <= BUDGET_S and n > best[0]:
             best = (n, t)
         n = max(100, int(n * (BUDGET_S / t) * (0.995 if t > BUDGET_S else 1.0)))
@@ -130,59 +173,92 @@ def _most_within(make: Callable[[int], Callable[[], object]], n_ref: int, t_ref:
     return best
 
 
-def _single_thread(fn: Callable[[], object], repeats: int) -> np.ndarray:
-    """``timings`` of ``fn`` with numba on one thread (restored after)."""
+def _interleaved(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, Timings]:
+    """``timings`` of each function, one call of each in turn, so that all see the same load."""
+    for fn in fns.values():
+        fn()
+    out = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            out[k].append(timings(fn, 1, warmup=0))
+    return {k: Timings(np.concatenate([t.wall for t in v]), np.concatenate([t.cpu for t in v]))
+            for k, v in out.items()}
+
+
+def _threads_figures(config: Config, n: int, grid, body, motions, quick: bool) -> dict:
+    """One thread, two threads and the configuration's choice, interleaved (wall time)."""
     import numba
 
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        return timings(fn, repeats)
-    finally:
-        numba.set_num_threads(threads)
+    threads = min(2, numba.config.NUMBA_NUM_THREADS)
+    fns = {"1 thread": _botlab_update(config, n, grid, body, motions, parallel_min=0),
+           f"{threads} threads": _botlab_update(config, n, grid, body, motions, parallel_min=1),
+           "as configured": _botlab_update(config, n, grid, body, motions)}
+    fns[f"{threads} threads"].filter.thread_choice = True
+    numba.set_num_threads(threads)
+    for _ in range(PROBE_UPDATES):  # the configured filter's measurement, before its steady state
+        fns["as configured"]()
+    got = _interleaved(fns, _repeats(fns["1 thread"], quick, budget=1.0 if quick else 4.0, most=200))
+    chosen = fns["as configured"].filter
+    out = {k: figure(f"pf update, {n} particles, {k} (wall)", Timings(t.cpu, t.wall), "ms", scale=1e3,
+                     params={"particles": n, "threads": k}) for k, t in got.items()}
+    # the wall time leads in these figures; the CPU time is kept as "wall" is elsewhere
+    for f, (k, t) in zip(out.values(), got.items()):
+        f["clock"], f["cpu"] = "wall", f.pop("wall")
+    best = min(out.values(), key=lambda f: f["median"])
+    return {"figures": out, "configured_threads": chosen.threads_in_use,
+            "configured_not_slower_than_one_thread": out["as configured"]["median"] <= 1.05 * out["1 thread"]["median"],
+            "two_threads_over_one": out[f"{threads} threads"]["median"] / out["1 thread"]["median"],
+            "fastest": best["params"]["threads"]}
 
 
 def run(config: Config, quick: bool = False) -> list[dict]:
-    import numba
-
     grid, scan, body, motions = _setup(config)
+    lib, why = nav2.load()
+    if lib is None:
+        print(why)
+    rays = len(_botlab_update(config, 1, grid, body, motions).filter.sensor.rays(body))
+    params = {"rays": rays, "scan_rays": int(scan.ranges.size), "map": "200x200 @ 0.05 m"}
     figures = []
     times: dict[int, float] = {}
-    peer_times: dict[int, float] = {}
     for n in COUNTS:
-        fn = _botlab_update(config, n, grid, body, motions)
-        repeats = _repeats(fn, quick)
-        samples = timings(fn, repeats)
-        times[n] = float(np.median(samples))
-        threaded = 0 < config.slam.parallel_min_particles <= n
-        single = _single_thread(fn, repeats) if threaded else samples
-        peers = {}
-        peer_fn = _amcl_update(config, n, grid, scan) if not quick or n <= PEER_MAX_QUICK else None
-        if peer_fn is not None:
-            # one update of the peer takes seconds from 30000 particles (47 s at 100000): timed once
-            ps = timings(peer_fn, 1, warmup=0) if n >= 30000 else timings(peer_fn, 3 if quick or n >= 10000 else 7)
-            peer_times[n] = float(np.median(ps))
-            peers[PEER] = figure(f"{PEER} update, {n} particles", ps, "ms", scale=1e3,
-                                 params={"particles": n, "beams": int(scan.ranges.size)})
-        fig = figure(f"pf update, {n} particles", samples, "ms", scale=1e3, peers=peers,
-                     params={"particles": n, "rays": int(scan.ranges.size), "map": "200x200 @ 0.05 m",
-                             "threads": numba.get_num_threads() if threaded else 1},
-                     single_thread_median_ms=float(np.median(single)) * 1e3)
-        if n in peer_times:
-            fig["speedup_vs_peer"] = peer_times[n] / times[n]
-            fig["speedup_vs_peer_single_thread"] = peer_times[n] / float(np.median(single))
-        figures.append(fig)
+        peer_ok = lib is not None and (not quick or n <= PEER_MAX_QUICK)
+        row = {}
+        for model, peer_specs in (("likelihood-field", ((NAV2_LF, nav2.LIKELIHOOD_FIELD, False),
+                                                        (NAV2_LF_SENSOR, nav2.LIKELIHOOD_FIELD, True))),
+                                  ("endpoint", ((NAV2_BEAM, nav2.BEAM, False),))):
+            fn = _botlab_update(config, n, grid, body, motions, model=model, parallel_min=0)
+            ours = timings(fn, _repeats(fn, quick))
+            peers = {}
+            if model == "likelihood-field":
+                bare = _bare_update(config, n, grid, body, motions)
+                peers[BARE] = figure(f"{BARE} update, {n} particles", timings(bare, _repeats(bare, quick)), "ms",
+                                     scale=1e3, params={"particles": n, "rays": rays})
+            for name, kind, sensor_only in peer_specs if peer_ok else ():
+                pf_ = _nav2_update(config, kind, n, grid, scan, sensor_only)
+                ps = timings(pf_, _repeats(pf_, quick, budget=1.0 if quick else 6.0), warmup=1)
+                peers[name] = figure(f"{name} update, {n} particles", ps, "ms", scale=1e3,
+                                     params={"particles": n, "beams": rays, "sensor_only": sensor_only})
+            fig = figure(f"pf update, {n} particles, {model} model, 1 thread", ours, "ms", scale=1e3,
+                         peers=peers, params={**params, "particles": n, "model": model, "threads": 1})
+            fig["speedup_vs"] = {k: p["median"] / fig["median"] for k, p in peers.items()}
+            fig["speedup_vs_wall"] = {k: p["wall"]["median"] / fig["wall"]["median"] for k, p in peers.items()}
+            row[model] = fig
+        times[n] = row["likelihood-field"]["wall"]["median"] * 1e-3
+        if n >= 1000:
+            row["likelihood-field"]["threads"] = _threads_figures(config, n, grid, body, motions, quick)
+        figures += list(row.values())
     big = max(times)
     n_max, t_max = _most_within(lambda n: _botlab_update(config, n, grid, body, motions), big, times[big], quick)
     peers = {}
-    if peer_times:
-        pbig = max(peer_times)
-        pn, pt = _most_within(lambda n: _amcl_update(config, n, grid, scan), pbig, peer_times[pbig], True)
-        peers[PEER] = figure("amcl particles within 100 ms", [pn], "particles",
-                             params={"median_ms_at_that_count": pt * 1e3})
-    figures.append(figure("pf particles within 100 ms (10 Hz)", [n_max], "particles", peers=peers,
-                          params={"median_ms_at_that_count": t_max * 1e3,
-                                  "threads": numba.get_num_threads()}))
+    if lib is not None:
+        ref = max(n for n in COUNTS if not quick or n <= PEER_MAX_QUICK)
+        ref_fig = next(f for f in figures if f["params"]["particles"] == ref and NAV2_LF in f["peers"])
+        pn, pt = _most_within(lambda n: _nav2_update(config, nav2.LIKELIHOOD_FIELD, n, grid, scan), ref,
+                              ref_fig["peers"][NAV2_LF]["wall"]["median"] * 1e-3, True)
+        peers[NAV2_LF] = figure(f"{NAV2_LF}: particles within 100 ms", [pn], "particles",
+                                params={"median_ms_at_that_count": pt * 1e3})
+    figures.append(figure("pf particles within 100 ms (10 Hz, wall time, as configured)", [n_max], "particles",
+                          peers=peers, params={"median_ms_at_that_count": t_max * 1e3}))
     return figures + localization_error(config, quick)
 
 
@@ -251,7 +327,11 @@ def localization_error(config: Config, quick: bool) -> list[dict]:
                            mode="localization-only", grid=grid, num_particles=n)
         odo, true, scans = _read_drive(log)
         peers_xy, peers_th = {}, {}
-        peer_beams = [NAV2_BEAMS] if peer("amcl") else []
+        try:
+            import amcl  # noqa: F401
+            peer_beams = [NAV2_BEAMS]
+        except ImportError:
+            peer_beams = []
         for beams in peer_beams:
             t, est, wall, used = _amcl_track(config, odo, scans, grid, n, beams)
             _, e_xy, e_th = pose_errors(t, est, true[:, 0], true[:, 1:])

@@ -82,45 +82,59 @@ def pf_timing(ctx: Context) -> list[Item]:
     figures = ctx.shared.get("bench:pf")
     if figures is None:
         figures = ctx.shared["bench:pf"] = pf.run(ctx.config, quick=ctx.quick)
-    updates = [f for f in figures if "particles" in f["params"] and f["unit"] == "ms"]
+    lf = [f for f in figures if f["params"].get("model") == "likelihood-field"]
+    ep = {f["params"]["particles"]: f for f in figures if f["params"].get("model") == "endpoint"}
     most = next(f for f in figures if f["unit"] == "particles")
     fig, ax = new_figure(size=(8, 5))
-    n = [f["params"]["particles"] for f in updates]
-    ax.loglog(n, [f["median"] for f in updates], "o-", label="botlab (median)")
-    ax.fill_between(n, [f["spread"]["p25"] for f in updates], [f["spread"]["p75"] for f in updates], alpha=0.3)
-    for peer in sorted({p for f in updates for p in f["peers"]}):
-        pts = [(f["params"]["particles"], f["peers"][peer]["median"]) for f in updates if peer in f["peers"]]
-        ax.loglog(*zip(*pts), "s--", label=f"{peer} (median)")
+    n = [f["params"]["particles"] for f in lf]
+    ax.loglog(n, [f["median"] for f in lf], "o-", label="botlab likelihood field (CPU median)")
+    ax.fill_between(n, [f["spread"]["p25"] for f in lf], [f["spread"]["p75"] for f in lf], alpha=0.3)
+    ax.loglog(n, [ep[k]["median"] for k in n], "o-", label="botlab end-point model (CPU median)")
+    for peer in sorted({p for f in [*lf, *ep.values()] for p in f["peers"]}):
+        pts = [(f["params"]["particles"], f["peers"][peer]["median"]) for f in [*lf, *ep.values()]
+               if peer in f["peers"]]
+        ax.loglog(*zip(*sorted(pts)), "s--", label=f"{peer} (CPU median)")
     ax.axhline(100.0, color="k", lw=0.8, ls=":", label="100 ms (10 Hz)")
     ax.axvline(most["median"], color="tab:red", lw=0.8, ls=":",
                label=f"most at 10 Hz: {most['median']:.0f} particles")
     ax.set_xlabel("particles")
-    ax.set_ylabel("one full update (ms)")
+    ax.set_ylabel("one full update, CPU time (ms)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    ax.set_title(f"particle filter update, {updates[0]['params']['rays']}-ray scan, {updates[0]['params']['map']} map")
+    ax.set_title(f"particle filter update, {lf[0]['params']['rays']} scored rays, {lf[0]['params']['map']} map")
+
+    def ratio(f, name):
+        return f"{f['speedup_vs'][name]:.0f}x" if name in f.get("speedup_vs", {}) else ""
+
+    def peer_ms(f, name):
+        return f"{f['peers'][name]['median']:.2f}" if name in f["peers"] else ""
+
     rows = []
-    for f in updates:
-        peer = next(iter(f["peers"].values()), None)
-        rows.append([f["params"]["particles"], f"{f['median']:.3f}", f"{f['spread']['p25']:.3f}-{f['spread']['p75']:.3f}",
-                     f"{f['single_thread_median_ms']:.3f}", f"{peer['median']:.2f}" if peer else "",
-                     f"{f['speedup_vs_peer']:.0f}x" if peer else "",
-                     f"{f['speedup_vs_peer_single_thread']:.0f}x" if peer else ""])
+    for f in lf:
+        k = f["params"]["particles"]
+        th = f.get("threads", {}).get("figures", {})
+        rows.append([k, f"{f['median']:.3f}", f"{f['wall']['median']:.3f}", peer_ms(f, pf.NAV2_LF),
+                     ratio(f, pf.NAV2_LF), f"{ep[k]['median']:.3f}", peer_ms(ep[k], pf.NAV2_BEAM),
+                     ratio(ep[k], pf.NAV2_BEAM),
+                     " / ".join(f"{v['median']:.2f}" for v in th.values())])
     peer_most = next(iter(most["peers"].values()), None)
-    rows.append(["most within 100 ms", f"{most['median']:.0f}", "", "",
-                 f"{peer_most['median']:.0f}" if peer_most else "", "", ""])
+    rows.append(["most within 100 ms", f"{most['median']:.0f}", "", f"{peer_most['median']:.0f}" if peer_most else "",
+                 "", "", "", "", ""])
     command = "botlab bench pf" + (" --quick" if ctx.quick else "")
-    caption = ("Resampling + action model + sensor model + estimate on one scan, per particle count; the peer "
-               "on the same map, scan (all its beams) and particle count in the same run; botlab also on one "
-               "thread (the peer's core is single-threaded).")
-    header = ["particles", "botlab median (ms)", "botlab p25-p75 (ms)", "botlab 1 thread (ms)", "amcl median (ms)",
-              "amcl / botlab", "amcl / botlab 1 thread"]
+    caption = ("Resampling + action model + sensor model + estimate on one scan, per particle count, in process "
+               "CPU time (botlab on one thread, as nav2 runs); nav2's AMCL core compiled from the amcl package's "
+               "sources on the same map, rays and particle count in the same run: its likelihood field against "
+               "botlab's, its beam model against botlab's end-point model. Threads: wall time of one thread / two "
+               "threads / the configuration's measured choice, interleaved.")
+    header = ["particles", "botlab LF CPU (ms)", "botlab LF wall (ms)", "nav2 LF CPU (ms)", "nav2 LF / botlab",
+              "botlab end-point CPU (ms)", "nav2 beam CPU (ms)", "nav2 beam / botlab end-point",
+              "wall ms: 1 thread / 2 threads / as configured"]
     items: list[Item] = [
         Figure("Particle-filter update time against particle count", save(fig, ctx, "pf_update_times.png"),
                caption, command),
         Table("Particle-filter update times (the lab's counts) and the most particles at 10 Hz", header,
               [r for r in rows if r[0] in PF_COUNTS] + [rows[-1]], caption, command),
-        Table("Particle-filter update times from 1000 particles up, beside the peer", header,
+        Table("Particle-filter update times from 1000 particles up, beside nav2", header,
               [r for r in rows[:-1] if r[0] >= 1000], caption, command),
     ]
     loc = [f for f in figures if f["name"].startswith("pf localization")]
