@@ -185,6 +185,7 @@ def summarize(m: Mission, wall_s: float) -> dict:
         "home_error_slam_m": round(math.hypot(slam[0] - home[0], slam[1] - home[1]), 4) if slam else None,
         "slam_error_vs_true_m": round(math.hypot(slam[0] - true[0], slam[1] - true[1]), 4) if slam else None,
         **score.as_dict(),
+        **_call_times(core.call_seconds),
         "coverage_over_time": m.history,
     }
     if m.out_dir is not None:
@@ -198,6 +199,19 @@ def summarize(m: Mission, wall_s: float) -> dict:
         with atomic_open(m.out_dir / "summary.json", "w") as fh:
             json.dump(summary, fh, indent=2)
     return summary
+
+
+def _call_times(calls: list[tuple[float, float]]) -> dict:
+    """The exploration core's calls (map update, frontiers, planning): how many, and the
+    largest and 99th-percentile wall and thread CPU times, ms."""
+    if not calls:
+        return {"planning_calls": 0}
+    a = np.asarray(calls) * 1e3
+    return {"planning_calls": len(calls),
+            "planning_call_max_wall_ms": round(float(a[:, 0].max()), 2),
+            "planning_call_max_cpu_ms": round(float(a[:, 1].max()), 2),
+            "planning_call_p99_wall_ms": round(float(np.percentile(a[:, 0], 99)), 2),
+            "planning_call_p99_cpu_ms": round(float(np.percentile(a[:, 1], 99)), 2)}
 
 
 def mission_succeeded(summary: dict, home_tolerance: float = 0.05) -> bool:

@@ -30,6 +30,7 @@ latest SLAM map and pose and answers what to do:
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
@@ -145,6 +146,7 @@ class Exploration:
         self._map_version: object = None
         self._rest_pose: tuple[float, float, float] | None = None
         self._rest_utime = 0
+        self.call_seconds: list[tuple[float, float]] = []  # (wall, thread CPU) per update
 
     # ----- helpers -----------------------------------------------------------------------
 
@@ -307,7 +309,17 @@ class Exploration:
 
     def update(self, utime: int, grid: OccupancyGrid | None, pose, lost: bool = False,
                map_version: object = None) -> Decision:
-        """One step of the state machine at time ``utime`` (us) with the latest map and pose."""
+        """One step of the state machine at time ``utime`` (us) with the latest map and pose;
+        its wall and thread CPU seconds are kept in ``call_seconds`` (what the robot waited for
+        each plan, map update and frontier search)."""
+        c0, t0 = time.thread_time(), time.perf_counter()
+        try:
+            return self._update(utime, grid, pose, lost, map_version)
+        finally:
+            self.call_seconds.append((time.perf_counter() - t0, time.thread_time() - c0))
+
+    def _update(self, utime: int, grid: OccupancyGrid | None, pose, lost: bool,
+                map_version: object) -> Decision:
         if self.state in (State.COMPLETED_EXPLORATION, State.FAILED_EXPLORATION):
             return self._decision()
         if grid is None or pose is None:
