@@ -20,7 +20,7 @@ the octile heuristic). A case whose start or goal is off the map is not given to
 
 Large maps (2000 x 2000 cells of 5 cm, 100 m square): a seeded maze of 0.6 m corridors
 (:func:`botlab.maps.maze.carve`) and an open building (10 m rooms joined by 1.2 m doors, with
-pillars). Per map: the precomputation, then five seeded start/goal pairs far apart planned with
+pillars). Per map: the precomputation, then four seeded start/goal pairs far apart planned with
 and without landmarks and by pyastar2d; then a map update and replan, as exploration does it:
 one 1 m square of the map changes beside the last path (a wall appears across it, or a wall
 nearby opens) and ``Planner.set_map`` brings the distances and labels up to date in the
@@ -326,7 +326,7 @@ def _big_figures(config: Config, quick: bool) -> list[dict]:
         weights = _step_multiplier(planner).astype(np.float32)
         params = {"map": f"{name} {grid.width}x{grid.height} @ {grid.meters_per_cell} m", "robot_radius": radius,
                   "landmarks": planner.n_landmarks}
-        pairs = _pairs(planner, 2 if quick else 5)
+        pairs = _pairs(planner, 2 if quick else 4)
         repeats = 1 if quick else 3
         ours = plain_t = peer = None
         for start, goal in pairs:
@@ -349,7 +349,7 @@ def _big_figures(config: Config, quick: bool) -> list[dict]:
         far = planner.plan(*pairs[0])
         for kind in ("block", "open"):
             for scale, (start, goal) in (("local", _local_pair(grid, far.cells)), ("far", pairs[0])):
-                r = _update_replan(planner, grid, far, start, goal, kind, 3 if quick else 7)
+                r = _update_replan(planner, grid, far, start, goal, kind, 3 if quick else 5)
                 full = figure(f"full rebuild + replan {name}", r["full"], "ms", scale=1e3, params=params)
                 f = figure(f"astar {name} 2000x2000: map update ({kind}, 1 m square) + {scale} replan",
                            r["incremental"], "ms", scale=1e3, peers={"full rebuild + replan": full},

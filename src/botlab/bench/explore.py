@@ -3,7 +3,8 @@
 Each mission is ``botlab explore --world maze:SEED:WxH --seed SEED`` (simulator, full SLAM,
 planner, motion controller and exploration in one lockstep runner, no log), run to completion
 or the lab competition's 10 simulated minutes. Figures: the wall time per mission (median and
-spread over the mazes), the simulated time, and the missions' coverage and map accuracy; each
+spread over the mazes), the simulated time, the missions' coverage and map accuracy, and the
+longest call of the exploration core in each (thread CPU time, its wall time beside it); each
 figure's ``params`` lists every mission's world, status, home error and collisions.
 """
 
@@ -28,7 +29,9 @@ def run(config: Config, quick: bool = False) -> list[dict]:
         summaries.append({"world": spec, "seed": seed, "status": s["status"], "sim_s": s["sim_seconds"],
                           "wall_s": s["wall_seconds"], "coverage": s["coverage"], "map_accuracy": s["map_accuracy"],
                           "home_error_true_m": s["home_error_true_m"], "collisions": s["collisions"],
-                          "succeeded": mission_succeeded(s)})
+                          "succeeded": mission_succeeded(s),
+                          "planning_call_max_wall_ms": s.get("planning_call_max_wall_ms"),
+                          "planning_call_max_cpu_ms": s.get("planning_call_max_cpu_ms")})
     params = {"missions": summaries, "time_limit_s": TIME_LIMIT_S,
               "succeeded": sum(s["succeeded"] for s in summaries), "of": len(summaries)}
     return [
@@ -36,4 +39,7 @@ def run(config: Config, quick: bool = False) -> list[dict]:
         figure("explore: simulated seconds per mission", [s["sim_s"] for s in summaries], "s", params=params),
         figure("explore: coverage", [s["coverage"] for s in summaries], "fraction", params=params),
         figure("explore: map accuracy", [s["map_accuracy"] for s in summaries], "fraction", params=params),
+        figure("explore: the longest exploration call (map update, frontiers, plan) per mission, CPU",
+               [s["planning_call_max_cpu_ms"] or 0.0 for s in summaries], "ms", params=params,
+               wall_ms=[s["planning_call_max_wall_ms"] for s in summaries]),
     ]

@@ -146,13 +146,15 @@ def _nav2_update(config: Config, model: int, n: int, grid, scan: LidarScan,
     return update
 
 
-def _repeats(fn: Callable[[], object], quick: bool, budget: float | None = None, most: int = 300) -> int:
-    """Samples for a stable median: as many as fit ``budget`` seconds, 7 at least (5 quick)."""
+def _repeats(fn: Callable[[], object], quick: bool, budget: float | None = None, most: int = 300,
+             least: int = 7) -> int:
+    """Samples for a stable median: as many as fit ``budget`` CPU seconds, ``least`` at least
+    (5 quick)."""
     t0 = time.process_time()
     fn()
     dt = time.process_time() - t0
     budget = budget or (0.3 if quick else 1.5)
-    return int(min(30 if quick else most, max(5 if quick else 7, budget / max(dt, 1e-6))))
+    return int(min(30 if quick else most, max(5 if quick else least, budget / max(dt, 1e-6))))
 
 
 def _most_within(make: Callable[[int], Callable[[], object]], n_ref: int, t_ref: float,
@@ -197,7 +199,7 @@ def _threads_figures(config: Config, n: int, grid, body, motions, quick: bool) -
     numba.set_num_threads(threads)
     for _ in range(PROBE_UPDATES):  # the configured filter's measurement, before its steady state
         fns["as configured"]()
-    got = _interleaved(fns, _repeats(fns["1 thread"], quick, budget=1.0 if quick else 4.0, most=200))
+    got = _interleaved(fns, _repeats(fns["1 thread"], quick, budget=1.0 if quick else 2.0, most=60))
     chosen = fns["as configured"].filter
     out = {k: figure(f"pf update, {n} particles, {k} (wall)", Timings(t.cpu, t.wall), "ms", scale=1e3,
                      params={"particles": n, "threads": k}) for k, t in got.items()}
@@ -235,7 +237,9 @@ def run(config: Config, quick: bool = False) -> list[dict]:
                                      scale=1e3, params={"particles": n, "rays": rays})
             for name, kind, sensor_only in peer_specs if peer_ok else ():
                 pf_ = _nav2_update(config, kind, n, grid, scan, sensor_only)
-                ps = timings(pf_, _repeats(pf_, quick, budget=1.0 if quick else 6.0), warmup=1)
+                # CPU time of a seconds-long call is steady to a few per cent: 3 samples from 30000
+                least = 3 if n >= 30000 else 7
+                ps = timings(pf_, _repeats(pf_, quick, budget=1.0 if quick else 6.0, least=least), warmup=0)
                 peers[name] = figure(f"{name} update, {n} particles", ps, "ms", scale=1e3,
                                      params={"particles": n, "beams": rays, "sensor_only": sensor_only})
             fig = figure(f"pf update, {n} particles, {model} model, 1 thread", ours, "ms", scale=1e3,
