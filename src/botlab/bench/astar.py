@@ -41,7 +41,7 @@ import time
 
 import numpy as np
 
-from botlab.bench.common import SHARED_DATA, Timings, figure, timings
+from botlab.bench.common import SHARED_DATA, Timings, figure, peer, timings
 from botlab.config import Config
 from botlab.maps.grid import OccupancyGrid
 from botlab.maps.maze import carve, wall_cells
@@ -65,9 +65,7 @@ def _step_multiplier(planner: Planner) -> np.ndarray:
     return mult
 
 
-def _nx_graph(mult: np.ndarray, mpc: float):
-    import networkx as nx
-
+def _nx_graph(nx, mult: np.ndarray, mpc: float):
     h, w = mult.shape
     ok = np.isfinite(mult)
     graph = nx.Graph()
@@ -106,15 +104,13 @@ def _precompute(planner: Planner, grid: OccupancyGrid) -> dict[str, Timings]:
 
 
 def _bench_test(test: GridTest, planner: Planner, plain: Planner, repeats: int, nx_repeats: int) -> dict:
-    import networkx as nx
-    import pyastar2d
-
+    nx, pyastar2d = peer("networkx"), peer("pyastar2d")
     grid = test.grid
     pre = _precompute(planner, grid)
     plain.set_map(grid)
     mult = _step_multiplier(planner)
     weights = mult.astype(np.float32)
-    graph = _nx_graph(mult, grid.meters_per_cell)
+    graph = _nx_graph(nx, mult, grid.meters_per_cell) if nx else None
     mpc = grid.meters_per_cell
     octile = _octile(mpc)
     out = {k: [] for k in ("ours", "ours_no_landmarks", "pyastar2d", "networkx", "path_ours", "path_pyastar2d")}
@@ -138,12 +134,14 @@ def _bench_test(test: GridTest, planner: Planner, plain: Planner, repeats: int, 
             except (nx.NetworkXNoPath, nx.NodeNotFound):
                 pass
 
-        peer = timings(lambda: pyastar2d.astar_path(weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True),
-                       repeats)
-        out["pyastar2d"].append(peer)
-        if found:
-            out["path_pyastar2d"].append(peer)
-        out["networkx"].append(timings(run_nx, nx_repeats, warmup=0))
+        if pyastar2d:
+            pya = timings(lambda: pyastar2d.astar_path(weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True),
+                          repeats)
+            out["pyastar2d"].append(pya)
+            if found:
+                out["path_pyastar2d"].append(pya)
+        if nx:
+            out["networkx"].append(timings(run_nx, nx_repeats, warmup=0))
     merged = {k: sum(v[1:], v[0]) if v else None for k, v in out.items()}
     return {**merged, "precompute": pre, "cells": grid.width * grid.height}
 
@@ -313,8 +311,7 @@ def _update_only(planner: Planner, grid: OccupancyGrid, plan, repeats: int = 7) 
 
 
 def _big_figures(config: Config, quick: bool) -> list[dict]:
-    import pyastar2d
-
+    pyastar2d = peer("pyastar2d")
     figures = []
     radius = config.planner.robot_radius
     for name, make in (("maze", big_maze), ("building", big_building)):
@@ -328,23 +325,25 @@ def _big_figures(config: Config, quick: bool) -> list[dict]:
                   "landmarks": planner.n_landmarks}
         pairs = _pairs(planner, 2 if quick else 4)
         repeats = 1 if quick else 3
-        ours = plain_t = peer = None
+        ours = plain_t = pya = None
         for start, goal in pairs:
             a = timings(lambda: planner.plan(start, goal), repeats)
             b = timings(lambda: plain.plan(start, goal), repeats)
             s = world_to_cell32(*start, 0.0, 0.0, grid.meters_per_cell)
             g = world_to_cell32(*goal, 0.0, 0.0, grid.meters_per_cell)
-            c = timings(lambda: pyastar2d.astar_path(weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True),
-                        repeats)
-            ours, plain_t, peer = (a, b, c) if ours is None else (ours + a, plain_t + b, peer + c)
+            c = (timings(lambda: pyastar2d.astar_path(weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True),
+                         repeats) if pyastar2d else None)
+            ours, plain_t = (a, b) if ours is None else (ours + a, plain_t + b)
+            pya = c if pya is None else (pya + c if c is not None else None)
         pp = {**params, "pairs": len(pairs), "repeats": repeats}
-        peers = {"pyastar2d": figure(f"pyastar2d {name}", peer, "ms", scale=1e3, params=pp),
-                 "botlab without landmarks": figure(f"botlab without landmarks {name}", plain_t, "ms", scale=1e3,
+        peers = {"botlab without landmarks": figure(f"botlab without landmarks {name}", plain_t, "ms", scale=1e3,
                                                     params=pp)}
+        if pya is not None:
+            peers["pyastar2d"] = figure(f"pyastar2d {name}", pya, "ms", scale=1e3, params=pp)
         fig = figure(f"astar {name} 2000x2000: plan time", ours, "ms", scale=1e3, params=pp, peers=peers,
                      precompute={k: figure(k, t, "ms", scale=1e3) for k, t in pre.items()})
-        fig["speedup_vs_pyastar2d"] = _ratio(peers["pyastar2d"], fig)
-        fig["speedup_vs_pyastar2d_without_landmarks"] = _ratio(peers["pyastar2d"], peers["botlab without landmarks"])
+        fig["speedup_vs_pyastar2d"] = _ratio(peers.get("pyastar2d"), fig)
+        fig["speedup_vs_pyastar2d_without_landmarks"] = _ratio(peers.get("pyastar2d"), peers["botlab without landmarks"])
         figures.append(fig)
         far = planner.plan(*pairs[0])
         for kind in ("block", "open"):

@@ -36,7 +36,7 @@ import numpy as np
 
 import mbot_lcm_msgs as msgs
 from botlab.bench import nav2
-from botlab.bench.common import Timings, figure, timings
+from botlab.bench.common import Timings, figure, peer, timings
 from botlab.config import Config
 from botlab.messages import channels
 from botlab.runtime.lcmlog import read_events
@@ -331,11 +331,7 @@ def localization_error(config: Config, quick: bool) -> list[dict]:
                            mode="localization-only", grid=grid, num_particles=n)
         odo, true, scans = _read_drive(log)
         peers_xy, peers_th = {}, {}
-        try:
-            import amcl  # noqa: F401
-            peer_beams = [NAV2_BEAMS]
-        except ImportError:
-            peer_beams = []
+        peer_beams = [NAV2_BEAMS] if peer("amcl") else []
         for beams in peer_beams:
             t, est, wall, used = _amcl_track(config, odo, scans, grid, n, beams)
             _, e_xy, e_th = pose_errors(t, est, true[:, 0], true[:, 1:])
