@@ -8,7 +8,7 @@ import inspect
 import sys
 
 from botlab.bench import BENCHES
-from botlab.bench.common import result, to_markdown
+from botlab.bench.common import machine, result, to_markdown
 from botlab.cli.common import add_json, config_from_args, emit
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_open
@@ -63,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
         extra = [k for k in options if k not in accepted]
         if extra:
             raise BotlabError(f"bench {n} takes no --{extra[0].rstrip('_')}")
-        results.append(result(n, module.run(config, quick=args.quick, **options)))
+        started = machine()
+        results.append(result(n, module.run(config, quick=args.quick, **options), started))
         for line in results[-1]["missing_peers"]:
             print(f"botlab: bench {n}: {line}", file=sys.stderr)
     out = results[0] if len(results) == 1 else {"bench": "all", "results": results}
