@@ -67,3 +67,23 @@ def test_the_watch_counts_only_botlab_kernels():
         other(3)
         _kernel()(3)
     assert seen == ["botlab.fake_kernels"] and w.kernels == 1 and w.seconds > 0
+
+
+def test_each_source_version_has_its_own_index_and_old_ones_go():
+    """An index written by other sources (another branch) is never read: unpickling it could
+    name types that no longer exist. The kernel's files of other versions are removed."""
+    from pathlib import Path
+
+    from numba.core import caching
+
+    from botlab.sim import robot
+
+    func = robot.arc_step.py_func
+    locator = next(loc for cls in caching.CacheImpl._locator_classes
+                   if (loc := cls.from_function(func, func.__code__.co_filename)) is not None)
+    cache_dir = Path(locator.get_cache_path())
+    stale = cache_dir / f"robot.{func.__qualname__}-{func.__code__.co_firstlineno}-000000000000.py311.nbi"
+    stale.write_bytes(b"an index of other sources")
+    tag = locator.get_disambiguator()
+    assert tag.endswith(source_stamp(Path(func.__code__.co_filename)).hex()[:12])
+    assert not stale.exists()

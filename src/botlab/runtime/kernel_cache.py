@@ -94,16 +94,40 @@ def source_stamp(path: Path) -> bytes:
     return h.digest()
 
 
+def _remove_other_versions(cache_dir: Path, prefix: str, tag: str) -> None:
+    """Delete the cached files of one kernel (``{prefix}-*.py*.nbi`` / ``.nbc``, prefix
+    ``module.qualname``) written by other source versions or at other lines."""
+    for old in cache_dir.glob(f"{prefix}-*.py*.nb[ic]"):
+        if f"-{tag}." in old.name:
+            continue
+        try:
+            old.unlink()
+        except OSError:
+            pass   # another process removed it first
+
+
 def _locator(base: type, folder: Path, name: str) -> type:
     class Locator(base):
         def get_source_stamp(self):
             return source_stamp(Path(self._py_file))
 
+        def get_disambiguator(self):
+            # One index file per source version: an index written by other sources (another
+            # branch, an older checkout) is never unpickled, so the types it names (a record
+            # since renamed) need not exist here; the files of other versions are removed.
+            tag = f"{super().get_disambiguator()}-{self.get_source_stamp().hex()[:12]}"
+            prefix = f"{Path(self._py_file).stem}.{self._qualname}"
+            _remove_other_versions(Path(self.get_cache_path()), prefix, tag)
+            return tag
+
         @classmethod
         def from_function(cls, py_func, py_file):
             if not Path(os.path.abspath(py_file)).is_relative_to(folder):
                 return None
-            return super().from_function(py_func, py_file)
+            self = super().from_function(py_func, py_file)
+            if self is not None:
+                self._qualname = getattr(py_func, "__qualname__", py_func.__name__)
+            return self
 
     Locator.__name__ = Locator.__qualname__ = f"{name}{base.__name__}"
     return Locator
