@@ -20,6 +20,7 @@ mode a heading error beyond ``2 smooth_heading_limit`` while driving stops it to
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -49,7 +50,8 @@ def forward_speed(distance_to_stop: float, cfg: MotionControllerConfig) -> float
     return min(max(cfg.straight_kp * distance_to_stop, cfg.min_forward_speed), cfg.max_forward_speed)
 
 
-def bearing(frm: tuple[float, float], to: tuple[float, float]) -> float:
+def bearing(frm: Sequence[float], to: Sequence[float]) -> float:
+    """Direction (rad) from point ``frm`` to point ``to`` (their first two coordinates)."""
     return math.atan2(to[1] - frm[1], to[0] - frm[0])
 
 
@@ -89,7 +91,7 @@ class MotionController:
 
     def set_path(self, path: list[Pose], pose: Pose) -> None:
         """Replace the path (the first pose is the start); an empty path stops."""
-        self.path = [tuple(map(float, p)) for p in path]
+        self.path = [(float(p[0]), float(p[1]), float(p[2])) for p in path]
         self.index = 0
         self.segment_start = (pose[0], pose[1])
         self.phase = Phase.TURN if self.path else Phase.IDLE

@@ -17,6 +17,7 @@ the controller stops and sends (0, 0) instead.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import mbot_lcm_msgs as msgs
@@ -48,7 +49,7 @@ class MotionControllerNode(Node):
         self.subscribe(channels.MBOT_IMU, msgs.mbot_imu_t, lambda m: self.slip.on_gyro(float(m.gyro[2])))
         for ch in (channels.SLAM_POSE, channels.ODOMETRY, channels.TRUE_POSE):
             self.subscribe(ch, msgs.pose_xyt_t if ch != channels.ODOMETRY else msgs.odometry_t,
-                           lambda m, ch=ch: self._on_pose(ch, m))
+                           functools.partial(self._on_pose, ch))
         self.subscribe(channels.CONTROLLER_PATH, msgs.robot_path_t, self._on_path)
         self.every(1.0 / config.motion_controller.rate_hz, self._tick, "motion_controller")
 

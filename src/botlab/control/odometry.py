@@ -52,11 +52,12 @@ class GyroBias:
     count: int = 0
 
     def __post_init__(self) -> None:
-        self._window: deque[float] = deque(maxlen=max(1, self.samples))
+        self._capacity = max(1, self.samples)
+        self._window: deque[float] = deque(maxlen=self._capacity)
         self._sum = 0.0
 
     def add(self, rate: float) -> None:
-        if len(self._window) == self._window.maxlen:
+        if len(self._window) == self._capacity:
             self._sum -= self._window[0]
         self._window.append(rate)
         self._sum += rate
@@ -65,7 +66,7 @@ class GyroBias:
 
     @property
     def ready(self) -> bool:
-        return len(self._window) >= min(self.min_samples, self._window.maxlen)
+        return len(self._window) >= min(self.min_samples, self._capacity)
 
 
 class Odometry:

@@ -102,6 +102,7 @@ class PathRunNode(Node):
     def _integrate(self) -> None:
         """Advance both odometries by the pending encoder interval, with the gyro sample of the
         same stamp when there is one (the firmware reads both in one step)."""
+        assert self._pending is not None  # both callers check that an interval is pending
         _, dt, dl, dr = self._pending
         self._pending = None
         gyro_z = self._gyro[1] if self._gyro is not None else None

@@ -371,7 +371,7 @@ class Hub:
 
     def _decode(self, channel: str, msg_type: type, data: bytes):
         try:
-            return msg_type.decode(data)
+            return msg_type.decode(data)  # type: ignore[attr-defined]  # lcm-gen classes are unchecked
         except Exception:  # lcm-gen raises ValueError or struct.error on a bad message
             self.decode_errors[channel] = self.decode_errors.get(channel, 0) + 1
             return None

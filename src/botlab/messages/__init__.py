@@ -45,7 +45,7 @@ CHANNEL_TYPES: dict[str, type] = {
 
 def fingerprint(t: type) -> bytes:
     """The 8-byte fingerprint that starts every encoded message of type ``t``."""
-    return t._get_packed_fingerprint()
+    return t._get_packed_fingerprint()  # type: ignore[attr-defined]  # lcm-gen classes are unchecked
 
 
 _BY_FINGERPRINT: dict[bytes, list[type]] = {}

@@ -287,6 +287,7 @@ def run_grid_test(test: GridTest, planner: Planner, repeats: int = 1,
             plan = planner.plan(start, goal)
             dt = (clock() - t0) / 1000.0
             (success if plan.found else fail).append(dt)
+        assert plan is not None  # planned at least once
         found, correct, message = _judge(case, plan.path, test.grid, planner.robot_radius)
         results.append(CaseResult(case, found, correct, message, plan.path.path_length,
                                   plan.expanded, plan.reason))

@@ -75,6 +75,7 @@ def wander_step(state: WanderState, ranges, angles_ccw, heading: float,
     if r.size == 0:
         return 0.0, 0.0
     if state.driving:
+        assert state.heading is not None  # chosen before driving starts
         if clear_ahead(r, a, p) > p.stop_distance + p.robot_radius:
             err = wrap_angle(state.heading - heading)
             return p.forward_speed, max(-0.5, min(0.5, 2.0 * err))

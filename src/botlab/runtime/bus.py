@@ -33,7 +33,7 @@ class Bus:
     def __init__(self, url: str = MEMQ) -> None:
         self.url = url
         try:
-            self.lc = lcm.LCM(url)
+            self.lc: lcm.LCM | _ClosedLCM = lcm.LCM(url)
         except Exception as exc:  # lcm raises a bare RuntimeError / IOError
             raise RuntimeError(f"cannot open LCM at {url}: {exc}") from None
         self.decode_errors: Counter[str] = Counter()
@@ -61,7 +61,7 @@ class Bus:
 
         def on_raw(ch: str, data: bytes) -> None:
             try:
-                msg = msg_type.decode(data)
+                msg = msg_type.decode(data)  # type: ignore[attr-defined]  # lcm-gen classes are unchecked
             except Exception as exc:  # lcm-gen raises ValueError or struct.error
                 self._decode_failed(ch, msg_type, exc)
                 return

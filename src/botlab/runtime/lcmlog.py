@@ -125,12 +125,13 @@ class LogWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         remove_stale_temps(self.path)
         self._tmp = self.path.with_name(f"{temp_prefix(self.path)}tmp")
-        self._log = lcm.EventLog(str(self._tmp), "w", overwrite=True)
+        self._log: lcm.EventLog | None = lcm.EventLog(str(self._tmp), "w", overwrite=True)
         self.keep = keep
         self.count = 0
         _OPEN.append(self)
 
     def write(self, channel: str, data: bytes, utime: int) -> None:
+        assert self._log is not None, f"{self.path}: written after close"
         self._log.write_event(int(utime), channel, bytes(data))
         self.count += 1
 
@@ -197,7 +198,8 @@ def log_info(path: str | Path) -> dict:
     reader = LogReader(Path(path))
     chans: dict[str, ChannelInfo] = {}
     types: dict[str, Counter] = {}
-    first = last = None
+    first: int | None = None
+    last: int | None = None
     total = 0
     for ev in reader:
         total += 1
@@ -217,7 +219,7 @@ def log_info(path: str | Path) -> dict:
     return {
         "file": str(path),
         "events": total,
-        "duration_s": ((last - first) / 1e6) if total else 0.0,
+        "duration_s": ((last - first) / 1e6) if first is not None and last is not None else 0.0,
         "start_utime": first,
         "channels": [
             {"channel": c.channel, "type": c.type, "count": c.count,

@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import heapq
 from collections.abc import Callable, Iterable
+from typing import TypeVar
 
 from botlab.runtime.bus import MEMQ, Bus
 from botlab.runtime.node import Node
+
+N = TypeVar("N", bound=Node)
 
 
 class LockstepRunner:
@@ -35,7 +38,7 @@ class LockstepRunner:
     def clock(self) -> int:
         return self.utime
 
-    def add(self, node: Node) -> Node:
+    def add(self, node: N) -> N:
         """Attach a node; its timers first fire one period after the current time."""
         token = self._tokens[id(node)] = object()
 

@@ -216,12 +216,14 @@ class FaultInjector(Node):
     def _kill(self, utime: int) -> None:
         name = self.f.restart_node
         entry = self.restartable[name]
+        assert self.runner is not None  # __init__ refuses a restart without the runner
         self.runner.remove(entry.node)
         self.restarts.append({"node": name, "died_s": round((utime - self._t0) / 1e6, 3)})
         self.call_at(utime + round(self.f.restart_downtime * 1e6), self._revive)
 
     def _revive(self, utime: int) -> None:
         entry = self.restartable[self.f.restart_node]
+        assert self.runner is not None  # __init__ refuses a restart without the runner
         entry.node = self.runner.add(entry.factory())
         entry.on_restart(entry.node)
         self.restarts[-1]["restarted_s"] = round((utime - self._t0) / 1e6, 3)
@@ -289,7 +291,7 @@ def _message_faults(runner: LockstepRunner, config: Config,
     late = channel_list(f.delay_channels, "faults.delay_channels") if f.delay > 0 or f.delay_jitter > 0 else ()
     if not (lidar.active or lose or late):
         return None, None
-    faults = MessageFaults.install(runner, rng.integers(2**63))
+    faults = MessageFaults.install(runner, int(rng.integers(2**63)))
     if lidar.active:
         faults.transform(channels.LIDAR, lidar)
     faults.lose(lose, f.lose_probability)

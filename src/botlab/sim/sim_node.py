@@ -73,6 +73,7 @@ class SimNode(Node):
                 self.publish(channels.LIDAR, lidar_msg(scan.utime, scan.ranges, scan.thetas, scan.times,
                                                        scan.intensities))
         r = self.reading
+        assert r is not None  # start sets it before the first tick
         self._duty = self.firmware.step(utime, r.left_ticks, r.right_ticks, r.gyro[2])
         self._publish_readings(utime, r)
 
