@@ -390,7 +390,7 @@ class Config:
         """A copy with whole sections or ``section={key: value}`` changes applied (validated)."""
         data = self.to_dict()
         for name, changes in sections.items():
-            if dataclasses.is_dataclass(changes):
+            if dataclasses.is_dataclass(changes) and not isinstance(changes, type):
                 changes = dataclasses.asdict(changes)
             _merge(data, {name: changes}, "")
         return from_dict(data)

@@ -176,8 +176,9 @@ class Trace(Points):
         if not len(poses):
             return
         x, y, th = poses[:, 1], poses[:, 2], poses[:, 3]
-        first = self._last is None
-        px, py, pth, s0, a0 = (x[0], y[0], th[0], 0.0, 0.0) if first else self._last
+        last = self._last
+        first = last is None
+        px, py, pth, s0, a0 = (x[0], y[0], th[0], 0.0, 0.0) if last is None else last
         s = s0 + np.cumsum(np.hypot(np.diff(x, prepend=px), np.diff(y, prepend=py)))
         a = a0 + np.cumsum(np.abs(wrap_angle(np.diff(th, prepend=pth))))
         sb, ab = np.floor(s / TRACE_MIN_STEP), np.floor(a / TRACE_MIN_TURN)
@@ -415,17 +416,17 @@ class Hub:
             self.decode_errors[channels.SLAM_MAP] = self.decode_errors.get(channels.SLAM_MAP, 0) + 1
             return
         cells = np.asarray(m.cells, np.int8).reshape(m.height, m.width)
-        self.grid = OccupancyGrid(float(m.origin_x), float(m.origin_y), float(m.meters_per_cell), cells)
+        grid = self.grid = OccupancyGrid(float(m.origin_x), float(m.origin_y), float(m.meters_per_cell), cells)
         meta = {"utime": int(m.utime), "origin_x": float(m.origin_x), "origin_y": float(m.origin_y),
                 "meters_per_cell": float(m.meters_per_cell), "width": int(m.width), "height": int(m.height)}
         self.slots["map"].set(meta, {"cells": cells})
-        self._update_distance(meta)
-        self._update_frontiers()
+        self._update_distance(grid, meta)
+        self._update_frontiers(grid)
 
-    def _update_distance(self, meta: dict[str, Any]) -> None:
+    def _update_distance(self, grid: OccupancyGrid, meta: dict[str, Any]) -> None:
         """Distance to the nearest obstacle per cell, as the planner sees the map; sent as
         whole cells (uint8, 255 and beyond clipped) with the scale in ``meters_per_cell``."""
-        grid, planner = self.grid, self.config.planner
+        planner = self.config.planner
         dist = obstacle_distances(grid.cells, 1.0, planner.unknown_is_obstacle)
         self.slots["distance"].set(
             dict(meta, robot_radius=planner.robot_radius,
@@ -433,12 +434,12 @@ class Hub:
                  min_distance=planner.min_distance_to_obstacle),
             {"distance": np.minimum(dist, 255).astype(np.uint8)})
 
-    def _update_frontiers(self) -> None:
+    def _update_frontiers(self, grid: OccupancyGrid) -> None:
         """The frontier cells exploration would consider (centres, metres), and each
         frontier's centroid."""
-        found = find_frontiers(self.grid, self.config.exploration.min_frontier_length)
+        found = find_frontiers(grid, self.config.exploration.min_frontier_length)
         cells = np.concatenate([f.cells for f in found]) if found else np.zeros((0, 2), int)
-        x, y = self.grid.cell_to_world(cells[:, 0], cells[:, 1])
+        x, y = grid.cell_to_world(cells[:, 0], cells[:, 1])
         self.slots["frontiers"].set(
             {"available": True, "count": len(found),
              "centroids": [[round(f.centroid[0], 3), round(f.centroid[1], 3)] for f in found]},
@@ -521,8 +522,9 @@ class Hub:
         alerts = []
         radius = self.config.robot.radius
         src = next((ch for ch in LASER_POSE_ORDER if ch in self.poses), None)
-        if self.grid is not None and src is not None:
-            d = occupied_distance(self.grid, *self.pose(src)[:2], radius)
+        pose = self.pose(src) if src is not None else None
+        if self.grid is not None and src is not None and pose is not None:
+            d = occupied_distance(self.grid, pose[0], pose[1], radius)
             if d < radius:
                 alerts.append({"kind": "collision", "pose": src,
                                "message": f"collision: a wall {d * 100:.0f} cm from the robot's centre "
@@ -588,13 +590,13 @@ class Hub:
                 blobs[f"trace.{ch}"] = pts
                 view.cursors[ch] = trace.end
         series = {}
-        for name, pts in self.series.items():
+        for name, samples in self.series.items():
             cursor = view.series.get(name, 0)
-            if pts.end != cursor:
-                start, arr = pts.since(cursor)
+            if samples.end != cursor:
+                start, arr = samples.since(cursor)
                 series[name] = {"from": start, "count": int(len(arr)), "reset": start != cursor}
                 blobs[f"series.{name}"] = arr
-                view.series[name] = pts.end
+                view.series[name] = samples.end
         header.update(layers=layers, traces=traces, series=series, poses=self.poses,
                       exploration={"states": {str(k): v for k, v in self.exploration.items()},
                                    "last": self.exploration_last,

@@ -29,7 +29,7 @@ MAGIC = b"BLG1"
 MAX_DEPTH = 4
 _STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
 # The dtypes a blob may have (what the page maps onto typed arrays).
-DTYPES = {"f4": np.dtype("<f4"), "i1": np.dtype("i1"), "u1": np.dtype("u1"), "i4": np.dtype("<i4")}
+DTYPES: dict[str, np.dtype] = {"f4": np.dtype("<f4"), "i1": np.dtype("i1"), "u1": np.dtype("u1"), "i4": np.dtype("<i4")}
 
 
 class ProtocolError(ValueError):

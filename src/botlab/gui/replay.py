@@ -28,7 +28,8 @@ class LogIndex:
         reader = LogReader(Path(path))
         times: dict[str, list[int]] = {}
         datas: dict[str, list[bytes]] = {}
-        first = last = None
+        first: int | None = None
+        last: int | None = None
         for ev in reader:
             # A log is in reception order; its span is from its earliest to its latest stamp.
             first = ev.timestamp if first is None else min(first, ev.timestamp)
@@ -37,7 +38,7 @@ class LogIndex:
             if ch in SUBSCRIBED:
                 times.setdefault(ch, []).append(ev.timestamp)
                 datas.setdefault(ch, []).append(ev.data)
-        if first is None:
+        if first is None or last is None:  # both set by the first event
             raise LogError(f"{path}: the log holds no events" + (f" ({reader.problem()})" if reader.error else ""))
         self.path = Path(path)
         self.problem = reader.problem()
@@ -125,7 +126,7 @@ class ReplayPlayer:
             return
         idx = self.index
         new_t = min(idx.end, self.t + int(wall_dt * self.speed * 1e6))
-        events = []
+        events: list[tuple[int, str, bytes]] = []
         for ch, times in idx.times.items():
             i = self._next[ch]
             j = int(np.searchsorted(times, new_t, side="right"))

@@ -545,6 +545,7 @@ def start_in_thread(config: Config, *, runner: LockstepRunner | None = None, url
             runner.add(bridge)
             mode = "sim"
         else:
+            assert url is not None  # exactly one of the three was given
             rt = RealtimeRunner([bridge], url=url)
             t = threading.Thread(target=rt.run, kwargs={"install_signals": False},
                                  name="gui-lcm", daemon=True)

@@ -106,7 +106,7 @@ def _remove_other_versions(cache_dir: Path, prefix: str, tag: str) -> None:
             pass   # another process removed it first
 
 
-def _locator(base: type, folder: Path, name: str) -> type:
+def _locator(base: type, folder: Path, name: str) -> type[object]:
     class Locator(base):
         def get_source_stamp(self):
             return source_stamp(Path(self._py_file))
