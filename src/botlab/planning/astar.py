@@ -669,15 +669,16 @@ class Planner:
         self.n_landmarks = landmarks
         self.grid: OccupancyGrid | None = None
         self.distances: ObstacleDistanceGrid | None = None
-        self.regions: np.ndarray | None = None
+        # the map's arrays, empty until set_map (every use goes through _require_map first)
+        self.regions: np.ndarray = np.zeros((0, 0), np.int32)
         self.landmarks: np.ndarray = _NO_LANDMARKS  # (k, cells) costs from the landmarks
         self._n_regions = 0
         self._landmarks_ready = True
         self._auto_landmarks = True
-        self._cells: np.ndarray | None = None  # the map the distances were made from
-        self._dist: np.ndarray | None = None
+        self._cells: np.ndarray = np.zeros((0, 0), np.int8)  # the map the distances were made from
+        self._dist: np.ndarray = np.zeros((0, 0))
         self._version: object = None
-        self._ws: Workspace | None = None
+        self._ws = Workspace(0)
 
     @classmethod
     def from_config(cls, config: Config, robot_radius: float | None = None) -> "Planner":
@@ -694,7 +695,7 @@ class Planner:
         self.grid = grid
         if self.distances is not None and key == self._version:
             return False
-        same_cells = (self.distances is not None and self._cells is not None and self._cells.shape == grid.cells.shape
+        same_cells = (self.distances is not None and self._cells.shape == grid.cells.shape
                       and (self.distances.origin_x, self.distances.origin_y, self.distances.meters_per_cell)
                       == (grid.origin_x, grid.origin_y, grid.meters_per_cell))
         self._version = key
@@ -705,7 +706,7 @@ class Planner:
             obstacle_distances(grid.cells, grid.meters_per_cell, self.unknown_is_obstacle))
         self._dist = self.distances.distances
         self._cells = grid.cells.copy()
-        if self._ws is None or self._ws.g.size != self._dist.size:
+        if self._ws.g.size != self._dist.size:
             self._ws = Workspace(self._dist.size)
         self._label()
         self._landmarks_ready = self.n_landmarks <= 0
@@ -722,6 +723,7 @@ class Planner:
         landmark bounds still hold); otherwise they are dropped and plans use the octile
         heuristic until :meth:`prepare` is called, so no plan waits for the floods. Returns
         whether anything changed."""
+        self._require_map()
         changed = self._cells != grid.cells
         if not changed.any():
             return False
@@ -774,13 +776,18 @@ class Planner:
     def _flood(self, sources: np.ndarray) -> np.ndarray:
         """Dijkstra costs from the nearest of ``sources`` (flat cells) to every cell."""
         ws = self._ws
-        ws.search(self._dist, self.distances.meters_per_cell, self.params, sources, -1, _NO_MASK)
+        ws.search(self._dist, self._require_map().meters_per_cell, self.params, sources, -1, _NO_MASK)
         return np.where(ws.reached(), ws.g, np.inf)
 
     def _require_map(self) -> ObstacleDistanceGrid:
         if self.distances is None:
             raise RuntimeError("Planner.set_map must be called before planning")
         return self.distances
+
+    def _require_grid(self) -> OccupancyGrid:
+        self._require_map()
+        assert self.grid is not None  # set_map sets it with the distances
+        return self.grid
 
     def check(self, x: float, y: float, what: str) -> tuple[tuple[int, int], str]:
         """The cell of world point (x, y), and why no path can end there ('' when one can)."""
@@ -795,7 +802,7 @@ class Planner:
         d = float(self._dist[cy, cx])
         if d > self.params.threshold:
             return (cx, cy), ""
-        value = int(self.grid.cells[cy, cx])
+        value = int(self._require_grid().cells[cy, cx])
         if value > 0:
             return (cx, cy), f"{what} ({x:.3f}, {y:.3f}) is in a wall (cell ({cx}, {cy}) has log-odds {value})"
         if value == 0 and self.unknown_is_obstacle:
@@ -838,10 +845,10 @@ class Planner:
         _cell, why = self.check(pose[0], pose[1], "start")
         if not why:
             return tuple(pose)
-        dg = self.distances
+        dg = self._require_map()
         ok = dg.distances > self.params.threshold
         if self.unknown_is_obstacle:
-            ok &= self.grid.cells < 0
+            ok &= self._require_grid().cells < 0
         ys, xs = np.nonzero(ok)
         if len(xs) == 0:
             return None
@@ -926,7 +933,7 @@ class Planner:
         return self._poses_plan(flat, float(self._ws.g[end]), expanded, start, goal, utime)
 
     def _poses_plan(self, flat: np.ndarray, cost: float, expanded: int, start, goal, utime: int) -> Plan:
-        dg = self.distances
+        dg = self._require_map()
         poses = _poses(flat, self._dist, self._dist.shape[1], dg.meters_per_cell, dg.origin_x,
                        dg.origin_y, self.params.threshold, self.params.max_distance_with_cost,
                        start[0], start[1], start[2], goal[0], goal[1], goal[2])

@@ -231,8 +231,8 @@ class Exploration:
     def _at_rest(self, pose, utime: int, slot: str = "home") -> bool:
         """Whether the robot has moved less than 5 mm and 0.02 rad for ``settle_time`` seconds
         since the path was sent (each ``slot``, one per question asked, keeps its own rest)."""
-        last = self._rest.get(slot)
-        last = last[0] if last else None
+        rest = self._rest.get(slot)
+        last = rest[0] if rest else None
         if last is None or math.hypot(pose[0] - last[0], pose[1] - last[1]) > 0.005 \
                 or abs(wrap_angle(pose[2] - last[2])) > 0.02:
             self._rest[slot] = (pose, utime)
@@ -423,6 +423,7 @@ class Exploration:
     def _go(self, choice: Choice, pose, utime: int) -> Decision:
         """Follow the path to the chosen frontier target."""
         target, path = choice.target, choice.path
+        assert target is not None and path is not None  # a choice with a path has its target
         self._unreachable_since = None
         target.since_utime = target.progress_utime = utime
         target.best_distance = math.hypot(pose[0] - target.x, pose[1] - target.y)
@@ -432,6 +433,7 @@ class Exploration:
         return self._decision(self._send(path, utime), f"to a frontier at ({target.x:.2f}, {target.y:.2f})")
 
     def _return_home(self, utime: int, grid: OccupancyGrid, pose, changed: bool, reason: str = "") -> Decision:
+        assert self.home is not None  # set by the first update
         hx, hy, _ = self.home
         gx, gy, _ = self.goal or self.home
         d = math.hypot(pose[0] - gx, pose[1] - gy)
@@ -468,6 +470,7 @@ class Exploration:
         ends ``home_backoff`` m short of the start (:attr:`goal`): the robot comes at the wall
         head on, and stopping past the start would touch it."""
         home = self.home
+        assert home is not None  # set by the first update
         self.goal = home
         plan = self._plan(pose, home, utime)
         if plan.found or self.planner.check(home[0], home[1], "home")[1] == "":
@@ -498,6 +501,7 @@ class Exploration:
         """Whether the straight segment from ``home`` to ``other`` keeps ``home_clearance`` from
         obstacles (home's own cell excepted)."""
         dg = self.planner.distances
+        assert dg is not None  # the update that set home gave the planner its map
         a = dg.world_to_cell(home[0], home[1])
         b = dg.world_to_cell(other[0], other[1])
         return segment_clear(dg.distances, a, b, self.stretch_params, skip_first=True)
