@@ -106,7 +106,9 @@ def test_gui_prints_its_address_and_serves_the_final_state_until_ctrl_c(tmp_path
         with urllib.request.urlopen(url.replace("0.0.0.0", "127.0.0.1"), timeout=10) as page:
             assert page.status == 200                  # still serving after the mission
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=30) == 0
+        # the page request may have started compiling the planner's kernels (a cold cache): the
+        # command ends once that is done
+        assert proc.wait(timeout=180) == 0
     finally:
         proc.kill()
 
