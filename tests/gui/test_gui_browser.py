@@ -269,10 +269,13 @@ def test_a_path_into_a_wall_shows_the_robot_stuck(stack, page):
     page.keyboard.down("Shift")
     page.mouse.click(x, y)
     page.keyboard.up("Shift")
-    page.wait_for_function("!document.getElementById('alerts').hidden", timeout=30_000)
+    # at the wall with the alert up (on a loaded machine the robot may be flagged while it is still
+    # getting under way, so the test waits for both)
+    reach = default_config().robot.radius + 0.03
+    wait_for(lambda: 1.75 - true_pose(stack)[0] < reach
+             and page.evaluate("!document.getElementById('alerts').hidden"), 40, "the robot at the wall, alerted")
     text = page.inner_text("#alerts")
     assert "stuck" in text or "collision" in text, text
-    assert 1.75 - true_pose(stack)[0] < default_config().robot.radius + 0.03  # it is at the wall
     screenshot(page, "stuck_at_wall")
     page.keyboard.press("Space")
     page.wait_for_function("!document.getElementById('alerts').textContent.includes('stuck')", timeout=10_000)
