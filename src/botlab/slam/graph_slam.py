@@ -156,8 +156,9 @@ class GraphSlam:
             self._poses = np.concatenate((self._poses, np.empty_like(self._poses)))
         self._poses[i] = self.graph.pose(i)
         self._insert(i, points)
-        if i % g.loop_every == 0 and self._close_loops(i):
-            self.map_version += 1
+        self.map_version += 1   # the node's scan goes into the map (grid), a closed loop rebuilds it
+        if i % g.loop_every == 0:
+            self._close_loops(i)
         pose = tuple(float(v) for v in self._poses[i])
         self._correction = compose(pose, inverse(local))
         return SlamResult(scan.end_time, pose, True, None, False, True)
