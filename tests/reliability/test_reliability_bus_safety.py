@@ -299,8 +299,12 @@ def test_the_stack_in_its_own_processes_survives_every_hostile_message():
     w = Watch()
     w.true, w.slam = true, own
     error = pose_error(w, hostile_end + 2_000_000)
-    speeds = [math.dist(a[1:], b[1:]) / max(1e-6, (b[0] - a[0]) / 1e6) for a, b in zip(true, true[1:])
-              if b[0] - a[0] > 50_000]
+    speeds, last = [], None   # over steps of at least 50 ms (TRUE_POSE comes every 20 ms)
+    for sample in true:
+        if last is None or sample[0] - last[0] > 50_000:
+            if last is not None:
+                speeds.append(math.dist(last[1:], sample[1:]) / ((sample[0] - last[0]) / 1e6))
+            last = sample
     figures = {"bus": "udpm", "kinds": len(HOSTILE), "slam_error_after_m": round(error, 4),
                "moved_during_and_after_m": round(moved(true, start, 2**62), 3),
                "moved_last_10_s_m": round(moved(true, hostile_end, 2**62), 3),

@@ -59,7 +59,8 @@ class Child:
     rss: list[int] = field(default_factory=list)
 
     def start(self) -> None:
-        self.proc = subprocess.Popen(self.argv, stdin=subprocess.DEVNULL)
+        # a node's own summary goes to stderr: stdout is the launch's (its --json)
+        self.proc = subprocess.Popen(self.argv, stdin=subprocess.DEVNULL, stdout=sys.stderr)
 
     def report(self, warmup: int) -> dict:
         settled = self.rss[warmup:] or self.rss
