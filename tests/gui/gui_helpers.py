@@ -3,6 +3,8 @@ a lockstep simulation paced to real time, the browser's settings, and screenshot
 
 from __future__ import annotations
 
+import time
+
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -90,3 +92,14 @@ def screenshot(page, name: str) -> Path:
     path = ARTIFACTS / f"{name}.png"
     page.screenshot(path=str(path))
     return path
+
+
+def wait_for(predicate, timeout: float, what: str, poll: float = 0.1):
+    """``predicate()``'s first truthy value, polled until ``timeout`` s (AssertionError naming ``what``)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")

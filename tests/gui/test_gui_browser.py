@@ -5,7 +5,6 @@ replayed log's slider moves the robot. Screenshots go to artifacts/gui/."""
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -21,21 +20,11 @@ from botlab.runtime.recorder import LogRecorder
 from botlab.sim.sim_node import SimNode
 from botlab.sim.worlds import load_world
 from botlab.slam.slam_node import SlamNode
-from gui_helpers import canvas_changes, new_page, screenshot, serve
+from gui_helpers import canvas_changes, new_page, screenshot, wait_for, serve
 
 pytestmark = pytest.mark.browser
 WORLD = "square"  # a 2.5 m room round a central block, the robot at (0, 0) facing +x
 VIEWPORT = {"width": 1280, "height": 860}
-
-
-def wait_for(predicate, timeout: float, what: str, poll: float = 0.1):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(poll)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 @pytest.fixture(scope="module")

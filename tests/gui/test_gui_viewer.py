@@ -22,22 +22,12 @@ from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder
 from gui_fake_robot import FakeRobot, room_grid
-from gui_helpers import canvas_changes, new_page, screenshot
+from gui_helpers import canvas_changes, new_page, screenshot, wait_for
 
 pytestmark = pytest.mark.browser
 VIEWPORT = {"width": 1280, "height": 860}
 SMALL = {"width": 900, "height": 650}
 LAB_LOG = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "botlab" / "logs" / "maebot_convex.log"
-
-
-def wait_for(predicate, timeout: float, what: str, poll: float = 0.1):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(poll)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 def open_page(browser, url, viewport=VIEWPORT, csp=False):
