@@ -42,7 +42,7 @@ from botlab.maps.grid import OccupancyGrid
 from botlab.slam.moving_laser_scan import LidarScan, MovingLaserScan, PoseHistory, moving_laser_scan
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
 from botlab.slam.scan_matcher import Match, Pyramid, Window, refine
-from botlab.slam.slam import GRAPH, MAX_PENDING_SCANS, SlamResult
+from botlab.slam.slam import GRAPH, SlamResult, queue_scan
 from botlab.slam.submaps import Submap, thin
 
 PYRAMID_CACHE = 12  # finished submaps whose search levels are kept
@@ -107,12 +107,7 @@ class GraphSlam:
         return self.process_ready()
 
     def add_scan(self, scan: LidarScan) -> list[SlamResult]:
-        if scan.ranges.size == 0:
-            return []
-        self.pending.append(scan)
-        while len(self.pending) > MAX_PENDING_SCANS:
-            self.pending.popleft()
-            self.dropped_scans += 1
+        self.dropped_scans += queue_scan(self.pending, scan)
         return self.process_ready()
 
     def process_ready(self) -> list[SlamResult]:

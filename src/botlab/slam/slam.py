@@ -49,6 +49,19 @@ MODES = (FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY, GRAPH)
 
 # Scans waiting for their poses beyond this many are dropped, oldest first (a stalled pose stream).
 MAX_PENDING_SCANS = 20
+
+
+def queue_scan(pending: deque, scan: LidarScan) -> int:
+    """Queue ``scan`` to wait for its poses (an empty scan is not queued); the oldest scans
+    beyond MAX_PENDING_SCANS are dropped. Returns how many were dropped."""
+    if scan.ranges.size == 0:
+        return 0
+    pending.append(scan)
+    dropped = 0
+    while len(pending) > MAX_PENDING_SCANS:
+        pending.popleft()
+        dropped += 1
+    return dropped
 # An estimate's move beyond odometry within this many standard deviations of the action
 # model's noise for the motion is the filter's own correction, not a jump.
 JUMP_SIGMAS = 4.0
@@ -166,12 +179,7 @@ class Slam:
         return self.process_ready()
 
     def add_scan(self, scan: LidarScan) -> list[SlamResult]:
-        if scan.ranges.size == 0:
-            return []
-        self.pending.append(scan)
-        while len(self.pending) > MAX_PENDING_SCANS:
-            self.pending.popleft()
-            self.dropped_scans += 1
+        self.dropped_scans += queue_scan(self.pending, scan)
         return self.process_ready()
 
     @property
