@@ -63,6 +63,30 @@ def test_kidnapped_robot_slam_lost_exploration_stops_then_recovers():
     assert m.sim.sim.collisions == 0
 
 
+def test_a_kidnapped_robot_whose_new_place_partly_fits_stays_lost_until_the_fit_holds():
+    # maze:1 seed 0: carried 1.3 m, the new view fits the old place for a scan now and then; SLAM
+    # used to clear "lost" after one scan, exploration drove on the wrong pose into a wall
+    # (before: 1 collision, and in maze:8 a phantom wall mapped that cut off home)
+    cfg = apply_preset(default_config(), "kidnap")
+    m = build_mission(cfg, load_world("maze:1"), 0, None, record=False)
+    install_faults(m.runner, m.config, 0, m.sim.sim)
+    tap = m.runner.add(Tap())
+    m.runner.run_for(40.0)
+    flags = [(t, flag) for t, flag in tap.status if t >= 30e6]
+    lost = [t for t, flag in flags if flag]
+    assert lost and lost[0] <= 31e6
+    # every run of lost scans lasts at least slam.lost_hold (1 s) after its last collapse
+    runs, start = [], None
+    for (t, flag), (t2, _) in zip(flags, flags[1:] + [(flags[-1][0] + 1, False)]):
+        if flag and start is None:
+            start = t
+        if start is not None and not flag:
+            runs.append((start, t))
+            start = None
+    assert runs and all(b - a >= 0.9e6 for a, b in runs)
+    assert m.sim.sim.collisions == 0
+
+
 class _OnStatus(Node):
     def __init__(self, fn) -> None:
         super().__init__()

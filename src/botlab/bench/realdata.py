@@ -5,10 +5,12 @@ For each dataset in ``../shared/data/realdata`` (``NAME.clf.gz``, a CARMEN log, 
 ``NAME.ref.txt`` beside it: ``t x y theta`` per line, the reference trajectory), this imports
 the log (``botlab import carmen``), then runs ``botlab slam`` on it in each mode of
 :data:`MODES`, each in its own process (so that its CPU time and peak memory are its own), and
-scores the run's SLAM_POSE against the reference:
+scores the run's SLAM_POSE against the reference (a graph mode: its final optimized trajectory,
+as graph SLAM is published, with the online SLAM_POSE's ATE beside it):
 
 - ATE (RMSE after the SE(2) alignment that fits best) and Kümmerle et al.'s relative error
-  (:func:`botlab.bridges.metrics.relative_error`: local relations and revisits), with the
+  (:func:`botlab.bridges.metrics.relative_error`: local relations, revisits and consecutive
+  keyframes), with the
   raw odometry's figures as the peer;
 - the largest translational error between consecutive reference poses (a jump of the
   estimate);
@@ -56,11 +58,12 @@ class Mode:
 
     slam_args: tuple[str, ...] = ()
     sets: tuple[str, ...] = ()
+    optimized: bool = False  # scored on the final trajectory (``--out-trajectory``), as graph SLAM is published
 
 
 MODES: dict[str, Mode] = {
     "full": Mode(("--mode", "full")),
-    "graph": Mode(("--mode", "graph")),
+    "graph": Mode(("--mode", "graph"), optimized=True),
 }
 
 
@@ -81,12 +84,14 @@ def cut_log(src: Path, dst: Path, seconds: float) -> None:
             w.write(ev.channel, ev.data, ev.timestamp)
 
 
-def run_slam(config_file: Path, log: Path, mode: Mode, out_map: Path, out_log: Path) -> dict:
+def run_slam(config_file: Path, log: Path, mode: Mode, out_map: Path, out_log: Path,
+             out_trajectory: Path | None = None) -> dict:
     """``botlab slam`` in a child process: its ``--json`` summary, with the child's own CPU
     seconds and peak resident memory (MB) added."""
     argv = [sys.executable, "-m", "botlab", "--config", str(config_file),
             *(a for s in mode.sets for a in ("--set", s)), "slam", str(log), *mode.slam_args,
-            "--out-map", str(out_map), "--out-log", str(out_log), "--json"]
+            "--out-map", str(out_map), "--out-log", str(out_log), "--json",
+            *(("--out-trajectory", str(out_trajectory)) if out_trajectory else ())]
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         child = subprocess.Popen(argv, stdout=out, stderr=err, text=True)
         _, status, usage = os.wait4(child.pid, 0)  # this child's own CPU time and peak memory
@@ -147,7 +152,7 @@ def plot_run(grid, path: Path, title: str, reference: np.ndarray, estimate: np.n
 
 def _relative_figures(prefix: str, rel: dict, params: dict, peer: dict | None) -> list[dict]:
     out = []
-    for kind in ("local", "revisit"):
+    for kind in ("local", "revisit", "consecutive"):
         r = rel[kind]
         if not r["pairs"]:
             continue
@@ -172,14 +177,17 @@ def run_dataset(config_file: Path, name: str, modes: list[str], artifacts: Path,
     figures, rows = [], []
     for m in modes:
         out_map, out_log = artifacts / f"{name}_{m}.map", artifacts / f"{name}_{m}_slam.log"
-        res = run_slam(config_file, imported, MODES[m], out_map, out_log)
-        slam = score(reference, read_trajectory(out_log, channels.SLAM_POSE))
+        out_trajectory = artifacts / f"{name}_{m}.txt" if MODES[m].optimized else None
+        res = run_slam(config_file, imported, MODES[m], out_map, out_log, out_trajectory)
+        online = read_trajectory(out_log, channels.SLAM_POSE)
+        estimate = read_reference(out_trajectory) if out_trajectory else online
+        slam = score(reference, estimate)
+        live = score(reference, online) if out_trajectory else slam
         odom = score(reference, read_trajectory(out_log, channels.ODOMETRY))
         grid = load_grid(out_map)
         png = artifacts / f"{name}_{m}.png"
         ref_in_map = _aligned(reference.poses[slam["covered"]], se2.inverse(np.asarray(slam["ate"]["alignment"])))
-        est = read_trajectory(out_log, channels.SLAM_POSE).poses
-        plot_run(grid, png, f"{name}, {m}: ATE {slam['ate']['rmse']:.3f} m", ref_in_map, est)
+        plot_run(grid, png, f"{name}, {m}: ATE {slam['ate']['rmse']:.3f} m", ref_in_map, estimate.poses)
         cpu = res["child_cpu_s"]
         duration = res["log_duration_s"]
         in_size, out_size = imported.stat().st_size, out_log.stat().st_size
@@ -207,6 +215,9 @@ def run_dataset(config_file: Path, name: str, modes: list[str], artifacts: Path,
             "revisit_trans_mean_m": rel["revisit"]["trans_mean"],
             "revisit_trans_std_m": rel["revisit"]["trans_std"],
             "revisit_rot_mean_deg": _deg(rel["revisit"]["rot_mean_rad"]),
+            "consecutive_trans_mean_m": rel["consecutive"]["trans_mean"],
+            "consecutive_rot_mean_deg": _deg(rel["consecutive"]["rot_mean_rad"]),
+            "online_ate_m": live["ate"]["rmse"],
             "max_jump_m": rel["max_step_error_m"], "cpu_s": cpu, "wall_s": res["wall_s"],
             "realtime_x": duration / cpu if cpu > 0 else None,
             "peak_memory_mb": res["peak_memory_mb"], "out_log_bytes": out_size,
@@ -224,7 +235,8 @@ def _deg(v: float | None) -> float | None:
 TABLE_COLUMNS = [("dataset", "{}"), ("mode", "{}"), ("ate_m", "{:.3f}"), ("odometry_ate_m", "{:.2f}"),
                  ("local_trans_mean_m", "{:.3f}"), ("local_trans_std_m", "{:.3f}"),
                  ("local_rot_mean_deg", "{:.2f}"), ("revisit_trans_mean_m", "{:.3f}"),
-                 ("revisit_rot_mean_deg", "{:.2f}"), ("max_jump_m", "{:.2f}"), ("cpu_s", "{:.0f}"),
+                 ("revisit_rot_mean_deg", "{:.2f}"), ("consecutive_trans_mean_m", "{:.3f}"),
+                 ("consecutive_rot_mean_deg", "{:.2f}"), ("online_ate_m", "{:.3f}"), ("max_jump_m", "{:.2f}"), ("cpu_s", "{:.0f}"),
                  ("wall_s", "{:.0f}"), ("realtime_x", "{:.1f}"), ("peak_memory_mb", "{:.0f}"),
                  ("log_ratio", "{:.2f}")]
 

@@ -18,7 +18,9 @@ Trajectories (poses ``(x, y, theta)`` in metres and radians, times in microsecon
   (pairs of reference poses): every pair at most ``local_m`` metres of travel apart (the map's
   local consistency), and every pair where the robot comes back within ``revisit_radius_m`` of
   a place after at least ``revisit_travel_m`` of travel (loop closure); mean and standard
-  deviation of the absolute translational and rotational errors of each set.
+  deviation of the absolute translational and rotational errors of each set; and the pairs of
+  consecutive reference poses (the datasets' keyframes, 0.1-1 m apart: the kind of relation
+  the Freiburg relation files hold, on which published figures such as Hess et al. 2016 are).
 
 Maps (:class:`~botlab.maps.grid.OccupancyGrid`, same resolution): the two grids are
 laid on one frame by their origins (to the nearest cell), then over the cells both know a cell
@@ -178,12 +180,14 @@ def relative_error(ref: np.ndarray, est: np.ndarray, local_m: float = 5.0,
         raise MetricsError(f"relative error needs matched poses (N >= 2), got {ref.shape} and {est.shape}")
     (li, lj), (ri, rj) = relation_pairs(ref, local_m, revisit_radius_m, revisit_travel_m)
     step = np.arange(len(ref) - 1)
+    consecutive = _relation_errors(ref, est, step, step + 1)
     return {"local_m": local_m, "revisit_radius_m": revisit_radius_m,
             "revisit_travel_m": revisit_travel_m,
             "local": _relation_errors(ref, est, li, lj),
             "revisit": _relation_errors(ref, est, ri, rj),
             "all": _relation_errors(ref, est, np.concatenate([li, ri]), np.concatenate([lj, rj])),
-            "max_step_error_m": _relation_errors(ref, est, step, step + 1)["trans_max"]}
+            "consecutive": consecutive,
+            "max_step_error_m": consecutive["trans_max"]}
 
 
 def compare_trajectories(reference: Trajectory, estimate: Trajectory, deltas=(0.5, 1.0, 2.0),

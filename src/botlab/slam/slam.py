@@ -136,6 +136,7 @@ class Slam:
         self._watch_jumps = mode == FULL or (mode == LOCALIZATION_ONLY and not global_localization)
         self._reported: tuple[tuple[float, float, float], np.ndarray] | None = None
         self._jump_utime: int | None = None
+        self._lost_utime: int | None = None  # the last scan that was lost
         self.jumps = 0
         self.filter: ParticleFilter | None = None
         self.monitor: ConvergenceMonitor | None = None
@@ -233,7 +234,7 @@ class Slam:
         jumped = self._relocalizing(scan.end_time, pose, odom_end)
         lost = pf.lost or jumped
         if self._watch_jumps:
-            lost = self._recover(jumped, body, pose, odom_end, scan.end_time)
+            lost = self._held(self._recover(jumped, body, pose, odom_end, scan.end_time), scan.end_time)
         if self.mode == ACTION_ONLY or (self.mode == FULL and not lost):
             self._map(body.transformed(pose))  # never map from a pose that cannot be trusted
         converged = self.monitor.converged
@@ -350,6 +351,15 @@ class Slam:
             return True
         self._reseed(verdict.hypotheses, odom)
         return True
+
+    def _held(self, lost: bool, utime: int) -> bool:
+        """Lost, or lost within the last ``slam.lost_hold`` s: a fit that collapsed for a scan or
+        two (a kidnapped robot whose new place partly fits where it thinks it is) is trusted, and
+        scans mapped, only once it has held that long."""
+        if lost:
+            self._lost_utime = utime
+        return lost or (self._lost_utime is not None
+                        and utime - self._lost_utime < self.config.slam.lost_hold * 1e6)
 
     def _end_search(self, odom) -> None:
         self._search_since, self._search_end_odometry = None, odom
