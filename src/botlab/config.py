@@ -222,9 +222,13 @@ class GraphSlamConfig:
     local_min_score: float
     translation_weight: float
     rotation_weight: float
+    odometry_translation_weight: float
+    odometry_rotation_weight: float
+    odometry_margin: float
     loop_every: int
     loop_distance: float
     loop_min_gap: int
+    loop_recent: int
     loop_candidates: int
     loop_points: int
     loop_window: float
@@ -551,8 +555,8 @@ _RULES.update({
         "loop_sigma_theta", "huber", "max_residual_xy", "max_residual_theta")},
     **{f"graph_slam.{k}": (0.0, None, False) for k in (
         "match_voxel", "submap_voxel", "node_distance", "node_angle", "local_turn_share", "translation_weight",
-        "rotation_weight", "loop_min_gap")},
-    **{f"graph_slam.{k}": (0.0, 1.0, False) for k in ("local_min_score", "loop_min_score", "loop_ambiguity")},
+        "rotation_weight", "odometry_translation_weight", "odometry_rotation_weight", "loop_min_gap", "loop_recent")},
+    **{f"graph_slam.{k}": (0.0, 1.0, False) for k in ("local_min_score", "loop_min_score", "loop_ambiguity", "odometry_margin")},
 })
 _CHOICES: dict[str, tuple[str, ...]] = {
     "motion_controller.mode": ("turn-straight", "smooth"),

@@ -15,7 +15,9 @@ the scan's end):
    ``submap_scans / 2`` nodes and one is finished after ``submap_scans``, so consecutive
    submaps overlap by half;
 4. loop closure: finished submaps with a node within ``loop_distance`` m of the node's estimate
-   are searched over ``loop_window`` m and ``loop_angle`` degrees; a match is verified before it
+   are searched over ``loop_window`` m and ``loop_angle`` degrees (over the local window when
+   the submap closed a loop with one of the last ``loop_recent`` nodes: the optimized graph
+   already places it to centimetres); a match is verified before it
    enters the graph: its score at least ``loop_min_score``, and no pose farther than
    ``loop_exclusion`` m from it scoring within ``loop_ambiguity`` of it (a look-alike corridor
    fits equally well along itself), and the optimized graph agreeing with it
@@ -98,6 +100,7 @@ class GraphSlam:
         self.loops_ambiguous = 0  # matches left out as look-alikes
         self._poses = np.empty((1024, 3))   # every node's map pose, refreshed when a loop closes
         self._node_submaps: list[list[int]] = []
+        self._closed_with: dict[int, int] = {}  # submap -> the last node that closed a loop with it
         self._reports: list[tuple[int, int, tuple]] = []  # per scan: time, node, odometry since it
 
     # ----- input (as Slam) ------------------------------------------------------------------
@@ -170,7 +173,9 @@ class GraphSlam:
         """The front-end pose of a scan predicted at ``predicted`` (local frame) after the
         odometry turned ``turn`` rad: matched against the older active submap over headings
         within ``local_angle`` degrees plus ``local_turn_share`` of the turn (odometry's heading
-        error grows with turning), or the prediction when nothing matches."""
+        error grows with turning), then refined; refined from the prediction too, held to it by
+        the ``odometry_*_weight`` s, and that one kept when it scores within ``odometry_margin``
+        of the first; the prediction when nothing matches."""
         submap = self.active[0]
         if len(points) < 10:
             return predicted
@@ -180,8 +185,13 @@ class GraphSlam:
         w = self.local_window
         m = pyramid.search(points, guess, w._replace(angular=w.angular + self.g.local_turn_share * turn))
         start = m.pose if m is not None else guess
-        r = refine(field, points, start, self.g.translation_weight, self.g.rotation_weight)
-        if r.score < self.g.local_min_score:
+        g = self.g
+        r = refine(field, points, start, g.translation_weight, g.rotation_weight)
+        if g.odometry_translation_weight > 0 or g.odometry_rotation_weight > 0:
+            o = refine(field, points, guess, g.odometry_translation_weight, g.odometry_rotation_weight)
+            if o.score >= r.score - g.odometry_margin:
+                r = o  # the odometry's prediction fits about as well: keep to it
+        if r.score < g.local_min_score:
             return predicted
         return compose(submap.anchor_pose, r.pose)
 
@@ -246,13 +256,16 @@ class GraphSlam:
             pyramid = self._pyramid(sm)
             guess = between(self._poses[sm.anchor], self._poses[i])
             self.loop_searches += 1
-            r, why = match_loop(pyramid, points, guess, self.loop_window, g)
+            tied = i - self._closed_with.get(sm.index, -g.loop_recent - 1) <= g.loop_recent
+            window = self.local_window._replace(min_score=g.loop_min_score) if tied else self.loop_window
+            r, why = match_loop(pyramid, points, guess, window, g)
             if why == LOOK_ALIKE:
                 self.loops_ambiguous += 1
             if r is None:
                 continue
             if self.graph.add_loop(LoopClosure(sm.anchor, i, r.pose, r.score)):
                 closed = True
+                self._closed_with[sm.index] = i
         if closed:
             self._poses[:i + 1] = self.graph.poses()
         return closed
