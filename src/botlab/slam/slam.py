@@ -301,7 +301,8 @@ class Slam:
         Failing that, a driving robot keeps its track (its views since the collapse are of a
         place it is still mapping, and look-alike places fit them; it is lost while the fit
         stays collapsed, and searched for again at most once a second); a standing one stays lost, the particles spread over
-        the places that fit, and the search repeats every second; augmented MCL's random
+        the places that fit, and the search repeats every second, until after
+        ``slam.search_patience`` s the best place takes the particles; augmented MCL's random
         particles are held back meanwhile. A fit that sinks while the robot drives is the map
         not yet holding what it sees (a building being explored), not a kidnapping: no search.
         Returns whether SLAM is lost (``jumped``: the estimate jumped lately)."""
@@ -348,6 +349,14 @@ class Slam:
             if self._search_after_jump:
                 self._reseed((Hypothesis(*self._jumped_from, 0.0),), odom)
             self._end_search(odom)
+            return True
+        if utime - self._search_since >= self.config.slam.search_patience * 1e6:
+            # A standing robot's view will not tell the places apart: the best takes the
+            # particles, SLAM lost for slam.lost_hold more; the views of the robot moving on
+            # check it (a wrong one collapses the fit again, and the search has new scans).
+            self._reseed((verdict.best,), odom)
+            self._end_search(odom)
+            self._reported, self._jump_utime = None, utime
             return True
         self._reseed(verdict.hypotheses, odom)
         return True
