@@ -210,6 +210,8 @@ class GraphSlamConfig:
     max_range: float
     resolution: float
     sigma: float
+    refine_resolution: float
+    refine_sigma: float
     match_voxel: float
     match_points: int
     submap_voxel: float
@@ -554,7 +556,7 @@ _RULES.update({
         "loop_exclusion", "odometry_sigma_xy", "odometry_sigma_theta", "loop_sigma_xy",
         "loop_sigma_theta", "huber", "max_residual_xy", "max_residual_theta")},
     **{f"graph_slam.{k}": (0.0, None, False) for k in (
-        "match_voxel", "submap_voxel", "node_distance", "node_angle", "local_turn_share", "translation_weight",
+        "match_voxel", "submap_voxel", "refine_resolution", "refine_sigma", "node_distance", "node_angle", "local_turn_share", "translation_weight",
         "rotation_weight", "odometry_translation_weight", "odometry_rotation_weight", "loop_min_gap", "loop_recent")},
     **{f"graph_slam.{k}": (0.0, 1.0, False) for k in ("local_min_score", "loop_min_score", "loop_ambiguity", "odometry_margin")},
 })

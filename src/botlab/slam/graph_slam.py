@@ -43,9 +43,9 @@ from botlab.geometry import between, compose, inverse, transform_points
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.moving_laser_scan import LidarScan, MovingLaserScan, PoseHistory, moving_laser_scan
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
-from botlab.slam.scan_matcher import Match, Pyramid, Window, refine
+from botlab.slam.scan_matcher import Match, Pyramid, Window, refine, score
 from botlab.slam.slam import GRAPH, SlamResult, queue_scan
-from botlab.slam.submaps import Submap, thin
+from botlab.slam.submaps import Field, Submap, thin
 
 PYRAMID_CACHE = 12  # finished submaps whose search levels are kept
 
@@ -90,7 +90,7 @@ class GraphSlam:
         self.loop_window = Window(g.loop_window, math.radians(g.loop_angle), g.loop_min_score)
         self._local_depth = Pyramid.depth_for(g.local_window, g.resolution)
         self._loop_depth = Pyramid.depth_for(g.loop_window, g.resolution)
-        self._pyramids: OrderedDict[int, Pyramid] = OrderedDict()
+        self._pyramids: OrderedDict[int, tuple[Pyramid, Field]] = OrderedDict()
         self._last_odometry: np.ndarray | None = None
         self._correction = (0.0, 0.0, 0.0)  # map frame <- local frame
         self._grid: OccupancyGrid | None = None
@@ -173,7 +173,8 @@ class GraphSlam:
         """The front-end pose of a scan predicted at ``predicted`` (local frame) after the
         odometry turned ``turn`` rad: matched against the older active submap over headings
         within ``local_angle`` degrees plus ``local_turn_share`` of the turn (odometry's heading
-        error grows with turning), then refined; refined from the prediction too, held to it by
+        error grows with turning), then refined on the submap's field at ``refine_resolution``
+        and ``refine_sigma``; refined from the prediction too, held to it by
         the ``odometry_*_weight`` s, and that one kept when it scores within ``odometry_margin``
         of the first; the prediction when nothing matches."""
         submap = self.active[0]
@@ -186,9 +187,10 @@ class GraphSlam:
         m = pyramid.search(points, guess, w._replace(angular=w.angular + self.g.local_turn_share * turn))
         start = m.pose if m is not None else guess
         g = self.g
-        r = refine(field, points, start, g.translation_weight, g.rotation_weight)
+        fine = submap.field(g.refine_resolution, g.refine_sigma)
+        r = refine(fine, points, start, g.translation_weight, g.rotation_weight)
         if g.odometry_translation_weight > 0 or g.odometry_rotation_weight > 0:
-            o = refine(field, points, guess, g.odometry_translation_weight, g.odometry_rotation_weight)
+            o = refine(fine, points, guess, g.odometry_translation_weight, g.odometry_rotation_weight)
             if o.score >= r.score - g.odometry_margin:
                 r = o  # the odometry's prediction fits about as well: keep to it
         if r.score < g.local_min_score:
@@ -212,11 +214,12 @@ class GraphSlam:
 
     # ----- loop closure ---------------------------------------------------------------------
 
-    def _pyramid(self, sm: Submap) -> Pyramid:
+    def _pyramid(self, sm: Submap) -> tuple[Pyramid, Field]:
+        """A finished submap's search levels and its refinement field (the last few kept)."""
         p = self._pyramids.get(sm.index)
         if p is None:
-            p = Pyramid(sm.field(), self._loop_depth)
-            sm.finish()  # the pyramid keeps the field
+            p = (Pyramid(sm.field(), self._loop_depth), sm.field(self.g.refine_resolution, self.g.refine_sigma))
+            sm.finish()  # the pyramid keeps the fields
             self._pyramids[sm.index] = p
             while len(self._pyramids) > PYRAMID_CACHE:
                 self._pyramids.popitem(last=False)
@@ -250,22 +253,24 @@ class GraphSlam:
         node = self.nodes[i]
         if len(node.points) < 10:
             return False
-        closed = False
+        found: list[tuple[int, LoopClosure]] = []
         points = _spread(node.points, g.loop_points)
         for sm in self._candidates(i):
-            pyramid = self._pyramid(sm)
+            pyramid, fine = self._pyramid(sm)
             guess = between(self._poses[sm.anchor], self._poses[i])
             self.loop_searches += 1
             tied = i - self._closed_with.get(sm.index, -g.loop_recent - 1) <= g.loop_recent
             window = self.local_window._replace(min_score=g.loop_min_score) if tied else self.loop_window
-            r, why = match_loop(pyramid, points, guess, window, g)
+            r, why = match_loop(pyramid, points, guess, window, g, fine)
             if why == LOOK_ALIKE:
                 self.loops_ambiguous += 1
-            if r is None:
-                continue
-            if self.graph.add_loop(LoopClosure(sm.anchor, i, r.pose, r.score)):
-                closed = True
-                self._closed_with[sm.index] = i
+            if r is not None:
+                found.append((sm.index, LoopClosure(sm.anchor, i, r.pose, r.score)))
+        kept = self.graph.add_loops([loop for _, loop in found])
+        for (k, _), ok in zip(found, kept):
+            if ok:
+                self._closed_with[k] = i
+        closed = any(kept)
         if closed:
             self._poses[:i + 1] = self.graph.poses()
         return closed
@@ -346,15 +351,19 @@ class GraphSlam:
 LOOK_ALIKE = "look-alike"
 
 
-def match_loop(pyramid: Pyramid, points: np.ndarray, guess, window: Window, g) -> tuple[Match | None, str]:
+def match_loop(pyramid: Pyramid, points: np.ndarray, guess, window: Window, g,
+               fine: Field | None = None) -> tuple[Match | None, str]:
     """A loop-closure match of ``points`` ((n, 2), robot frame) in the submap of ``pyramid``
-    around ``guess`` (submap frame), verified: the refined match scoring at least
-    ``g.loop_min_score``, and no pose farther than ``g.loop_exclusion`` m from it scoring
-    ``g.loop_ambiguity`` of it (else a look-alike). Returns the match and "", or None and why."""
+    around ``guess`` (submap frame), refined (on ``fine``, the submap's finer field, if given),
+    verified: scoring at least ``g.loop_min_score`` on the search's field, and no pose farther
+    than ``g.loop_exclusion`` m from it scoring ``g.loop_ambiguity`` of it (else a look-alike).
+    Returns the match and "", or None and why."""
     m = pyramid.search(points, guess, window)
     if m is None:
         return None, "no match"
-    r = refine(pyramid.field, points, m.pose, g.translation_weight, g.rotation_weight)
+    r = refine(pyramid.field if fine is None else fine, points, m.pose, g.translation_weight, g.rotation_weight)
+    if fine is not None:
+        r = Match(r.pose, score(pyramid.field, points, r.pose))
     if r.score < g.loop_min_score:
         return None, "low score"
     rival = pyramid.search(points, guess, window._replace(min_score=g.loop_ambiguity * r.score),

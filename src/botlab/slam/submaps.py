@@ -117,21 +117,22 @@ class Submap:
         self.nodes: list[int] = []
         self._chunks: list[np.ndarray] = []
         self._points: np.ndarray | None = None
-        self._field: Field | None = None
+        self._fields: dict[tuple[float, float], Field] = {}  # (resolution, sigma) -> field
         self.finished = False
 
     def __len__(self) -> int:
         return len(self.nodes)
 
     def add(self, node: int, points: np.ndarray) -> None:
-        """Scan ``node``'s end points ((n, 2), m) in this submap's frame; the field, if built,
-        takes them in place (grown when they fall outside it)."""
+        """Scan ``node``'s end points ((n, 2), m) in this submap's frame; the fields built so
+        far take them in place (grown when they fall outside them)."""
         pts = thin(np.asarray(points, np.float64), self.voxel)
         self.nodes.append(node)
         self._chunks.append(pts)
         self._points = None
-        if self._field is not None and len(pts):
-            self._field = stamp_into(self._field, pts, self.sigma)
+        if len(pts):
+            for key, f in self._fields.items():
+                self._fields[key] = stamp_into(f, pts, key[1])
 
     @property
     def points(self) -> np.ndarray:
@@ -140,13 +141,16 @@ class Submap:
             self._chunks = [self._points]
         return self._points
 
-    def field(self) -> Field:
-        """The likelihood field of the points so far (cached until the next :meth:`add`)."""
-        if self._field is None:
-            self._field = likelihood_field(self.points, self.resolution, self.sigma)
-        return self._field
+    def field(self, resolution: float = 0.0, sigma: float = 0.0) -> Field:
+        """The likelihood field of the points so far, at the submap's resolution and sigma or
+        at those given (kept, and brought up to date by :meth:`add`)."""
+        key = (resolution or self.resolution, sigma or self.sigma)
+        f = self._fields.get(key)
+        if f is None:
+            f = self._fields[key] = likelihood_field(self.points, *key)
+        return f
 
     def finish(self) -> None:
-        """No more scans: keep the points, let the field go (built again when searched)."""
+        """No more scans: keep the points, let the fields go (built again when searched)."""
         self.finished = True
-        self._field = None
+        self._fields.clear()
