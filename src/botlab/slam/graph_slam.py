@@ -266,7 +266,7 @@ class GraphSlam:
                 self.loops_ambiguous += 1
             if r is not None:
                 found.append((sm.index, LoopClosure(sm.anchor, i, r.pose, r.score)))
-        kept = self.graph.add_loops([loop for _, loop in found])
+        kept = [self.graph.add_loop(loop) for _, loop in found]  # one by one: each checked against the graph the others made
         for (k, _), ok in zip(found, kept):
             if ok:
                 self._closed_with[k] = i

@@ -92,36 +92,25 @@ class PoseGraph:
     def add_loop(self, loop: LoopClosure, iterations: int = 3) -> bool:
         """Add ``loop`` and optimize; False (and the constraint taken out again) when the graph
         cannot agree with it."""
-        return self.add_loops([loop], iterations)[0]
-
-    def add_loops(self, loops: list[LoopClosure], iterations: int = 3) -> list[bool]:
-        """Add ``loops`` (one scan's, say) in one iSAM2 update and optimize; each one the
-        optimized graph cannot agree with is taken out again (False for it)."""
-        if not loops:
-            return []
         graph = gtsam.NonlinearFactorGraph()
-        for loop in loops:
-            graph.add(gtsam.BetweenFactorPose2(loop.anchor, loop.target, _pose(loop.relative), self.loop_noise))
-        indices = list(self.isam.update(graph, gtsam.Values()).getNewFactorsIndices())
-        for k, index in enumerate(indices):
-            self._factors[index] = graph.at(k)
+        graph.add(gtsam.BetweenFactorPose2(loop.anchor, loop.target, _pose(loop.relative), self.loop_noise))
+        result = self.isam.update(graph, gtsam.Values())
+        index = result.getNewFactorsIndices()[0]
+        self._factors[index] = graph.at(0)
         for _ in range(iterations - 1):
             self.isam.update()
         self._estimate = None
-        kept = []
-        for loop in loops:
-            t, r = residual(self.isam.calculateEstimatePose2(loop.anchor),
-                            self.isam.calculateEstimatePose2(loop.target), loop.relative)
-            kept.append(t <= self.max_residual[0] and r <= self.max_residual[1])
-        out = [index for index, ok in zip(indices, kept) if not ok]
-        if out:
-            self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), out)
-            for index in out:
-                del self._factors[index]
+        t, r = residual(self.isam.calculateEstimatePose2(loop.anchor),
+                        self.isam.calculateEstimatePose2(loop.target), loop.relative)
+        if t > self.max_residual[0] or r > self.max_residual[1]:
+            self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), [index])
+            del self._factors[index]
             self.isam.update()
-        for loop, ok in zip(loops, kept):
-            (self.loops if ok else self.rejected).append(loop)
-        return kept
+            self._estimate = None
+            self.rejected.append(loop)
+            return False
+        self.loops.append(loop)
+        return True
 
     def estimate_values(self) -> gtsam.Values:
         if self._estimate is None:
