@@ -63,7 +63,7 @@ def wire_fields(buf: bytes) -> list[tuple[int, int, object]]:
 def message_schemas(fds: bytes) -> dict[str, dict[str, tuple[int, int, str]]]:
     """From a FileDescriptorSet: message name -> field name -> (number, type, type_name)."""
     schemas = {}
-    for n1, _, file_ in wire_fields(fds):  # FileDescriptorSet.file = 1
+    for _, _, file_ in wire_fields(fds):  # FileDescriptorSet.file = 1
         package = next((v.decode() for n, _, v in wire_fields(file_) if n == 2), "")
         for n2, _, msg in wire_fields(file_):
             if n2 != 4:  # FileDescriptorProto.message_type = 4

@@ -60,7 +60,7 @@ def run(slam: GraphSlam, grid, truth, drift: float, seed: int = 3, bias: float =
     rad more than the robot did); returns the per-scan SLAM poses and odometry poses."""
     out, odo = [], []
     odom = np.array(truth[0], float)
-    for k, (utime, _, true, msg) in enumerate(drive(grid, truth, seed=seed, drift=drift)):
+    for k, (utime, _, _, msg) in enumerate(drive(grid, truth, seed=seed, drift=drift)):
         if k:
             step = np.array(between(truth[k - 1], truth[k]))
             step[0] *= 1 + drift

@@ -97,7 +97,7 @@ def test_a_scan_waits_for_odometry_that_covers_it(arena):
     assert slam.add_scan(LidarScan.from_msg(msg)) == []
     assert len(slam.add_odometry(utime - 1, odom)) == 0
     assert len(slam.add_odometry(utime, odom)) == 1
-    for utime, odom, _, msg in gen:  # odometry stalls: the oldest scans are dropped
+    for _, _, _, msg in gen:  # odometry stalls: the oldest scans are dropped
         slam.add_scan(LidarScan.from_msg(msg))
     assert slam.dropped_scans == 4 and len(slam.pending) == MAX_PENDING_SCANS
 

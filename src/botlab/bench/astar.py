@@ -37,6 +37,7 @@ from __future__ import annotations
 import copy
 import gc
 import math
+from functools import partial
 
 import numpy as np
 
@@ -94,6 +95,14 @@ def _octile(mpc: float):
     return octile
 
 
+def _nx_astar(nx, graph, start: tuple[int, int], goal: tuple[int, int], heuristic) -> None:
+    """networkx's A* from cell to cell; no path is an answer, not an error."""
+    try:
+        nx.astar_path(graph, start, goal, heuristic=heuristic, weight="weight")
+    except (nx.NetworkXNoPath, nx.NodeNotFound):
+        pass
+
+
 def _precompute(planner: Planner, grid: OccupancyGrid) -> dict[str, Timings]:
     """The CPU and wall time of ``set_map`` (distances + labels) and ``prepare`` (landmarks)
     on a planner that has no map yet."""
@@ -116,9 +125,9 @@ def _bench_test(test: GridTest, planner: Planner, plain: Planner, repeats: int, 
     for case in test.cases:
         start = tuple(float(np.float32(v)) for v in case.start)
         goal = tuple(float(np.float32(v)) for v in case.goal)
-        ours = timings(lambda: planner.plan(start, goal), repeats)
+        ours = timings(partial(planner.plan, start, goal), repeats)
         out["ours"].append(ours)
-        out["ours_no_landmarks"].append(timings(lambda: plain.plan(start, goal), repeats))
+        out["ours_no_landmarks"].append(timings(partial(plain.plan, start, goal), repeats))
         found = planner.plan(start, goal).found
         if found:
             out["path_ours"].append(ours)
@@ -126,21 +135,14 @@ def _bench_test(test: GridTest, planner: Planner, plain: Planner, repeats: int, 
         g = world_to_cell32(*goal, grid.origin_x, grid.origin_y, mpc)
         if not (grid.in_grid(*s) and grid.in_grid(*g)):
             continue
-
-        def run_nx():
-            try:
-                nx.astar_path(graph, s, g, heuristic=octile, weight="weight")
-            except (nx.NetworkXNoPath, nx.NodeNotFound):
-                pass
-
         if pyastar2d:
-            pya = timings(lambda: pyastar2d.astar_path(weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True),
+            pya = timings(partial(pyastar2d.astar_path, weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True),
                           repeats)
             out["pyastar2d"].append(pya)
             if found:
                 out["path_pyastar2d"].append(pya)
         if nx:
-            out["networkx"].append(timings(run_nx, nx_repeats, warmup=0))
+            out["networkx"].append(timings(partial(_nx_astar, nx, graph, s, g, octile), nx_repeats, warmup=0))
     merged = {k: sum(v[1:], v[0]) if v else None for k, v in out.items()}
     return {**merged, "precompute": pre, "cells": grid.width * grid.height}
 
@@ -326,11 +328,11 @@ def _big_figures(config: Config, quick: bool) -> list[dict]:
         repeats = 1 if quick else 3
         ours = plain_t = pya = None
         for start, goal in pairs:
-            a = timings(lambda: planner.plan(start, goal), repeats)
-            b = timings(lambda: plain.plan(start, goal), repeats)
+            a = timings(partial(planner.plan, start, goal), repeats)
+            b = timings(partial(plain.plan, start, goal), repeats)
             s = world_to_cell32(*start, 0.0, 0.0, grid.meters_per_cell)
             g = world_to_cell32(*goal, 0.0, 0.0, grid.meters_per_cell)
-            c = (timings(lambda: pyastar2d.astar_path(weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True),
+            c = (timings(partial(pyastar2d.astar_path, weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True),
                          repeats) if pyastar2d else None)
             ours, plain_t = (a, b) if ours is None else (ours + a, plain_t + b)
             pya = c if pya is None else (pya + c if c is not None else None)

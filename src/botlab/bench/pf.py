@@ -204,7 +204,7 @@ def _threads_figures(config: Config, n: int, grid, body, motions, quick: bool) -
     out = {k: figure(f"pf update, {n} particles, {k} (wall)", Timings(t.cpu, t.wall), "ms", scale=1e3,
                      params={"particles": n, "threads": k}) for k, t in got.items()}
     # the wall time leads in these figures; the CPU time is kept as "wall" is elsewhere
-    for f, (k, t) in zip(out.values(), got.items()):
+    for f in out.values():
         f["clock"], f["cpu"] = "wall", f.pop("wall")
     best = min(out.values(), key=lambda f: f["median"])
     return {"figures": out, "configured_threads": chosen.threads_in_use,

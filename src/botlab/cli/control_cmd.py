@@ -272,7 +272,7 @@ def step_test(args: argparse.Namespace) -> int:
         cfg = config if args.url else step_config(config, forward, value)
         robot = _Robot(args, cfg)
         node = StepTestNode(cfg, value if forward else 0.0, 0.0 if forward else value, hold_s=args.hold)
-        robot.run([node], lambda: node.done, node.duration_s, node.duration_s + 10, f"step {kind} {value:g}")
+        robot.run([node], lambda node=node: node.done, node.duration_s, node.duration_s + 10, f"step {kind} {value:g}")
         try:
             r = node.response()
         except ValueError as exc:
