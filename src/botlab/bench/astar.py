@@ -38,6 +38,7 @@ import copy
 import gc
 import math
 from functools import partial
+from pathlib import Path
 
 import numpy as np
 
@@ -58,6 +59,7 @@ UPDATE_REPLAN_MS = 100.0
 def _step_multiplier(planner: Planner) -> np.ndarray:
     """Per-cell cost multiplier of a step into the cell (inf where blocked), as in the kernel."""
     p = planner.params
+    assert planner.distances is not None, "Planner.set_map first"
     d = planner.distances.distances.astype(np.float64)
     r = np.clip((p.max_distance_with_cost - d) / max(p.max_distance_with_cost - p.threshold, 1e-12), 0.0, None)
     mult = 1.0 + np.where(d < p.max_distance_with_cost, r ** p.cost_exponent, 0.0)
@@ -103,6 +105,11 @@ def _nx_astar(nx, graph, start: tuple[int, int], goal: tuple[int, int], heuristi
         pass
 
 
+def _float32(p: tuple[float, float]) -> tuple[float, float]:
+    """A point as ``pose_xyt_t`` carries it (float32)."""
+    return float(np.float32(p[0])), float(np.float32(p[1]))
+
+
 def _precompute(planner: Planner, grid: OccupancyGrid) -> dict[str, Timings]:
     """The CPU and wall time of ``set_map`` (distances + labels) and ``prepare`` (landmarks)
     on a planner that has no map yet."""
@@ -121,10 +128,10 @@ def _bench_test(test: GridTest, planner: Planner, plain: Planner, repeats: int, 
     graph = _nx_graph(nx, mult, grid.meters_per_cell) if nx else None
     mpc = grid.meters_per_cell
     octile = _octile(mpc)
-    out = {k: [] for k in ("ours", "ours_no_landmarks", "pyastar2d", "networkx", "path_ours", "path_pyastar2d")}
+    out: dict[str, list[Timings]] = {k: [] for k in ("ours", "ours_no_landmarks", "pyastar2d", "networkx",
+                                                     "path_ours", "path_pyastar2d")}
     for case in test.cases:
-        start = tuple(float(np.float32(v)) for v in case.start)
-        goal = tuple(float(np.float32(v)) for v in case.goal)
+        start, goal = _float32(case.start), _float32(case.goal)
         ours = timings(partial(planner.plan, start, goal), repeats)
         out["ours"].append(ours)
         out["ours_no_landmarks"].append(timings(partial(plain.plan, start, goal), repeats))
@@ -153,7 +160,7 @@ def _ratio(peer: dict | None, ours: dict) -> float | None:
 
 def _lab_figures(config: Config, quick: bool) -> list[dict]:
     repeats, nx_repeats = (5, 1) if quick else (50, 2)
-    suites = [(name, radius, DATA / name) for name, radius in (("astar", 0.1), ("astar_f18", 0.075))
+    suites: list[tuple[str, float, Path | None]] = [(name, radius, DATA / name) for name, radius in (("astar", 0.1), ("astar_f18", 0.075))
               if (DATA / name).is_dir()]
     figures = []
     for label, radius, folder in suites or [("built-in", config.planner.robot_radius, None)]:
@@ -232,7 +239,8 @@ def _pairs(planner: Planner, count: int, seed: int = 3) -> list[tuple[tuple[floa
     big = np.argmax(np.bincount(labels.ravel())[1:]) + 1
     ys, xs = np.nonzero(labels == big)
     g = planner.grid
-    out = []
+    assert g is not None, "Planner.set_map first"
+    out: list[tuple[tuple[float, float], tuple[float, float]]] = []
     while len(out) < count:
         i, j = rng.integers(xs.size, size=2)
         if math.hypot(xs[i] - xs[j], ys[i] - ys[j]) >= 0.5 * g.width:
@@ -326,16 +334,17 @@ def _big_figures(config: Config, quick: bool) -> list[dict]:
                   "landmarks": planner.n_landmarks}
         pairs = _pairs(planner, 2 if quick else 4)
         repeats = 1 if quick else 3
-        ours = plain_t = pya = None
+        mine, plain_runs, peer_runs = [], [], []
         for start, goal in pairs:
-            a = timings(partial(planner.plan, start, goal), repeats)
-            b = timings(partial(plain.plan, start, goal), repeats)
+            mine.append(timings(partial(planner.plan, start, goal), repeats))
+            plain_runs.append(timings(partial(plain.plan, start, goal), repeats))
             s = world_to_cell32(*start, 0.0, 0.0, grid.meters_per_cell)
             g = world_to_cell32(*goal, 0.0, 0.0, grid.meters_per_cell)
-            c = (timings(partial(pyastar2d.astar_path, weights, (s[1], s[0]), (g[1], g[0]), allow_diagonal=True),
-                         repeats) if pyastar2d else None)
-            ours, plain_t = (a, b) if ours is None else (ours + a, plain_t + b)
-            pya = c if pya is None else (pya + c if c is not None else None)
+            if pyastar2d:
+                peer_runs.append(timings(partial(pyastar2d.astar_path, weights, (s[1], s[0]), (g[1], g[0]),
+                                                 allow_diagonal=True), repeats))
+        ours, plain_t = sum(mine[1:], mine[0]), sum(plain_runs[1:], plain_runs[0])
+        pya = sum(peer_runs[1:], peer_runs[0]) if peer_runs else None
         pp = {**params, "pairs": len(pairs), "repeats": repeats}
         peers = {"botlab without landmarks": figure(f"botlab without landmarks {name}", plain_t, "ms", scale=1e3,
                                                     params=pp)}

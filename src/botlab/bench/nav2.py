@@ -152,7 +152,7 @@ class Nav2Amcl:
     def mean(self) -> tuple[float, float, float]:
         out = np.zeros(3)
         self._lib.nav2_mean(self._h, _ptr(out))
-        return tuple(out)
+        return float(out[0]), float(out[1]), float(out[2])
 
     def __del__(self) -> None:
         if getattr(self, "_h", None):

@@ -26,11 +26,11 @@ samples interleaved so that all three see the same load, the configured filter's
 from __future__ import annotations
 
 import dataclasses
-import math
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,15 +40,16 @@ from botlab.bench.common import Timings, figure, peer, timings
 from botlab.config import Config
 from botlab.messages import channels
 from botlab.runtime.lcmlog import read_events
-from botlab.slam.action_model import ActionModel
+from botlab.slam.action_model import ActionModel, Motion
 from botlab.slam.moving_laser_scan import (
     LidarScan,
     interpolate_poses,
     moving_laser_scan,
 )
 from botlab.maps.grid import OccupancyGrid
-from botlab.slam.particle_filter import PROBE_UPDATES, ParticleFilter
-from botlab.slam.pose_error import pose_errors, rms
+from botlab.slam.particle_filter import PROBE_UPDATES, Estimate, ParticleFilter
+from botlab.slam.sensor_model import Rays
+from botlab.slam.pose_error import pose_errors, rms, rms_degrees
 from botlab.slam.synthetic import arena_grid, scan_msg
 
 COUNTS = (100, 300, 500, 1000, 3000, 10000, 30000, 100000)
@@ -72,25 +73,31 @@ def _setup(config: Config):
     return grid, scan, body, motions
 
 
+@dataclasses.dataclass
+class _Update:
+    """One update of ``filter`` per call, by the two motions in turn."""
+
+    filter: ParticleFilter
+    motions: tuple[Motion, Motion]
+    rays: Rays
+    step: int = 0
+
+    def __call__(self) -> Estimate:
+        self.step += 1
+        return self.filter.update(self.motions[self.step % 2], self.rays)
+
+
 def _botlab_update(config: Config, n: int, grid, body, motions, model: str | None = None,
-                   parallel_min: int | None = None) -> Callable[[], object]:
+                   parallel_min: int | None = None) -> _Update:
     """One botlab update of ``n`` particles (``model``: the sensor model, else the config's;
     ``parallel_min``: slam.parallel_min_particles, else the config's)."""
-    s = dataclasses.replace(config.slam, **{k: v for k, v in (("sensor_model", model),
-                                                              ("parallel_min_particles", parallel_min))
-                                            if v is not None})
+    changes: dict[str, Any] = {k: v for k, v in (("sensor_model", model), ("parallel_min_particles", parallel_min))
+                               if v is not None}
+    s = dataclasses.replace(config.slam, **changes)
     pf = ParticleFilter.from_config(s, num_particles=n, seed=0)
     pf.sensor.set_map(grid)
     pf.initialize(POSE, sigma_xy=0.05, sigma_theta=0.05)
-    rays = pf.sensor.rays(body)
-    step = [0]
-
-    def update():
-        step[0] += 1
-        return pf.update(motions[step[0] % 2], rays)
-
-    update.filter = pf
-    return update
+    return _Update(pf, motions, pf.sensor.rays(body))
 
 
 def _bare_update(config: Config, n: int, grid, body, motions) -> Callable[[], object]:
@@ -175,11 +182,11 @@ def _most_within(make: Callable[[int], Callable[[], object]], n_ref: int, t_ref:
     return best
 
 
-def _interleaved(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, Timings]:
+def _interleaved(fns: Mapping[str, Callable[[], object]], repeats: int) -> dict[str, Timings]:
     """``timings`` of each function, one call of each in turn, so that all see the same load."""
     for fn in fns.values():
         fn()
-    out = {k: [] for k in fns}
+    out: dict[str, list[Timings]] = {k: [] for k in fns}
     for _ in range(repeats):
         for k, fn in fns.items():
             out[k].append(timings(fn, 1, warmup=0))
@@ -191,7 +198,7 @@ def _threads_figures(config: Config, n: int, grid, body, motions, quick: bool) -
     """One thread, two threads and the configuration's choice, interleaved (wall time)."""
     import numba
 
-    threads = min(2, numba.config.NUMBA_NUM_THREADS)
+    threads = min(2, numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # set at run time
     fns = {"1 thread": _botlab_update(config, n, grid, body, motions, parallel_min=0),
            f"{threads} threads": _botlab_update(config, n, grid, body, motions, parallel_min=1),
            "as configured": _botlab_update(config, n, grid, body, motions)}
@@ -338,7 +345,7 @@ def localization_error(config: Config, quick: bool) -> list[dict]:
             name = f"{PEER}, {used} beams (nav2 default)"
             params = {"particles": n, "beams": used, "scans": len(t), "wall_s": round(wall, 2)}
             peers_xy[name] = figure(f"{name}: RMS position error", [rms(e_xy)], "m", params=params)
-            peers_th[name] = figure(f"{name}: RMS heading error", [math.degrees(rms(e_th))], "deg", params=params)
+            peers_th[name] = figure(f"{name}: RMS heading error", [rms_degrees(e_th)], "deg", params=params)
     params = {"particles": n, "world": "obstacle_arena", "laps": 1, "scans": ours["scans"],
               "map": "the world's known map, 0.025 m cells", "rays": "every ray (slam.ray_stride 1)",
               "wall_s": round(ours["wall_s"], 2)}

@@ -30,7 +30,9 @@ def run(config: Config, quick: bool = False) -> list[dict]:
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / "obstacle_arena.log"
         drive = record_tour(config, load_world("obstacle_arena"), laps, log, seed=config.sim.seed)
-        runs, small, big = [], [], []
+        runs: list[dict] = []
+        small: list[float] = []
+        big: list[float] = []
         for i in range(repeats):
             for cells, out in ((200, small), (2000, big)):
                 size = {"map_width": cells, "map_height": cells, "map_origin_x": -cells * 0.025,

@@ -255,6 +255,14 @@ def calibrate(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- step-test
 
+def _run_step(args: argparse.Namespace, cfg: Config, forward: bool, value: float, desc: str) -> StepTestNode:
+    """One step to ``value`` (m/s forward, else rad/s turning) on the robot of ``args``."""
+    robot = _Robot(args, cfg)
+    node = StepTestNode(cfg, value if forward else 0.0, 0.0 if forward else value, hold_s=args.hold)
+    robot.run([node], lambda: node.done, node.duration_s, node.duration_s + 10, desc)
+    return node
+
+
 def step_test(args: argparse.Namespace) -> int:
     from botlab.control import plots
 
@@ -270,9 +278,7 @@ def step_test(args: argparse.Namespace) -> int:
     for kind, value in steps:
         forward = kind == "forward"
         cfg = config if args.url else step_config(config, forward, value)
-        robot = _Robot(args, cfg)
-        node = StepTestNode(cfg, value if forward else 0.0, 0.0 if forward else value, hold_s=args.hold)
-        robot.run([node], lambda node=node: node.done, node.duration_s, node.duration_s + 10, f"step {kind} {value:g}")
+        node = _run_step(args, cfg, forward, value, f"step {kind} {value:g}")
         try:
             r = node.response()
         except ValueError as exc:

@@ -9,9 +9,10 @@ from botlab.geometry.se2 import (
     between,
     compose,
     inverse,
+    pose_tuple,
     transform_points,
     wrap,
     wrap_angle,
 )
 
-__all__ = ["between", "compose", "inverse", "transform_points", "wrap", "wrap_angle"]
+__all__ = ["between", "compose", "inverse", "pose_tuple", "transform_points", "wrap", "wrap_angle"]

@@ -35,6 +35,12 @@ def wrap_angle(theta):
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 
 
+def pose_tuple(p) -> tuple[float, float, float]:
+    """One pose (any sequence of three numbers) as three Python floats."""
+    x, y, theta = p
+    return float(x), float(y), float(theta)
+
+
 def _as_poses(p) -> np.ndarray:
     return np.asarray(p, dtype=float)
 

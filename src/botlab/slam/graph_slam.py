@@ -39,7 +39,7 @@ import numpy as np
 
 from botlab.config import Config
 from botlab.slam.mapping import Mapping
-from botlab.geometry import between, compose, inverse, transform_points
+from botlab.geometry import between, compose, inverse, pose_tuple, transform_points
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.moving_laser_scan import LidarScan, MovingLaserScan, PoseHistory, moving_laser_scan
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
@@ -137,7 +137,7 @@ class GraphSlam:
         points = np.column_stack((ex[hit], ey[hit]))
         match_points = _spread(thin(points, g.match_voxel), g.match_points)
         if not self.nodes:
-            local = tuple(float(v) for v in self.start)
+            local = pose_tuple(self.start)
         else:
             predicted = compose(self.nodes[-1].local, between(self._last_odometry, odom))
             turn = abs(between(self._last_odometry, odom)[2])
@@ -157,7 +157,7 @@ class GraphSlam:
         self.map_version += 1   # the node's scan goes into the map (grid), a closed loop rebuilds it
         if i % g.loop_every == 0:
             self._close_loops(i)
-        pose = tuple(float(v) for v in self._poses[i])
+        pose = pose_tuple(self._poses[i])
         self._correction = compose(pose, inverse(local))
         return SlamResult(scan.end_time, pose, True, None, False, True)
 
@@ -167,7 +167,7 @@ class GraphSlam:
 
     def pose_of(self, i: int) -> tuple[float, float, float]:
         """Node ``i``'s pose in the map frame (as last optimized)."""
-        return tuple(float(v) for v in self._poses[i])
+        return pose_tuple(self._poses[i])
 
     def _match_local(self, predicted, points: np.ndarray, turn: float) -> tuple[float, float, float]:
         """The front-end pose of a scan predicted at ``predicted`` (local frame) after the
@@ -311,6 +311,7 @@ class GraphSlam:
             return True
         lo, hi = self._extent(poses[len(old):])
         g = self._grid
+        assert g is not None  # map() built it before asking
         return (lo[0] < g.origin_x or lo[1] < g.origin_y
                 or hi[0] > g.origin_x + g.width * g.meters_per_cell
                 or hi[1] > g.origin_y + g.height * g.meters_per_cell)

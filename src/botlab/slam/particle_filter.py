@@ -61,8 +61,8 @@ def _chunks(n: int) -> np.ndarray:
 def _pool() -> ThreadPoolExecutor:
     global _POOL
     if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=max(1, numba.config.NUMBA_NUM_THREADS),
-                                   thread_name_prefix="pf-noise")
+        threads = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # numba sets it at run time
+        _POOL = ThreadPoolExecutor(max_workers=max(1, threads), thread_name_prefix="pf-noise")
     return _POOL
 
 
@@ -450,10 +450,11 @@ class ParticleFilter:
             prior_logw = np.log(self.weights)
         noise = self._noise(threaded)
         out_x, out_y, out_t, out_logw = self._buf
-        use_sensor = rays is not None and len(rays) > 0
-        if use_sensor:
-            f = self.sensor.field
-            ex, ey, dx, dy = rays.ex, rays.ey, rays.dx, rays.dy
+        scored = rays if rays is not None and len(rays) > 0 else None
+        use_sensor = scored is not None
+        if scored is not None:
+            f = self.sensor.require_field()
+            ex, ey, dx, dy = scored.ex, scored.ey, scored.dx, scored.dy
             table, width, height, ox, oy, cpm = (f.table, f.width, f.height, f.origin_x,
                                                  f.origin_y, f.cells_per_meter)
         else:
@@ -473,11 +474,11 @@ class ParticleFilter:
         self.theta, out_t = out_t, self.theta
         self._buf = [out_x, out_y, out_t, out_logw]
         self.injected = 0
-        if use_sensor and resample:
-            self._inject(out_logw, rays)
+        if scored is not None and resample:
+            self._inject(out_logw, scored)
         log_mean = (_normalize_parallel if threaded else _normalize_serial)(out_logw, self.weights, self._bounds)
-        if use_sensor:
-            self._track_fit(self.sensor.fit(log_mean, len(rays)))
+        if scored is not None:
+            self._track_fit(self.sensor.fit(log_mean, len(scored)))
         self.estimate = self._estimate()
         return self.estimate
 

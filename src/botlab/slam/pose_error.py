@@ -45,3 +45,9 @@ def align_to(times, poses, true_times, true_poses) -> np.ndarray:
 def rms(a: np.ndarray) -> float | None:
     """Root mean square, None for no samples."""
     return float(np.sqrt(np.mean(np.asarray(a) ** 2))) if np.size(a) else None
+
+
+def rms_degrees(angles: np.ndarray) -> float | None:
+    """Root mean square of angles (rad) in degrees, None for no samples."""
+    r = rms(angles)
+    return None if r is None else math.degrees(r)

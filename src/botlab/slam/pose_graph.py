@@ -70,7 +70,7 @@ class PoseGraph:
         self.count = 0
         self.loops: list[LoopClosure] = []
         self.rejected: list[LoopClosure] = []
-        self._factors: dict[int, object] = {}  # iSAM2's index -> factor, those in force
+        self._factors: dict[int, gtsam.NonlinearFactor] = {}  # iSAM2's index -> factor, those in force
         self._estimate: gtsam.Values | None = None
 
     def add_node(self, guess, relative=None) -> int:

@@ -100,7 +100,7 @@ class ScanHistory:
 def _rays(sensor: SensorModel, x: np.ndarray, y: np.ndarray) -> Rays:
     """The window's points as rays from the robot (the end-point model looks one cell before
     and after each end point along its ray: the direction from the robot to the point)."""
-    cpm = sensor.field.cells_per_meter
+    cpm = sensor.require_field().cells_per_meter
     r = np.maximum(np.hypot(x, y), 1e-9)
     return Rays((x * cpm).astype(np.float32), (y * cpm).astype(np.float32),
                 (x / r).astype(np.float32), (y / r).astype(np.float32))
@@ -165,8 +165,8 @@ class PoseSearch:
                    for p in peaks]
         return sorted(refined, key=lambda h: -h.score)
 
-    def refine(self, pose, rays: Rays, sensor: SensorModel | None = None, step: float | None = None,
-               heading_step: float | None = None, levels: int = 4) -> Hypothesis:
+    def refine(self, pose: tuple[float, float, float], rays: Rays, sensor: SensorModel | None = None,
+               step: float | None = None, heading_step: float | None = None, levels: int = 4) -> Hypothesis:
         """A local grid search around ``pose`` (5 x 5 x 5 poses, ``step`` m and ``heading_step``
         rad apart, both halved at each of ``levels`` levels), on ``sensor``'s field (default:
         the fine one, from a quarter of the coarse steps)."""

@@ -13,8 +13,8 @@ from those encoder totals (the lab's odometry equations, the Maebot's geometry).
 
 from __future__ import annotations
 
-import math
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -31,8 +31,9 @@ from botlab.runtime.lcmlog import LogError, LogReader
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder, LogReplay
-from botlab.slam.pose_error import align_to, pose_errors, rms
+from botlab.slam.pose_error import align_to, pose_errors, rms, rms_degrees
 from botlab.fileio import atomic_open
+from botlab.slam.graph_slam import GraphSlam
 from botlab.slam.slam import GRAPH, MAPPING_ONLY
 from botlab.slam.slam_node import SlamNode
 
@@ -48,7 +49,10 @@ class _PoseCollector(Node):
         super().__init__()
         self.poses: dict[str, list[tuple[int, float, float, float]]] = {c: [] for c in chans}
         for c in chans:
-            self.subscribe(c, CHANNEL_TYPES[c], lambda m, c=c: self.poses[c].append((m.utime, m.x, m.y, m.theta)))
+            self.subscribe(c, CHANNEL_TYPES[c], partial(self._keep, c))
+
+    def _keep(self, channel: str, m) -> None:
+        self.poses[channel].append((m.utime, m.x, m.y, m.theta))
 
     def arrays(self, channel: str) -> tuple[np.ndarray, np.ndarray]:
         a = np.array(self.poses[channel], dtype=np.float64).reshape(-1, 4)
@@ -88,7 +92,8 @@ def _scan_log(path: Path, remap: dict[str, str]) -> tuple[dict[str, int], str | 
 
 def _utime(t: type, data: bytes) -> int | None:
     """The ``utime`` of an encoded message of type ``t`` (its first field when it has one)."""
-    if not t.__slots__ or t.__slots__[0] != "utime" or len(data) < 16:
+    fields = getattr(t, "__slots__", ())  # lcm-gen lists a type's fields in its __slots__
+    if not fields or fields[0] != "utime" or len(data) < 16:
         return None
     return int.from_bytes(data[8:16], "big", signed=True)
 
@@ -178,7 +183,7 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
                 seen = replay.count
         bar.update(replay.count - seen)
     log_span = (runner.utime - start) / 1e6
-    if mode == GRAPH:
+    if isinstance(slam.slam, GraphSlam):
         slam.slam.finish()
     if maps is not None:
         maps.final = True
@@ -204,16 +209,17 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
         st, sp = collector.arrays(channels.SLAM_POSE)
         _, e_xy, e_th = pose_errors(st, sp, tt, tp)
         result["slam_rms_position_m"] = rms(e_xy)
-        result["slam_rms_heading_deg"] = math.degrees(rms(e_th)) if e_th.size else None
+        result["slam_rms_heading_deg"] = rms_degrees(e_th)
         result["slam_max_position_m"] = float(e_xy.max()) if e_xy.size else None
         result["compared_poses"] = int(e_xy.size)
         if collector.poses[channels.ODOMETRY]:
             ot, op = collector.arrays(channels.ODOMETRY)
             _, o_xy, o_th = pose_errors(ot, align_to(ot, op, tt, tp), tt, tp)
             result["odometry_rms_position_m"] = rms(o_xy)
-            result["odometry_rms_heading_deg"] = math.degrees(rms(o_th)) if o_th.size else None
-    if mode == GRAPH:
-        result["graph"] = slam.slam.stats()
+            result["odometry_rms_heading_deg"] = rms_degrees(o_th)
+    if isinstance(slam.slam, GraphSlam):
+        graph = slam.slam.stats()
+        result["graph"] = graph
         ot, op = slam.slam.trajectory()
         if out_trajectory is not None:
             write_trajectory(out_trajectory, ot, op)
@@ -221,8 +227,8 @@ def slam_on_log(config: Config, path: Path, out_map: Path, out_log: Path, mode: 
         if collector.poses[channels.TRUE_POSE] and len(ot):
             tt, tp = collector.arrays(channels.TRUE_POSE)
             _, e_xy, e_th = pose_errors(ot, op, tt, tp)
-            result["graph"]["optimized_rms_position_m"] = rms(e_xy)
-            result["graph"]["optimized_rms_heading_deg"] = math.degrees(rms(e_th)) if e_th.size else None
+            graph["optimized_rms_position_m"] = rms(e_xy)
+            graph["optimized_rms_heading_deg"] = rms_degrees(e_th)
     return result
 
 

@@ -166,7 +166,7 @@ class SensorModel:
         self.upsample = max(1, int(upsample))
         self.field: Field | None = None
         self.occupied_cells = 0  # in the map the table was built from
-        self._occupied: np.ndarray | None = None
+        self._occupied = np.zeros((0, 0), bool)  # the occupied cells of the map the table was built from
         self._geometry: tuple | None = None
 
     @classmethod
@@ -189,9 +189,9 @@ class SensorModel:
                 and self._geometry == _geometry(grid) and np.array_equal(occupied, self._occupied)):
             return self.field
         self._occupied, self.occupied_cells = occupied, int(occupied.sum())
-        self._allocate(grid)
+        field = self._allocate(grid)
         self._refresh(grid, 0, 0, grid.width, grid.height)
-        return self.field
+        return field
 
     def update_map(self, grid: OccupancyGrid, box: tuple[int, int, int, int],
                    shift: tuple[int, int] = (0, 0)) -> Field:
@@ -234,7 +234,7 @@ class SensorModel:
         """Cells beyond which an obstacle no longer changes the likelihood field."""
         return int(math.ceil(self.max_likelihood_distance / grid.meters_per_cell)) + 1
 
-    def _allocate(self, grid: OccupancyGrid) -> None:
+    def _allocate(self, grid: OccupancyGrid) -> Field:
         """An empty table for ``grid`` (every entry ``far``), and its Field."""
         self._geometry = _geometry(grid)
         self._k = k = self.upsample if self.kind_id == LIKELIHOOD_FIELD else 1
@@ -246,6 +246,7 @@ class SensorModel:
                         else np.full(grid.cells.shape, far, dtype=np.float32))
         self.field = Field(self._table, grid.width * k, grid.height * k, float(grid.origin_x),
                            float(grid.origin_y), float(grid.cells_per_meter) * k)
+        return self.field
 
     def _refresh(self, grid: OccupancyGrid, x0: int, y0: int, x1: int, y1: int) -> None:
         """Recompute the table over cells [x0, x1) x [y0, y1) (clipped to the grid) from
@@ -295,15 +296,19 @@ class SensorModel:
                                    (dx + ow - pad, dy, dx + ow + pad, dy + oh)):
             self._refresh(grid, bx0, by0, bx1, by1)
 
-    def rays(self, body_scan: MovingLaserScan) -> Rays:
-        """The rays to score, from a scan in the robot's frame at the scan's end."""
+    def require_field(self) -> Field:
+        """The table the rays read (after :meth:`set_map`)."""
         if self.field is None:
             raise RuntimeError("SensorModel.set_map must be called before scoring")
+        return self.field
+
+    def rays(self, body_scan: MovingLaserScan) -> Rays:
+        """The rays to score, from a scan in the robot's frame at the scan's end."""
+        cpm = self.require_field().cells_per_meter
         r = body_scan.ranges[::self.ray_stride]
         keep = (r >= self.min_range) & (r <= self.max_range)
         r = r[keep]
         th = body_scan.theta[::self.ray_stride][keep]
-        cpm = self.field.cells_per_meter
         ct, st = np.cos(th), np.sin(th)
         f32 = np.float32
         return Rays(((body_scan.x[::self.ray_stride][keep] + r * ct) * cpm).astype(f32),
@@ -312,7 +317,7 @@ class SensorModel:
 
     def log_likelihood(self, x, y, theta, rays: Rays) -> np.ndarray:
         """Log-likelihood (the end-point model: its score / 127) of each pose (arrays, m, rad)."""
-        f = self.field
+        f = self.require_field()
         x = np.ascontiguousarray(x, np.float64)
         out = np.empty(x.size, dtype=np.float64)
         _score(self.kind_id, x, np.ascontiguousarray(y, np.float64),

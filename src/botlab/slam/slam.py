@@ -34,8 +34,8 @@ import numpy as np
 
 from botlab.config import Config
 from botlab.errors import BotlabError
-from botlab.geometry import between, compose, wrap_angle
-from botlab.slam.global_localization import (ConvergenceMonitor, FreeSpaceSampler, judge, reseed,
+from botlab.geometry import between, compose, pose_tuple, wrap_angle
+from botlab.slam.global_localization import (ConvergenceMonitor, FreeSpaceSampler, Verdict, judge, reseed,
                                              spread_uniformly)
 from botlab.slam.mapping import Mapping
 from botlab.slam.moving_laser_scan import LidarScan, PoseHistory, moving_laser_scan
@@ -148,13 +148,13 @@ class Slam:
         self.verified = False
         self.search_version = -1
         self.checks = 0                          # searches run, and the last one's verdict
-        self.last_verdict = None
+        self.last_verdict: Verdict | None = None
         self._checked_odometry: np.ndarray | None = None
         self._search_since: int | None = None   # tracking: when the fit collapsed and the search began
         self._search_utime: int | None = None   # ... and when it last ran
         self._search_after_jump = False          # ... and whether a jump of the estimate began it
         self._search_end_odometry: np.ndarray | None = None  # the odometry when the last one ended
-        self._jumped_from: tuple | None = None  # where the estimate would have been without its last jump
+        self._jumped_from: tuple[float, float, float] | None = None  # the estimate had it not jumped
         if mode != MAPPING_ONLY:
             if global_localization and num_particles is None:
                 num_particles = s.global_particles
@@ -202,9 +202,8 @@ class Slam:
             t, p = self.poses.arrays()
             world = moving_laser_scan(scan, t, p, self.lidar_offset)
             self._map(world)
-            pose = tuple(float(v) for v in self.poses.at(scan.end_time))
-            return SlamResult(scan.end_time, pose, False, None, False, False)
-        pf = self.filter
+            return SlamResult(scan.end_time, pose_tuple(self.poses.at(scan.end_time)), False, None, False, False)
+        pf, monitor = self._require_filter(), self._require_monitor()
         t, p = self.odometry.arrays()
         odom_end = self.odometry.at(scan.end_time)
         body = moving_laser_scan(scan, t, p, self.lidar_offset, frame_pose=odom_end)
@@ -223,25 +222,27 @@ class Slam:
                 self._update_field()
                 if pf.sensor.occupied_cells:
                     rays = pf.sensor.rays(body)
-            pf.update(motion, rays)
+            fresh = pf.update(motion, rays)
             step = math.hypot(odom_end[0] - self._last_odometry[0], odom_end[1] - self._last_odometry[1])
             self._last_odometry = odom_end
             updated = True
-            if self.monitor.update(pf.estimate, step) and self.global_localization and pf.n > self.config.slam.num_particles:
+            if monitor.update(fresh, step) and self.global_localization and pf.n > self.config.slam.num_particles:
                 pf.resize(self.config.slam.num_particles)  # found: track with the usual count
+        estimate = pf.estimate
+        assert estimate is not None  # __init__ placed the particles
         since = between(self._last_odometry, odom_end)
-        pose = compose(pf.estimate.pose, since)
+        pose = compose(estimate.pose, since)
         jumped = self._relocalizing(scan.end_time, pose, odom_end)
         lost = pf.lost or jumped
         if self._watch_jumps:
             lost = self._held(self._recover(jumped, body, pose, odom_end, scan.end_time), scan.end_time)
         if self.mode == ACTION_ONLY or (self.mode == FULL and not lost):
             self._map(body.transformed(pose))  # never map from a pose that cannot be trusted
-        converged = self.monitor.converged
+        converged = monitor.converged
         if self.global_localization:
             self.history.add(body, odom_end)
             converged = converged and self._verify(pose, odom_end)
-        return SlamResult(scan.end_time, pose, updated, pf.estimate, lost, converged)
+        return SlamResult(scan.end_time, pose, updated, estimate, lost, converged)
 
     def _check(self, pose, odom, margin: float):
         """The exhaustive search's verdict on ``pose`` for the scan history, the robot at the
@@ -252,7 +253,7 @@ class Slam:
         if x.size < MIN_SEARCH_POINTS:
             return None
         if self.search is None or self.search_version != self.map_version:
-            self.search = PoseSearch(self.grid, self.filter.sensor, self.config.robot.radius * 0.8,
+            self.search = PoseSearch(self.grid, self._require_filter().sensor, self.config.robot.radius * 0.8,
                                      s.search_stride, math.radians(s.search_heading_step),
                                      s.search_sigma, s.search_points)
             self.search_version = self.map_version
@@ -262,7 +263,7 @@ class Slam:
         return verdict
 
     def _reseed(self, hypotheses, odom) -> None:
-        reseed(self.filter, hypotheses)
+        reseed(self._require_filter(), hypotheses)
         self._last_odometry = odom
 
     def _verify(self, pose, odom) -> bool:
@@ -285,7 +286,7 @@ class Slam:
             self._reseed((verdict.best,), odom)  # the search's refined pose is the finer one
         else:
             self._reseed(verdict.hypotheses, odom)
-            self.monitor.reset()
+            self._require_monitor().reset()
         return self.verified
 
     def _recover(self, jumped: bool, body, pose, odom, utime: int) -> bool:
@@ -306,7 +307,7 @@ class Slam:
         particles are held back meanwhile. A fit that sinks while the robot drives is the map
         not yet holding what it sees (a building being explored), not a kidnapping: no search.
         Returns whether SLAM is lost (``jumped``: the estimate jumped lately)."""
-        pf = self.filter
+        pf = self._require_filter()
         standing = self._standing(utime, odom)
         if self._search_since is None:
             jumped_now = self._jump_utime == utime
@@ -319,7 +320,7 @@ class Slam:
             self._search_after_jump = jumped_now
             if not self._standing_since_search(odom):
                 self.history.clear()  # scans from before: another place, if the robot was carried
-            self.filter.random_injection = False
+            pf.random_injection = False
         self.history.add(body, odom)
         if self._search_utime is not None and utime - self._search_utime < 1e6:
             return True
@@ -328,7 +329,7 @@ class Slam:
         if verdict is None:
             return True
         if self._search_after_jump:  # the track before the jump is the estimate to keep, if it fits
-            mine = verdict.place_of(Hypothesis(*self._jumped_from, 0.0))
+            mine = verdict.place_of(self._track_before_jump())
             if mine is None and utime - self._search_since >= self.config.slam.search_patience * 1e6:
                 mine = verdict.place_of(verdict.estimate)  # no view will tell: the filter's choice
         else:
@@ -347,7 +348,7 @@ class Slam:
             # where it would have been without it) and search again a second on; only a
             # standing robot is moved to another place (a carried robot is set down).
             if self._search_after_jump:
-                self._reseed((Hypothesis(*self._jumped_from, 0.0),), odom)
+                self._reseed((self._track_before_jump(),), odom)
             self._end_search(odom)
             return True
         if utime - self._search_since >= self.config.slam.search_patience * 1e6:
@@ -370,9 +371,26 @@ class Slam:
         return lost or (self._lost_utime is not None
                         and utime - self._lost_utime < self.config.slam.lost_hold * 1e6)
 
+    def _track_before_jump(self) -> Hypothesis:
+        """Where the estimate would have been without its last jump (a search begun by a jump
+        has one)."""
+        assert self._jumped_from is not None, "no jump: a search begun by a jump has one"
+        return Hypothesis(*self._jumped_from, 0.0)
+
+    def _require_filter(self) -> ParticleFilter:
+        """The particle filter, which every mode but mapping-only has."""
+        if self.filter is None:
+            raise RuntimeError(f"{self.mode} SLAM has no particle filter")
+        return self.filter
+
+    def _require_monitor(self) -> ConvergenceMonitor:
+        if self.monitor is None:
+            raise RuntimeError(f"{self.mode} SLAM has no particle filter")
+        return self.monitor
+
     def _end_search(self, odom) -> None:
         self._search_since, self._search_end_odometry = None, odom
-        self.filter.random_injection = self._random_injection
+        self._require_filter().random_injection = self._random_injection
 
     def _standing(self, utime: int, odom) -> bool:
         """Whether the odometry moved less than STANDING_DISTANCE in the last second, and in
@@ -402,7 +420,7 @@ class Slam:
             last, last_odom = self._reported
             step = between(last_odom, odom)
             expected = compose(last, step)
-            m = self.filter.action.motion(last_odom, odom)
+            m = self._require_filter().action.motion(last_odom, odom)
             reach = JUMP_SIGMAS * (m.std_trans + abs(m.trans) * (m.std_rot1 + m.std_rot2))
             turn = JUMP_SIGMAS * (m.std_rot1 + m.std_rot2)
             if (math.hypot(pose[0] - expected[0], pose[1] - expected[1]) > s.jump_distance + reach
@@ -414,7 +432,7 @@ class Slam:
 
     def _update_field(self) -> None:
         """Bring the sensor model's table up to date with the map, where the map changed."""
-        sensor = self.filter.sensor
+        sensor = self._require_filter().sensor
         if self._field_version == self.map_version and sensor.field is not None:
             return
         if sensor.field is None or self._dirty is None:
@@ -443,9 +461,9 @@ class Slam:
         x0, y0 = grid.world_to_cell(box[0], box[1])
         x1, y1 = grid.world_to_cell(box[2], box[3])
         cells = (x0 - 1, y0 - 1, x1 + 2, y1 + 2)
-        d = self._dirty
-        self._dirty = cells if d is None else (min(d[0], cells[0]), min(d[1], cells[1]),
-                                               max(d[2], cells[2]), max(d[3], cells[3]))
+        dirty = self._dirty
+        self._dirty = cells if dirty is None else (min(dirty[0], cells[0]), min(dirty[1], cells[1]),
+                                                   max(dirty[2], cells[2]), max(dirty[3], cells[3]))
         self.map_version += 1
 
     def _random_poses(self, k: int, rng: np.random.Generator) -> np.ndarray:

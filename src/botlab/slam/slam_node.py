@@ -88,6 +88,7 @@ class SlamNode(Node):
         if self._resume is not None:
             map = self._resume[0]
         self.resumed = self._resume is not None
+        self.slam: Slam | GraphSlam
         if mode == GRAPH:
             self.slam = GraphSlam(config)
         else:
@@ -116,16 +117,18 @@ class SlamNode(Node):
             # resume where the checkpoint was, moved on by the odometry since
             _, pose, then = self._resume
             self._resume = None
+            assert isinstance(self.slam, Slam) and self.slam.filter is not None  # checkpoints: full mode only
             self.slam.filter.initialize(compose(pose, between(then, odom)))
         self._publish(self.slam.add_odometry(msg.utime, odom))
 
     def _save_checkpoint(self, utime: int) -> None:
-        if self.slam.scans == 0 or self._last_result is None:
+        if self.slam.scans == 0 or self._last_result is None or self.checkpoint is None:
             return
         r, odom = self._last_result
         save_checkpoint(self.checkpoint, self.slam.grid, r.utime, r.pose, odom)
 
     def _on_pose(self, msg) -> None:
+        assert isinstance(self.slam, Slam)  # mapping-only mode, a particle-filter mode
         self._publish(self.slam.add_pose(msg.utime, (msg.x, msg.y, msg.theta)))
 
     def _publish(self, results: list[SlamResult]) -> None:
@@ -136,7 +139,7 @@ class SlamNode(Node):
             if self.publish_pose:
                 self.publish(channels.SLAM_POSE, pose_msg(r.utime, *r.pose))
             pf = self.slam.filter
-            if pf is None:
+            if pf is None or r.estimate is None:  # mapping-only and graph SLAM: no particles
                 continue
             if r.updated:
                 self.publish(channels.SLAM_PARTICLES, encode_particles(
