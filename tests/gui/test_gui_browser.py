@@ -12,8 +12,8 @@ import pytest
 from botlab.config import default_config
 from botlab.control.motion_controller_node import MotionControllerNode
 from botlab.gui.server import start_in_thread
-from botlab.messages import channels
-from botlab.planning.astar import Planner, path_message
+from botlab.messages import channels, path_message
+from botlab.planning.astar import Planner
 from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.recorder import LogRecorder

@@ -11,8 +11,7 @@ import pytest
 
 from botlab.config import default_config
 from botlab.control.motion_controller_node import MotionControllerNode
-from botlab.messages import channels
-from botlab.planning.astar import path_message
+from botlab.messages import channels, path_message
 from botlab.runtime.node import Node
 from botlab.sim.sim_node import SimNode
 from botlab.sim.worlds import load_world

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from scipy import ndimage
 
 from botlab.config import default_config
+from botlab.messages import path_message
 from botlab.planning.astar import (
     Planner, SearchParams, astar_cells, cost_to_go, nearest_goal, segment_clear, simplify,
     world_to_cell32)
@@ -171,11 +172,12 @@ def _planner(radius: float = 0.1) -> Planner:
 def test_plan_starts_at_the_start_ends_at_the_goal_and_points_each_pose_at_the_next():
     plan = _planner().plan((0.5, 0.3, 1.0), (3.5, 1.7, -2.0), utime=42)
     assert plan.found and plan.reason == ""
-    poses = [(p.x, p.y, p.theta) for p in plan.path.path]
+    path = path_message(plan.poses, plan.utime)  # what the planner node sends
+    poses = [(p.x, p.y, p.theta) for p in path.path]
     assert poses[0][:2] == (0.5, 0.3) and poses[-1] == (3.5, 1.7, -2.0)
     for a, b in zip(poses[:-1], poses[1:]):
         assert a[2] == pytest.approx(math.atan2(b[1] - a[1], b[0] - a[0]))
-    assert plan.path.utime == 42 and plan.path.path_length == len(poses)
+    assert path.utime == 42 and path.path_length == len(poses)
     # the walk goes through the door, and the simplification leaves few waypoints
     assert 3 <= len(poses) <= 6
     crossings = [a[1] + (b[1] - a[1]) * (2.0 - a[0]) / (b[0] - a[0])
@@ -186,10 +188,10 @@ def test_plan_starts_at_the_start_ends_at_the_goal_and_points_each_pose_at_the_n
 def test_simplified_segments_stay_clear_of_walls():
     planner = _planner()
     plan = planner.plan((0.5, 0.3), (3.5, 1.7))
-    cells = [world_to_cell32(p.x, p.y, 0.0, 0.0, MPC) for p in plan.path.path]
+    cells = [world_to_cell32(x, y, 0.0, 0.0, MPC) for x, y in plan.poses[:, :2].tolist()]
     for a, b in zip(cells[:-1], cells[1:]):
         assert segment_clear(planner.distances.distances, a, b, planner.params)
-    assert not planner.path_blocked(plan.path)
+    assert not planner.path_blocked(plan.poses)
 
 
 def test_simplify_keeps_the_ends_and_a_subsequence_of_clear_segments():
@@ -206,7 +208,7 @@ def test_simplify_keeps_the_ends_and_a_subsequence_of_clear_segments():
 
 def test_a_straight_run_is_one_segment():
     plan = _planner().plan((0.3, 1.0), (1.7, 1.0))
-    assert plan.path.path_length == 2
+    assert len(plan.poses) == 2
 
 
 @pytest.mark.parametrize("start, goal, words", [
@@ -217,8 +219,8 @@ def test_a_straight_run_is_one_segment():
 ])
 def test_bad_ends_give_one_path_pose_and_a_reason(start, goal, words):
     plan = _planner().plan(start, goal)
-    assert not plan.found and plan.path.path_length == 1
-    assert plan.path.path[0].x == pytest.approx(start[0])
+    assert not plan.found and len(plan.poses) == 1
+    assert plan.poses[0, 0] == pytest.approx(start[0])
     assert words in plan.reason
 
 
@@ -247,7 +249,7 @@ def test_path_blocked_when_the_map_closes_the_way_and_the_distance_grid_is_cache
     assert planner.set_map(grid) is False  # same content: nothing rebuilt
     grid.cells[14:26, 40] = 100
     assert planner.set_map(grid) is True
-    assert planner.path_blocked(plan.path)
+    assert planner.path_blocked(plan.poses)
 
 
 def test_planning_through_the_field_and_to_the_nearest_of_many():
@@ -259,7 +261,7 @@ def test_planning_through_the_field_and_to_the_nearest_of_many():
     goals = np.zeros((40, 80), bool)
     goals[20, 70] = goals[20, 20] = True
     near = planner.plan_to_nearest((0.5, 1.0), goals)
-    assert near.found and near.path.path[-1].x == pytest.approx(1.025)
+    assert near.found and near.poses[-1, 0] == pytest.approx(1.025)
 
 
 @settings(max_examples=30, deadline=None)

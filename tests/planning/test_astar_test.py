@@ -11,7 +11,6 @@ import pytest
 from botlab.cli import main
 from botlab.config import default_config
 from botlab.errors import BotlabError
-from botlab.planning.astar import path_message
 from botlab.planning.astar_test import (
     LAB_TESTS, Case, _judge, builtin_suite, is_safe_cell, planner_for, read_poses, run_grid_test,
     timing_stats)
@@ -98,11 +97,11 @@ def test_the_judge_wants_the_goal_cell_and_a_safe_path():
     grid.cells[:] = -10
     grid.cells[:, 10] = 10
     case = Case((0.2, 0.2), (0.3, 0.8), True)
-    ok = path_message(np.array([[0.2, 0.2, 0.0], [0.3, 0.8, 0.0]]))
+    ok = np.array([[0.2, 0.2, 0.0], [0.3, 0.8, 0.0]])
     assert _judge(case, ok, grid, 0.1)[1]
-    short = path_message(np.array([[0.2, 0.2, 0.0], [0.3, 0.7, 0.0]]))
+    short = np.array([[0.2, 0.2, 0.0], [0.3, 0.7, 0.0]])
     assert _judge(case, short, grid, 0.1)[:2] == (False, False)
-    unsafe = path_message(np.array([[0.2, 0.2, 0.0], [0.45, 0.5, 0.0], [0.3, 0.8, 0.0]]))
+    unsafe = np.array([[0.2, 0.2, 0.0], [0.45, 0.5, 0.0], [0.3, 0.8, 0.0]])
     assert "unsafe" in _judge(case, unsafe, grid, 0.1)[2]
     assert _judge(Case((0.2, 0.2), (0.3, 0.8), False), ok, grid, 0.1)[1] is False
 

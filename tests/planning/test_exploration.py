@@ -9,9 +9,10 @@ import math
 import numpy as np
 import pytest
 
+import mbot_lcm_msgs as msgs
 from botlab.config import ConfigError, default_config, load_config
 from botlab.maps.grid import OccupancyGrid
-from botlab.planning.exploration import Ban, Exploration, State
+from botlab.planning.exploration import Ban, Exploration, State, Status
 
 S = 1_000_000  # us per s
 FREE, WALL = -100, 100
@@ -37,7 +38,7 @@ def explorer(**exploration) -> Exploration:
 
 
 def poses(path) -> np.ndarray:
-    return np.array([(p.x, p.y) for p in path.path])
+    return path[:, :2]
 
 
 def start_at_home(ex: Exploration, g: OccupancyGrid, version: int = 0, home=HOME):
@@ -53,7 +54,7 @@ def test_home_inside_the_clearance_is_reached():
     g = grid(room())                      # then all known: nothing left to explore
     far = (1.5, 0.75, math.pi)
     d = ex.update(S, g, far, map_version=1)
-    assert d.state == State.RETURNING_HOME and d.path is not None and d.path.path_length > 2
+    assert d.state == State.RETURNING_HOME and d.path is not None and len(d.path) > 2
     xy = poses(d.path)
     # it ends home_backoff short of the start, away from the wall (west of it)
     assert np.allclose(xy[0], far[:2]) and np.allclose(xy[-1], ex.goal[:2])
@@ -90,7 +91,7 @@ def test_a_spurious_obstacle_at_home_does_not_end_the_mission():
     far = (1.5, 0.75, math.pi)
     d = ex.update(S, bad, far, map_version=1)
     assert d.state == State.RETURNING_HOME
-    assert d.path is not None and d.path.path_length == 1      # stopped while the map settles
+    assert d.path is not None and len(d.path) == 1      # stopped while the map settles
     assert "waiting for the map to settle" in d.reason
     for k in range(2, 9):                                      # 8 s: still within the patience
         d = ex.update(k * S, bad, far, map_version=k)
@@ -123,7 +124,7 @@ def test_a_robot_that_cannot_plan_from_where_it_stands_waits_instead_of_going_ho
     g = grid(cells)
     d = ex.update(0, g, (0.08, 0.08, 0.0), map_version=0)     # in a corner, no escape cell near
     assert d.state == State.EXPLORING_MAP
-    assert "cannot plan from here" in d.reason and d.path.path_length == 1
+    assert "cannot plan from here" in d.reason and len(d.path) == 1
 
 
 def test_frontiers_none_can_reach_yet_are_waited_for_before_going_home():
@@ -134,12 +135,12 @@ def test_frontiers_none_can_reach_yet_are_waited_for_before_going_home():
     blocked[1:-1, 15] = WALL
     g = grid(blocked)
     d = ex.update(0, g, HOME, map_version=0)
-    assert d.state == State.EXPLORING_MAP and d.path.path_length == 1
+    assert d.state == State.EXPLORING_MAP and len(d.path) == 1
     assert "1 unreachable" in d.reason and "waiting for the map to settle" in d.reason
     for k in range(1, 5):
         assert ex.update(k * S, g, HOME, map_version=k).state == State.EXPLORING_MAP
     d = ex.update(5 * S, grid(room(unknown_from=30)), HOME, map_version=5)   # cleared
-    assert d.state == State.EXPLORING_MAP and d.path.path_length > 1
+    assert d.state == State.EXPLORING_MAP and len(d.path) > 1
     # never cleared: home once the patience is out, saying what was left
     ex = explorer(frontier_patience=5.0)
     for k in range(8):
@@ -211,10 +212,10 @@ def test_lost_slam_stops_the_robot_and_the_mission_resumes_once_found():
     g = grid(room(unknown_from=30))
     start_at_home(ex, g)
     d = ex.update(S, g, (0.5, 0.75, 0.0), lost=True, map_version=1)
-    assert d.path is not None and d.path.path_length == 1 and ex.paused
+    assert d.path is not None and len(d.path) == 1 and ex.paused
     assert ex.update(2 * S, g, (0.5, 0.75, 0.0), lost=True, map_version=2).path is None
     d = ex.update(3 * S, g, (0.5, 0.75, 0.0), map_version=2)
-    assert not ex.paused and d.state == State.EXPLORING_MAP and d.path.path_length > 1
+    assert not ex.paused and d.state == State.EXPLORING_MAP and len(d.path) > 1
 
 
 @pytest.mark.parametrize("key,value", [("plan_patience", 0.0), ("frontier_patience", 0.0), ("home_clearance", -0.1),
@@ -222,3 +223,11 @@ def test_lost_slam_stops_the_robot_and_the_mission_resumes_once_found():
 def test_the_patience_and_retry_keys_are_bounded(key, value):
     with pytest.raises(ConfigError, match=f"exploration.{key}"):
         load_config(overrides=[f"exploration.{key}={value}"])
+
+
+def test_states_and_statuses_carry_exploration_status_t_numbers():
+    # the node sends int(state) and int(status) as they are
+    t = msgs.exploration_status_t
+    assert [int(s) for s in State] == [t.STATE_INITIALIZING, t.STATE_EXPLORING_MAP, t.STATE_RETURNING_HOME,
+                                       t.STATE_COMPLETED_EXPLORATION, t.STATE_FAILED_EXPLORATION]
+    assert [int(s) for s in Status] == [t.STATUS_IN_PROGRESS, t.STATUS_COMPLETE, t.STATUS_FAILED]

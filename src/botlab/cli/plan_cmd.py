@@ -142,7 +142,7 @@ def plan(args: argparse.Namespace) -> int:
     planner = Planner.from_config(config, radius)
     planner.set_map(grid)
     result = planner.plan(start, goal)
-    poses = [[p.x, p.y, p.theta] for p in result.path.path]
+    poses = result.poses.tolist()
     length = float(np.hypot(*np.diff(np.array(poses)[:, :2], axis=0).T).sum()) if len(poses) > 1 else 0.0
     out = {"map": str(args.map), "start": list(start), "goal": list(goal), "robot_radius": radius,
            "clearance": planner.params.clearance, "found": result.found, "reason": result.reason,
@@ -173,7 +173,7 @@ def _draw(planner, result, start, goal, out: str) -> Path:
 
     grid, dg = planner.grid, planner.distances
     mpc = grid.meters_per_cell
-    xy = np.array([[p.x, p.y] for p in result.path.path])
+    xy = result.poses[:, :2]
     # show the known part of the map and the path, with a margin
     ys, xs = np.nonzero(grid.cells != 0)
     px, py = [start[0], goal[0]], [start[1], goal[1]]

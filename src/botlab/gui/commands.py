@@ -15,7 +15,7 @@ import mbot_lcm_msgs as msgs
 from botlab.config import RobotConfig
 from botlab.errors import BotlabError
 from botlab.geometry import wrap_angle
-from botlab.planning.astar import path_message
+from botlab.messages import path_message
 
 Pose = tuple[float, float, float]
 

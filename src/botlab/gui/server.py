@@ -48,8 +48,8 @@ from botlab.gui.bridge import GuiBridge
 from botlab.gui.hub import EXPLORATION_STATES, TRACE_CHANNELS, ClientView, Hub
 from botlab.gui.protocol import ClientMessage, ProtocolError, parse_client_message
 from botlab.gui.replay import LogIndex, ReplayPlayer
-from botlab.messages import channels, pose_msg
-from botlab.planning.astar import Planner, path_message, warm_up
+from botlab.messages import channels, path_message, pose_msg
+from botlab.planning.astar import Planner, warm_up
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.realtime import RealtimeRunner
 from botlab.maps.files import save_grid
@@ -448,9 +448,9 @@ class GuiServer:
             client.planning = False
         if not plan.found:
             raise BotlabError(f"no path: {plan.reason}")
-        self._publish(channels.CONTROLLER_PATH, plan.path)
-        client.reply(msg.id, True, f"path of {plan.path.path_length} poses from {source}",
-                     path=[[p.x, p.y, p.theta] for p in plan.path.path], source=source)
+        self._publish(channels.CONTROLLER_PATH, path_message(plan.poses, plan.utime))
+        client.reply(msg.id, True, f"path of {len(plan.poses)} poses from {source}",
+                     path=plan.poses.tolist(), source=source)
 
     def _plan_blocking(self, grid, version, start, goal):
         """A* on ``grid``; a robot inside its clearance (pushed, or parked by a wall) first

@@ -82,6 +82,21 @@ def pose_msg(utime: int, x: float, y: float, theta: float, t: type = msgs.pose_x
     return m
 
 
+def path_message(poses: np.ndarray, utime: int = 0):
+    """A ``robot_path_t`` from an (n, 3) array of x, y, theta (a planner's poses), every pose
+    stamped ``utime``."""
+    out = msgs.robot_path_t()
+    out.utime = int(utime)
+    out.path_length = len(poses)
+    path = []
+    for x, y, th in np.asarray(poses, dtype=float).reshape(-1, 3).tolist():
+        p = msgs.pose_xyt_t()
+        p.utime, p.x, p.y, p.theta = out.utime, x, y, th
+        path.append(p)
+    out.path = path
+    return out
+
+
 def lidar_msg(utime: int, ranges, thetas_cw, times, intensities=None):
     """A ``lidar_t`` from arrays: ranges (m), the robot's clockwise thetas (rad), per-ray times
     (us) and intensities (1 each when left out)."""

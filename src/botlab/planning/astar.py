@@ -17,9 +17,10 @@ path found is a cheapest one. A diagonal step needs both cells it passes between
 After the search the cell path is simplified: from each kept waypoint the path jumps to the
 farthest later turn that a straight segment reaches through passable cells none closer to a
 wall than the cells it replaces (or farther than ``D``), so shortcuts never trade clearance for
-length. The result is a ``robot_path_t`` in the map frame: the start pose first, then the cell
+length. The result is the path in the map frame: the start pose first, then the cell
 centres of the kept waypoints, then the goal pose; each theta points to the next pose (the last
-keeps the goal's theta). No path is a path of length 1 holding the start.
+keeps the goal's theta), as an (n, 3) array (the planner node sends it as a ``robot_path_t``,
+:func:`botlab.messages.path_message`). No path is a path of length 1 holding the start.
 
 Where the octile distance is a poor guess (a wall between start and goal, a maze) the
 :class:`Planner` raises it with ALT landmarks (A*, landmarks and the triangle inequality,
@@ -34,7 +35,6 @@ it visits.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -42,7 +42,6 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
-import mbot_lcm_msgs as msgs
 from botlab.config import Config, PlannerConfig
 from botlab.geometry import wrap, wrap_angle
 from botlab.planning.obstacle_distance_grid import (
@@ -588,7 +587,7 @@ def segment_clear(dist: np.ndarray, a: tuple[int, int], b: tuple[int, int], para
                                skip_first))
 
 
-# ----- the planner object: poses in, robot_path_t out ----------------------------------------
+# ----- the planner object: poses in, poses out -----------------------------------------------
 
 def world_to_cell32(x: float, y: float, origin_x: float, origin_y: float,
                     meters_per_cell: float) -> tuple[int, int]:
@@ -601,31 +600,14 @@ def world_to_cell32(x: float, y: float, origin_x: float, origin_y: float,
 
 
 def _pose(p) -> tuple[float, float, float]:
-    if isinstance(p, msgs.pose_xyt_t):
-        return float(p.x), float(p.y), float(p.theta)
     t = tuple(float(v) for v in p)
     return (t[0], t[1], t[2] if len(t) > 2 else 0.0)
-
-
-def path_message(poses: np.ndarray, utime: int = 0) -> msgs.robot_path_t:
-    """A ``robot_path_t`` from an (n, 3) array of x, y, theta."""
-    out = msgs.robot_path_t()
-    out.utime = int(utime)
-    out.path_length = len(poses)
-    path = []
-    for x, y, th in poses.tolist():
-        p = msgs.pose_xyt_t()
-        p.utime, p.x, p.y, p.theta = out.utime, x, y, th
-        path.append(p)
-    out.path = path
-    return out
 
 
 @dataclass(eq=False)
 class Plan:
     """A planning answer: the poses (the start alone when there is no path), why not, and the
-    cell path the search found before simplification. The ``robot_path_t`` is built from the
-    poses on first use of :attr:`path` (Python objects, about a microsecond a pose)."""
+    cell path the search found before simplification."""
 
     poses: np.ndarray          # (n, 3) x, y, theta; the first pose is the start
     utime: int = 0
@@ -638,10 +620,6 @@ class Plan:
     @property
     def found(self) -> bool:
         return len(self.poses) > 1
-
-    @functools.cached_property
-    def path(self) -> msgs.robot_path_t:
-        return path_message(self.poses, self.utime)
 
     @property
     def cells(self) -> np.ndarray:
@@ -811,7 +789,7 @@ class Planner:
                           f"within the clearance {self.params.clearance:g} m")
 
     def plan(self, start, goal, utime: int = 0) -> Plan:
-        """Path from pose ``start`` to pose ``goal`` (``pose_xyt_t`` or (x, y[, theta]))."""
+        """Path from pose ``start`` to pose ``goal`` (each (x, y[, theta]))."""
         dg = self._require_map()
         if self._auto_landmarks:
             self.prepare()
@@ -914,13 +892,14 @@ class Planner:
         flat = _trace(field_.parent, cy * w + cx)
         return self._poses_plan(flat, float(field_.cost[cy, cx]), 0, (sx, sy, sth), (gx, gy, gth), utime)
 
-    def path_blocked(self, path: msgs.robot_path_t, from_index: int = 0) -> bool:
-        """Whether the current map blocks ``path`` from pose ``from_index`` on: a segment
-        touches a cell within the clearance or leaves the map. The cell of the first pose
-        checked is excepted: the robot stands there, perhaps nearer a wall than the clearance."""
+    def path_blocked(self, poses: np.ndarray, from_index: int = 0) -> bool:
+        """Whether the current map blocks the path ``poses`` ((n, 3) x, y, theta) from pose
+        ``from_index`` on: a segment touches a cell within the clearance or leaves the map. The
+        cell of the first pose checked is excepted: the robot stands there, perhaps nearer a
+        wall than the clearance."""
         dg = self._require_map()
-        cells = [world_to_cell32(p.x, p.y, dg.origin_x, dg.origin_y, dg.meters_per_cell)
-                 for p in path.path[from_index:]]
+        cells = [world_to_cell32(x, y, dg.origin_x, dg.origin_y, dg.meters_per_cell)
+                 for x, y in np.asarray(poses, dtype=float)[from_index:, :2].tolist()]
         return any(not segment_clear(self._dist, a, b, self.params, skip_first=(i == 0))
                    for i, (a, b) in enumerate(zip(cells[:-1], cells[1:])))
 
@@ -953,6 +932,6 @@ def warm_up() -> None:
     planner = Planner(SearchParams(0.05, 0.2, 2.0), 0.05)
     planner.set_map(grid)
     plan = planner.plan((0.15, 0.15), (0.45, 0.5))
-    planner.path_blocked(plan.path)
+    planner.path_blocked(plan.poses)
     planner.plan_to_nearest((0.15, 0.15), grid.cells > 50)
     planner.path_from_field(planner.cost_to_go((0.15, 0.15)), (0.15, 0.15), (0.45, 0.5))

@@ -29,7 +29,6 @@ from pathlib import Path
 
 import numpy as np
 
-import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.errors import BotlabError
 from botlab.planning.astar import Planner, SearchParams, world_to_cell32
@@ -209,11 +208,11 @@ def _cell(grid: OccupancyGrid, x: float, y: float) -> tuple[int, int]:
     return world_to_cell32(x, y, grid.origin_x, grid.origin_y, grid.meters_per_cell)
 
 
-def is_valid_path(path: msgs.robot_path_t, robot_radius: float, grid: OccupancyGrid) -> bool:
-    """The lab's ``is_valid_path``: more than one pose, each in a safe cell."""
-    if path.path_length < 2:
+def is_valid_path(poses: np.ndarray, robot_radius: float, grid: OccupancyGrid) -> bool:
+    """The lab's ``is_valid_path`` on a path's (n, 3) poses: more than one pose, each in a safe cell."""
+    if len(poses) < 2:
         return False
-    return all(is_safe_cell(grid, *_cell(grid, p.x, p.y), robot_radius) for p in path.path)
+    return all(is_safe_cell(grid, *_cell(grid, x, y), robot_radius) for x, y in poses[:, :2].tolist())
 
 
 @dataclass
@@ -240,17 +239,16 @@ class GridTestResult:
         return all(c.correct for c in self.cases)
 
 
-def _judge(case: Case, path: msgs.robot_path_t, grid: OccupancyGrid, radius: float) -> tuple[bool, bool, str]:
-    found = path.path_length > 1
+def _judge(case: Case, poses: np.ndarray, grid: OccupancyGrid, radius: float) -> tuple[bool, bool, str]:
+    found = len(poses) > 1
     if found:
-        end = path.path[-1]
-        found = _cell(grid, *case.goal) == _cell(grid, end.x, end.y)
+        found = _cell(grid, *case.goal) == _cell(grid, float(poses[-1, 0]), float(poses[-1, 1]))
     ends = f"({case.start[0]:g},{case.start[1]:g}) -> ({case.goal[0]:g},{case.goal[1]:g})"
     if not found:
         if case.should_exist:
             return False, False, f"Incorrectly found no path between start and goal: {ends}"
         return False, True, f"Correctly found no path between start and goal: {ends}"
-    valid = is_valid_path(path, radius, grid)
+    valid = is_valid_path(poses, radius, grid)
     if case.should_exist and valid:
         return True, True, f"Correctly found path between start and goal: {ends}"
     if valid:
@@ -288,8 +286,8 @@ def run_grid_test(test: GridTest, planner: Planner, repeats: int = 1,
             dt = (clock() - t0) / 1000.0
             (success if plan.found else fail).append(dt)
         assert plan is not None  # planned at least once
-        found, correct, message = _judge(case, plan.path, test.grid, planner.robot_radius)
-        results.append(CaseResult(case, found, correct, message, plan.path.path_length,
+        found, correct, message = _judge(case, plan.poses, test.grid, planner.robot_radius)
+        results.append(CaseResult(case, found, correct, message, len(plan.poses),
                                   plan.expanded, plan.reason))
     return GridTestResult(test.name, test.source, results, success, fail)
 

@@ -1,8 +1,9 @@
 """Frontier exploration that returns home: the lab's ``Exploration`` state machine, as a core.
 
-States (``exploration_status_t``): initializing -> exploring map -> returning home ->
-completed exploration, or failed exploration. Each :meth:`Exploration.update` is handed the
-latest SLAM map and pose and answers what to do:
+States (numbered as ``exploration_status_t``'s): initializing -> exploring map -> returning
+home -> completed exploration, or failed exploration. Each :meth:`Exploration.update` is handed
+the latest SLAM map and pose and answers what to do (a path as (n, 3) poses, which the node
+sends as a ``robot_path_t``):
 
 - **exploring**: the frontiers (:mod:`botlab.planning.frontiers`) are scored by the cost of the
   planned path to a passable cell near each (one Dijkstra cost-to-go field from the robot, not the
@@ -38,35 +39,39 @@ from enum import IntEnum
 import numpy as np
 from scipy import ndimage
 
-import mbot_lcm_msgs as msgs
 from botlab.config import Config
-from botlab.geometry import wrap_angle
-from botlab.planning.astar import Plan, Planner, path_message, segment_clear
+from botlab.geometry import pose_tuple, wrap_angle
+from botlab.planning.astar import Plan, Planner, segment_clear
 from botlab.planning.frontiers import find_frontiers
 from botlab.maps.grid import OccupancyGrid
 
 
 class State(IntEnum):
-    INITIALIZING = msgs.exploration_status_t.STATE_INITIALIZING
-    EXPLORING_MAP = msgs.exploration_status_t.STATE_EXPLORING_MAP
-    RETURNING_HOME = msgs.exploration_status_t.STATE_RETURNING_HOME
-    COMPLETED_EXPLORATION = msgs.exploration_status_t.STATE_COMPLETED_EXPLORATION
-    FAILED_EXPLORATION = msgs.exploration_status_t.STATE_FAILED_EXPLORATION
+    """The mission's state, by ``exploration_status_t``'s numbers (its ``STATE_*``)."""
+
+    INITIALIZING = 0
+    EXPLORING_MAP = 1
+    RETURNING_HOME = 2
+    COMPLETED_EXPLORATION = 3
+    FAILED_EXPLORATION = 4
 
 
 class Status(IntEnum):
-    IN_PROGRESS = msgs.exploration_status_t.STATUS_IN_PROGRESS
-    COMPLETE = msgs.exploration_status_t.STATUS_COMPLETE
-    FAILED = msgs.exploration_status_t.STATUS_FAILED
+    """In progress, complete or failed, by ``exploration_status_t``'s numbers (its ``STATUS_*``)."""
+
+    IN_PROGRESS = 0
+    COMPLETE = 1
+    FAILED = 2
 
 
 @dataclass
 class Decision:
-    """What one update decided: a path to send (None: keep the current one), the state."""
+    """What one update decided: a path to send ((n, 3) poses, the robot's first; None: keep
+    the current one), the state."""
 
     state: State
     status: Status
-    path: msgs.robot_path_t | None = None
+    path: np.ndarray | None = None
     reason: str = ""
 
 
@@ -101,7 +106,7 @@ class Choice:
     with no reachable spot; ``why`` says why there is no target."""
 
     target: Target | None = None
-    path: msgs.robot_path_t | None = None
+    path: np.ndarray | None = None
     frontiers: int = 0
     length: float = 0.0
     banned: int = 0
@@ -115,9 +120,9 @@ class Choice:
                 f"{self.unreachable} unreachable")
 
 
-def stop_path(pose: tuple[float, float, float], utime: int) -> msgs.robot_path_t:
+def stop_path(pose: tuple[float, float, float]) -> np.ndarray:
     """A one-pose path: the motion controller stops where it is."""
-    return path_message(np.array([pose], dtype=float), utime)
+    return np.array([pose], dtype=float)
 
 
 class Exploration:
@@ -137,7 +142,7 @@ class Exploration:
         self.home: tuple[float, float, float] | None = None
         self.goal: tuple[float, float, float] | None = None   # where the way home ends
         self.target: Target | None = None
-        self.path: msgs.robot_path_t | None = None
+        self.path: np.ndarray | None = None  # the poses of the path last sent
         self.bans: list[Ban] = []
         self.left = ""                 # what exploration left when it turned home
         self.paused = False
@@ -153,7 +158,7 @@ class Exploration:
 
     # ----- helpers -----------------------------------------------------------------------
 
-    def _send(self, path: msgs.robot_path_t, utime: int) -> msgs.robot_path_t:
+    def _send(self, path: np.ndarray, utime: int) -> np.ndarray:
         self.path = path
         self._last_plan_utime = utime
         return path
@@ -165,7 +170,7 @@ class Exploration:
             return Status.FAILED
         return Status.IN_PROGRESS
 
-    def _decision(self, path: msgs.robot_path_t | None = None, reason: str = "") -> Decision:
+    def _decision(self, path: np.ndarray | None = None, reason: str = "") -> Decision:
         if reason:
             self.reason = reason
         return Decision(self.state, self.status(), path, reason)
@@ -202,12 +207,12 @@ class Exploration:
         if self._waiting_since is None:
             self._waiting_since = utime
             self._last_plan_utime = utime
-            return self._decision(self._send(stop_path(pose, utime), utime),
+            return self._decision(self._send(stop_path(pose), utime),
                                   f"{why}; waiting for the map to settle")
         waited = (utime - self._waiting_since) / 1e6
         if waited > self.cfg.plan_patience:
             self.state = State.FAILED_EXPLORATION
-            return self._decision(self._send(stop_path(pose, utime), utime),
+            return self._decision(self._send(stop_path(pose), utime),
                                   f"gave up after {waited:.1f} s: {why}" + (f" ({self.left})" if self.left else ""))
         return self._decision()
 
@@ -216,17 +221,13 @@ class Exploration:
         return self.planner.escape_start(pose, self.cfg.start_escape_radius)
 
     @staticmethod
-    def _from_pose(path: msgs.robot_path_t, pose) -> msgs.robot_path_t:
+    def _from_pose(path: np.ndarray, pose) -> np.ndarray:
         """``path`` with the robot's own pose first, when it was planned from an escape cell."""
-        first = path.path[0]
-        if math.hypot(first.x - pose[0], first.y - pose[1]) < 1e-6:
+        fx, fy = float(path[0, 0]), float(path[0, 1])
+        if math.hypot(fx - pose[0], fy - pose[1]) < 1e-6:
             return path
-        p = msgs.pose_xyt_t()
-        p.utime, p.x, p.y = path.utime, pose[0], pose[1]
-        p.theta = math.atan2(first.y - pose[1], first.x - pose[0])
-        path.path = [p] + list(path.path)
-        path.path_length = len(path.path)
-        return path
+        head = [pose[0], pose[1], math.atan2(fy - pose[1], fx - pose[0])]
+        return np.vstack([head, path])
 
     def _at_rest(self, pose, utime: int, slot: str = "home") -> bool:
         """Whether the robot has moved less than 5 mm and 0.02 rad for ``settle_time`` seconds
@@ -290,7 +291,7 @@ class Exploration:
                           why="no reachable frontier")
         target = best[1]
         plan = self.planner.path_from_field(field_, start, (target.x, target.y, 0.0))
-        return Choice(target, self._from_pose(plan.path, pose) if plan.found else None, n, length,
+        return Choice(target, self._from_pose(plan.poses, pose) if plan.found else None, n, length,
                       banned, unreachable)
 
     def _plan(self, pose, goal, utime: int):
@@ -328,11 +329,11 @@ class Exploration:
             return self._decision()
         if grid is None or pose is None:
             return self._decision(reason="waiting for the SLAM map and pose")
-        pose = tuple(float(v) for v in pose)
+        pose = pose_tuple(pose)
         if lost:
             if not self.paused:
                 self.paused = True
-                return self._decision(self._send(stop_path(pose, utime), utime), "SLAM is lost: stopped")
+                return self._decision(self._send(stop_path(pose), utime), "SLAM is lost: stopped")
             return self._decision()
         resumed = self.paused
         self.paused = False
@@ -372,7 +373,7 @@ class Exploration:
             elif changed and self.path is not None and self.planner.path_blocked(self.path):
                 plan = self._plan(pose, (t.x, t.y, 0.0), utime)
                 if plan.found:
-                    return self._decision(self._send(plan.path, utime), "re-planned around a change")
+                    return self._decision(self._send(plan.poses, utime), "re-planned around a change")
                 self._ban(t, "blocked, no other path")
                 self.target = None
             elif self._at_rest(pose, utime, "short"):
@@ -380,12 +381,12 @@ class Exploration:
                 # jump): the same target again, planned from where the robot is
                 plan = self._plan(pose, (t.x, t.y, 0.0), utime)
                 if plan.found:
-                    return self._decision(self._send(plan.path, utime), "re-planned: stopped short of the target")
+                    return self._decision(self._send(plan.poses, utime), "re-planned: stopped short of the target")
                 self._ban(t, "stopped short, no path")
                 self.target = None
             else:
                 return self._decision()
-        moving = self.path is not None and self.path.path_length > 1
+        moving = self.path is not None and len(self.path) > 1
         waiting = self._waiting_since is not None or self._unreachable_since is not None
         if utime - self._last_plan_utime < self.cfg.replan_period * 1e6 and not changed \
                 and (moving or waiting):
@@ -406,7 +407,7 @@ class Exploration:
                 # stand still while the map settles, then give them up
                 if self._unreachable_since is None:
                     self._unreachable_since = self._last_plan_utime = utime
-                    return self._decision(self._send(stop_path(pose, utime), utime),
+                    return self._decision(self._send(stop_path(pose), utime),
                                           f"{choice.left()}: waiting for the map to settle")
                 if utime - self._unreachable_since <= self.cfg.frontier_patience * 1e6:
                     self._last_plan_utime = utime
@@ -429,7 +430,6 @@ class Exploration:
         target.best_distance = math.hypot(pose[0] - target.x, pose[1] - target.y)
         self.target = target
         self.state = State.EXPLORING_MAP
-        path.utime = utime
         return self._decision(self._send(path, utime), f"to a frontier at ({target.x:.2f}, {target.y:.2f})")
 
     def _return_home(self, utime: int, grid: OccupancyGrid, pose, changed: bool, reason: str = "") -> Decision:
@@ -438,7 +438,7 @@ class Exploration:
         gx, gy, _ = self.goal or self.home
         d = math.hypot(pose[0] - gx, pose[1] - gy)
         at_rest = self._at_rest(pose, utime)
-        if d <= self.arrival and (at_rest or self.path is None or self.path.path_length <= 1):
+        if d <= self.arrival and (at_rest or self.path is None or len(self.path) <= 1):
             # Home, at rest: done, unless the map learnt since has a frontier to go to.
             if changed:
                 choice = self.choose_target(grid, pose)
@@ -446,10 +446,10 @@ class Exploration:
                     return self._go(choice, pose, utime)
                 self.left = choice.left()
             self.state = State.COMPLETED_EXPLORATION
-            return self._decision(self._send(stop_path(pose, utime), utime),
+            return self._decision(self._send(stop_path(pose), utime),
                                   f"home, {math.hypot(pose[0] - hx, pose[1] - hy):.3f} m from the start; "
                                   f"{self.left or 'no frontier left'}")
-        stale = self.path is None or self.path.path_length <= 1 or changed and self.planner.path_blocked(self.path)
+        stale = self.path is None or len(self.path) <= 1 or changed and self.planner.path_blocked(self.path)
         stopped_short = at_rest and d > self.arrival
         if self._waiting_since is not None:
             stale = changed or utime - self._last_plan_utime >= self.cfg.replan_period * 1e6
@@ -459,7 +459,7 @@ class Exploration:
         self._last_plan_utime = utime
         if plan.found:
             self._waiting_since = None
-            return self._decision(self._send(plan.path, utime), reason or "returning home")
+            return self._decision(self._send(plan.poses, utime), reason or "returning home")
         return self._wait(pose, utime, f"cannot plan home: {plan.reason}")
 
     def plan_home(self, pose, utime: int = 0) -> Plan:

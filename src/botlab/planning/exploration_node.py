@@ -12,7 +12,7 @@ from pathlib import Path
 
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
-from botlab.messages import channels
+from botlab.messages import channels, path_message
 from botlab.planning.exploration import Exploration, State, Status, stop_path
 from botlab.runtime.node import Node
 from botlab.maps.grid import OccupancyGrid
@@ -60,13 +60,13 @@ class ExplorationNode(Node):
         elif m.command == cmd.STOP:
             self.running = False
             if self.pose is not None:
-                self.publish(channels.CONTROLLER_PATH, stop_path(self.pose, self.now()))
+                self.publish(channels.CONTROLLER_PATH, path_message(stop_path(self.pose), self.now()))
         elif m.command == cmd.RESET:
             self.core.reset()
             self.saved = False
             self.running = False
             if self.pose is not None:
-                self.publish(channels.CONTROLLER_PATH, stop_path(self.pose, self.now()))
+                self.publish(channels.CONTROLLER_PATH, path_message(stop_path(self.pose), self.now()))
         elif m.command == cmd.SAVE_MAP:
             self.save_map()
         self.publish_status(self.now())
@@ -87,7 +87,7 @@ class ExplorationNode(Node):
         if self.running:
             decision = self.core.update(utime, self.grid, self.pose, self.lost, self.map_utime)
             if decision.path is not None:
-                self.publish(channels.CONTROLLER_PATH, decision.path)
+                self.publish(channels.CONTROLLER_PATH, path_message(decision.path, utime))
             if decision.reason:
                 self.log.append((utime, decision.reason))
             if decision.state == State.COMPLETED_EXPLORATION and not self.saved:

@@ -22,15 +22,15 @@ import numpy as np
 
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
-from botlab.messages import channels
-from botlab.planning.astar import Planner, path_message, warm_up
+from botlab.messages import channels, path_message
+from botlab.planning.astar import Planner, warm_up
 from botlab.runtime.node import Node
 from botlab.maps.grid import OccupancyGrid
 
 
-def _segment_index(path: msgs.robot_path_t, x: float, y: float) -> int:
-    """The index of the path segment nearest the point (x, y)."""
-    pts = np.array([[p.x, p.y] for p in path.path])
+def _segment_index(poses: np.ndarray, x: float, y: float) -> int:
+    """The index of the segment of the path ``poses`` ((n, 3)) nearest the point (x, y)."""
+    pts = poses[:, :2]
     if len(pts) < 2:
         return 0
     a, b = pts[:-1], pts[1:]
@@ -54,7 +54,7 @@ class MotionPlannerNode(Node):
         self.goal: tuple[float, float, float] | None = None
         self.require_plan = True
         self.pending = False            # a goal waits for a map and a pose
-        self.path: msgs.robot_path_t | None = None
+        self.path: np.ndarray | None = None  # the poses of the path last sent
         self._path_goal: tuple[float, float, float] | None = None  # the goal self.path leads to
         self._checked_map: int | None = None
         self.log: list[tuple[int, str]] = []
@@ -102,9 +102,9 @@ class MotionPlannerNode(Node):
         now = self.now()
         plan = self.planner.plan(self.pose, self.goal, now)
         if plan.found:
-            self.path, self._path_goal = plan.path, self.goal
-            self.log.append((now, f"{why}: path of {plan.path.path_length} poses"))
-            self.publish(channels.CONTROLLER_PATH, plan.path)
+            self.path, self._path_goal = plan.poses, self.goal
+            self.log.append((now, f"{why}: path of {len(plan.poses)} poses"))
+            self.publish(channels.CONTROLLER_PATH, path_message(plan.poses, plan.utime))
             return
         self.log.append((now, f"{why}: {plan.reason}"))
         if self.require_plan if stop_on_failure is None else stop_on_failure:
