@@ -355,7 +355,7 @@ class GuiConfig:
 
 @dataclass(frozen=True)
 class FaultsConfig:
-    """Injected faults (:mod:`botlab.sim.faults`, :mod:`botlab.runtime.faulty_bus`); all off by default."""
+    """Injected faults (:mod:`botlab.missions.faults`, :mod:`botlab.runtime.message_faults`); all off by default."""
 
     scan_dropout_probability: float
     sector_dropout_probability: float

@@ -13,7 +13,7 @@ from botlab.messages import channels, pose_msg
 from botlab.missions.explore import build_mission
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
-from botlab.sim.faults import apply_preset, install_faults
+from botlab.missions.faults import apply_preset, install_faults
 from botlab.sim.sim_node import SimNode
 from botlab.sim.worlds import load_world
 from botlab.maps.grid import OccupancyGrid
@@ -162,7 +162,7 @@ def test_firmware_stops_the_wheels_when_commands_stop_coming():
 
 
 def test_a_restarted_slam_resumes_from_its_last_checkpoint(tmp_path):
-    from botlab.sim.faults import Restartable
+    from botlab.missions.faults import Restartable
     from botlab.slam.slam_node import SlamNode
 
     ckpt = tmp_path / "slam.map"

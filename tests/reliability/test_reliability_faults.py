@@ -16,7 +16,7 @@ from botlab.runtime.bus import Bus
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.message_faults import MessageFaults
 from botlab.runtime.node import Node
-from botlab.sim.faults import (
+from botlab.missions.faults import (
     PRESETS,
     FaultInjector,
     LidarFaults,

@@ -39,7 +39,7 @@ import numpy as np
 from botlab.config import Config, from_dict
 from botlab.errors import BotlabError
 from botlab.fileio import atomic_open
-from botlab.sim.faults import PRESETS, apply_preset
+from botlab.missions.faults import PRESETS, apply_preset
 
 MISSIONS = ("explore", "localize")
 Z95 = 1.959963984540054
@@ -98,7 +98,7 @@ def parse_worlds(text: str) -> list[str]:
 
 
 def parse_faults(text: str, mission: str = "explore") -> list[str]:
-    """Fault presets of :data:`botlab.sim.faults.PRESETS`, each maybe a ``+`` combination."""
+    """Fault presets of :data:`botlab.missions.faults.PRESETS`, each maybe a ``+`` combination."""
     out = []
     for item in _items(text, "--faults"):
         for name in item.split("+"):

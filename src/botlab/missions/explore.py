@@ -28,7 +28,7 @@ from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder
-from botlab.sim.faults import InstalledFaults, Restartable, install_faults
+from botlab.missions.faults import InstalledFaults, Restartable, install_faults
 from botlab.sim.sim_node import SimNode
 from botlab.sim.world import World
 from botlab.slam.slam_node import SlamNode
@@ -113,7 +113,7 @@ def build_mission(config: Config, world: World, seed: int, out_dir: Path | None 
 
 
 def install_mission_faults(m: Mission, seed: int) -> InstalledFaults:
-    """The faults of ``m.config.faults`` (:func:`botlab.sim.faults.install_faults`), with SLAM,
+    """The faults of ``m.config.faults`` (:func:`botlab.missions.faults.install_faults`), with SLAM,
     the motion controller and exploration restartable."""
     cfg = m.config
     controller = next(n for n in m.runner.nodes if n.name == MotionControllerNode.name)

@@ -5,7 +5,7 @@ and every subscriber of a :class:`~botlab.runtime.bus.Bus`.
 :meth:`MessageFaults.install` puts itself on a bus as its interceptor, so it can be added to a
 runner that is already built, with its nodes attached. Rules act on what a node publishes,
 before any subscriber sees it, in this order: the channel's transforms (each may change the
-encoded message or drop it, e.g. the lidar faults of :mod:`botlab.sim.faults`), then loss (each
+encoded message or drop it, e.g. the lidar faults of :mod:`botlab.missions.faults`), then loss (each
 message independently with a probability), then delay (a fixed delay plus a uniform jitter,
 which can reorder messages). Delays use the runner's clock and ``call_at`` (the lockstep or the
 real-time runner); the delayed message is sent when the runner reaches its time.
