@@ -112,7 +112,7 @@ def _carmen(text: str | bytes) -> Callable[[Path], object]:
 
 def _slam_log(events: list[tuple[int, bytes]]) -> Callable[[Path], object]:
     def run(d: Path):
-        from botlab.slam.replay import _scan_log
+        from botlab.missions.slam_log import _scan_log
 
         with LogWriter(d / "run.log") as w:
             for t, data in events:
@@ -123,7 +123,7 @@ def _slam_log(events: list[tuple[int, bytes]]) -> Callable[[Path], object]:
 
 def _slam_raw(data: bytes) -> Callable[[Path], object]:
     def run(d: Path):
-        from botlab.slam.replay import _scan_log
+        from botlab.missions.slam_log import _scan_log
 
         return _scan_log(_file("run.log", data)(d), {})
     return run

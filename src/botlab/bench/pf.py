@@ -323,7 +323,7 @@ def _amcl_track(config: Config, odo: np.ndarray, scans: list[LidarScan], grid: O
 
 def localization_error(config: Config, quick: bool) -> list[dict]:
     """RMS localization error of botlab and of the peer on one recorded drive, same particles."""
-    from botlab.slam.replay import slam_on_log
+    from botlab.missions.slam_log import slam_on_log
     from botlab.missions.drive import record_tour
     from botlab.missions.localize import known_map
     from botlab.sim.worlds import load_world

@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 
 from botlab.bench.common import figure
-from botlab.slam.replay import slam_on_log
+from botlab.missions.slam_log import slam_on_log
 from botlab.config import Config
 from botlab.missions.drive import record_tour
 from botlab.sim.worlds import load_world

@@ -1,5 +1,5 @@
 """``botlab slam LOG --mode MODE``: run SLAM on a log as fast as possible
-(:func:`botlab.slam.replay.slam_on_log`)."""
+(:func:`botlab.missions.slam_log.slam_on_log`)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from botlab.fileio import check_outputs
 from botlab.maps.files import load_grid
 from botlab.messages import channels
 from botlab.runtime.lcmlog import LogReader
-from botlab.slam.replay import MAP_LOG_SHARE, slam_on_log
+from botlab.missions.slam_log import MAP_LOG_SHARE, slam_on_log
 from botlab.slam.slam import MAPPING_ONLY, MODES
 
 

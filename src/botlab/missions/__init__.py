@@ -1,1 +1,1 @@
-"""Missions: the whole stack assembled in simulated time (exploration, global localization)."""
+"""Missions: the whole stack assembled (exploration, global localization, SLAM on a log, injected faults)."""

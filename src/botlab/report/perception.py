@@ -3,7 +3,7 @@ particle-filter update times, the particle cloud around the square, and the SLAM
 
 The recordings are made here (:func:`botlab.missions.drive.drive_in_sim`, the drive of
 ``botlab sim --drive tour``) and replayed through the SLAM node with
-:func:`botlab.slam.replay.slam_on_log` (what ``botlab slam LOG`` runs); the pictures are the
+:func:`botlab.missions.slam_log.slam_on_log` (what ``botlab slam LOG`` runs); the pictures are the
 SLAM engineer's (:func:`botlab.report.plots.plot_map_paths`, :func:`plot_pose_error`).
 """
 
@@ -17,7 +17,7 @@ from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
 import mbot_lcm_msgs as msgs
 from botlab.report.plots import plot_map_paths, plot_pose_error, read_log
-from botlab.slam.replay import slam_on_log
+from botlab.missions.slam_log import slam_on_log
 from botlab.control.umbmark import square_path
 from botlab.messages import channels
 from botlab.geometry import wrap_angle
