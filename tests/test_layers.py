@@ -1,5 +1,7 @@
-"""The floor is written once: no second spelling of angle wrapping, pose composition or the
-world -> cell rule anywhere in ``src/`` outside ``botlab/geometry`` and ``botlab/maps``."""
+"""The layers of docs/architecture.md: the floor is written once (no second spelling of angle
+wrapping, pose composition or the world -> cell rule outside ``botlab/geometry`` and
+``botlab/maps``), imports point down, nothing imports the command line, no import cycles, and
+the cores speak no LCM outside their nodes."""
 
 from __future__ import annotations
 
@@ -123,6 +125,58 @@ def test_every_import_points_down():
             if target and target != pkg and target not in ALLOWED[pkg]:
                 wrong.append(f"{path.relative_to(SRC)} imports {m}")
     assert wrong == []
+
+
+# The cores (control, sim, slam, planning outside their *_node.py modules) speak no LCM: they
+# import neither mbot_lcm_msgs nor botlab.messages' channels or the functions that make or read
+# its types; only these conversions between arrays may they use (docs/architecture.md).
+CORE_PACKAGES = ("control", "sim", "slam", "planning")
+ARRAY_CONVERSIONS = {"lidar_ccw_angles", "lidar_cw_angles"}
+# Cores still short of the rule, each with what keeps it there.
+NOT_YET = {
+    "slam/synthetic.py": "scan_msg, the tests' and benches' synthetic lidar_t (waits for the one ray caster)",
+}
+
+
+def _lcm_uses(source: str) -> set[str]:
+    """What ``source`` takes from the LCM side: mbot_lcm_msgs, or from botlab.messages anything
+    but ARRAY_CONVERSIONS (the module itself, channels, message builders and readers)."""
+    import ast
+
+    uses = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            uses.update(a.name for a in node.names
+                        if a.name.split(".")[0] == "mbot_lcm_msgs" or a.name.startswith("botlab.messages"))
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            if node.module.split(".")[0] == "mbot_lcm_msgs" or node.module.startswith("botlab.messages."):
+                uses.add(node.module)
+            elif node.module == "botlab.messages":
+                uses.update(f"botlab.messages.{a.name}" for a in node.names if a.name not in ARRAY_CONVERSIONS)
+            elif node.module == "botlab":
+                uses.update(f"botlab.{a.name}" for a in node.names if a.name == "messages")
+    return uses
+
+
+def test_only_the_nodes_of_the_cores_speak_lcm():
+    found = {}
+    for pkg in CORE_PACKAGES:
+        for path in sorted((SRC / pkg).rglob("*.py")):
+            uses = _lcm_uses(path.read_text())
+            if uses and not path.stem.endswith("_node"):
+                found[str(path.relative_to(SRC))] = sorted(uses)
+    assert set(found) == set(NOT_YET), found
+
+
+def test_the_lcm_check_catches_what_it_is_for():
+    assert _lcm_uses("import mbot_lcm_msgs as msgs") == {"mbot_lcm_msgs"}
+    assert _lcm_uses("from mbot_lcm_msgs import pose_xyt_t") == {"mbot_lcm_msgs"}
+    assert _lcm_uses("from botlab.messages import channels, lidar_ccw_angles") == {"botlab.messages.channels"}
+    assert _lcm_uses("from botlab.messages import path_message") == {"botlab.messages.path_message"}
+    assert _lcm_uses("from botlab.messages.channels import LIDAR") == {"botlab.messages.channels"}
+    assert _lcm_uses("from botlab import messages") == {"botlab.messages"}
+    assert _lcm_uses("def f():\n    import botlab.messages") == {"botlab.messages"}
+    assert _lcm_uses("from botlab.messages import lidar_cw_angles") == set()
 
 
 def _module_name(path: Path) -> str:
