@@ -77,7 +77,7 @@ def test_a_kidnapped_robot_whose_new_place_partly_fits_stays_lost_until_the_fit_
     assert lost and lost[0] <= 31e6
     # every run of lost scans lasts at least slam.lost_hold (1 s) after its last collapse
     runs, start = [], None
-    for (t, flag), (t2, _) in zip(flags, flags[1:] + [(flags[-1][0] + 1, False)]):
+    for (t, flag), _ in zip(flags, flags[1:] + [(flags[-1][0] + 1, False)]):
         if flag and start is None:
             start = t
         if start is not None and not flag:
