@@ -58,6 +58,17 @@ def test_handwritten_snippet_parses_to_known_values(tmp_path):
     assert log.skipped == {"NMEAGGA": 1}
 
 
+def test_lines_whose_time_goes_back_are_skipped_and_counted(tmp_path):
+    # as fr079 ends: an ODOM line at 0 s and one at -0.96 s after the last real one
+    src = tmp_path / "glitch.clf"
+    src.write_text(SNIPPET + "ODOM 1.1 2.0 0.5 0 0 0 0.000000 host 0.000000\n"
+                   "ODOM 1.1 2.0 0.5 0 0 0 -0.958593 host -0.958593\n"
+                   "FLASER 5 1 1 1 1 1 1.2 2.05 0.4 1.05 2.0 0.5 1000.200000 host 0.2\n")
+    log = read_carmen(src)
+    assert len(log.odometry) == 2 and len(log.scans) == 2
+    assert log.skipped == {"NMEAGGA": 1, "ODOM (time going back)": 2, "FLASER (time going back)": 1}
+
+
 def test_handwritten_snippet_imports_to_lcm(tmp_path):
     src = tmp_path / "snippet.clf"
     src.write_text(SNIPPET)

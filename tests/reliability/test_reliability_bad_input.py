@@ -229,7 +229,7 @@ CASES = [
     Case("png_meters_per_cell_0", BotlabError, "DIR/m.png: PNG text botlab:meters_per_cell must be a finite positive number, got 0", _png_meta("0")),
     Case("png_meters_per_cell_negative", BotlabError, "DIR/m.png: PNG text botlab:meters_per_cell must be a finite positive number, got -1", _png_meta("-1")),
     Case("png_meters_per_cell_nan", BotlabError, "DIR/m.png: PNG text botlab:meters_per_cell must be a finite positive number, got nan", _png_meta("nan")),
-    Case("carmen_timestamp_1e13", CarmenError, "DIR/c.log:1: FLASER: ipc_timestamp 1e+13 is out of range [0, 1e+11] s",
+    Case("carmen_timestamp_1e13", CarmenError, "DIR/c.log:1: FLASER: ipc_timestamp 1e+13 is out of range [-1e+11, 1e+11] s",
          _carmen("FLASER 2 1 1 0 0 0 0 0 0 1e13 h 1\n")),
     Case("carmen_line_too_long", CarmenError, "DIR/c.log:2: a line longer than 1000000 bytes (is this a CARMEN log?)",
          _carmen("FLASER 2 1 1 0 0 0 0 0 0 1 h 1\nODOM " + "1 " * 600000 + "\n")),

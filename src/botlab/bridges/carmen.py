@@ -32,6 +32,8 @@ Conversions: CARMEN angles are counter-clockwise (ROS-like); ``LIDAR`` carries t
 clockwise convention, so the one conversion :func:`botlab.messages.lidar_cw_angles` is applied.
 Readings at or beyond the maximum range, non-positive or non-finite are "no return" (0 m).
 Times: ``ipc_timestamp`` (s since the epoch) -> ``utime`` (us); events are written in time order.
+A line whose time goes back before the last line of its kind, or below 0 (a clock glitch: fr079
+ends with two ODOM lines at 0 and -0.96 s), is skipped and counted.
 """
 
 from __future__ import annotations
@@ -189,8 +191,8 @@ class _Fields:
     def timestamp(self) -> builtins.int:
         """``ipc_timestamp`` in us; then at most ``ipc_hostname logger_timestamp`` may follow."""
         t = self.float("ipc_timestamp")
-        if not 0 <= t <= MAX_TIMESTAMP:
-            raise self.fail(f"ipc_timestamp {t:g} is out of range [0, {MAX_TIMESTAMP:g}] s")
+        if not -MAX_TIMESTAMP <= t <= MAX_TIMESTAMP:
+            raise self.fail(f"ipc_timestamp {t:g} is out of range [-{MAX_TIMESTAMP:g}, {MAX_TIMESTAMP:g}] s")
         left = len(self.tokens) - self.i
         if left > 2:
             raise self.fail(f"{left} fields after the timestamp where at most 2 (hostname, logger "
@@ -263,6 +265,17 @@ def read_carmen(path: str | Path) -> CarmenLog:
     truepos: list[tuple[int, float, float, float]] = []
     params: dict[str, str] = {}
     skipped: Counter = Counter()
+    last: dict[str, int] = {}  # the time of the last line of each kind
+
+    def in_order(kind: str, utime: int) -> bool:
+        """Whether a line's time does not go back before the last of its kind (nor below 0): a
+        clock glitch (fr079 ends with two ODOM lines at 0 and -0.96 s) is skipped and counted."""
+        if utime < max(0, last.get(kind, 0)):
+            skipped[f"{kind} (time going back)"] += 1
+            return False
+        last[kind] = utime
+        return True
+
     lineno = 0
     try:
         for lineno, line in _open_lines(path):
@@ -271,19 +284,23 @@ def read_carmen(path: str | Path) -> CarmenLog:
                 continue
             kind = tokens[0]
             f = _Fields(tokens, f"{path}:{lineno}")
-            if kind in _FRONT_LASERS:
-                scans.append(_parse_laser(kind, f, lineno))
-            elif kind in _POSELESS_LASERS:
-                poseless.append(_parse_laser(kind, f, lineno))
+            if kind in _FRONT_LASERS or kind in _POSELESS_LASERS:
+                scan = _parse_laser(kind, f, lineno)
+                if in_order(kind, scan.utime):
+                    (scans if kind in _FRONT_LASERS else poseless).append(scan)
             elif kind == "ODOM":
                 x, y, th = f.pose("odometry")
                 for name in ("tv", "rv", "accel"):
                     f.float(name)
-                odom.append((f.timestamp(), x, y, th))
+                t = f.timestamp()
+                if in_order(kind, t):
+                    odom.append((t, x, y, th))
             elif kind == "TRUEPOS":
                 x, y, th = f.pose("true pose")
                 f.pose("odometry pose")
-                truepos.append((f.timestamp(), x, y, th))
+                t = f.timestamp()
+                if in_order(kind, t):
+                    truepos.append((t, x, y, th))
             elif kind == "PARAM":
                 if len(tokens) < 3:
                     raise f.fail("expected 'PARAM name value'")
