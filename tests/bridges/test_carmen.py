@@ -65,8 +65,9 @@ def test_lines_whose_time_goes_back_are_skipped_and_counted(tmp_path):
                    "ODOM 1.1 2.0 0.5 0 0 0 -0.958593 host -0.958593\n"
                    "FLASER 5 1 1 1 1 1 1.2 2.05 0.4 1.05 2.0 0.5 1000.200000 host 0.2\n")
     log = read_carmen(src)
-    assert len(log.odometry) == 2 and len(log.scans) == 2
-    assert log.skipped == {"NMEAGGA": 1, "ODOM (time going back)": 2, "FLASER (time going back)": 1}
+    assert len(log.odometry) == 2 and log.skipped == {"NMEAGGA": 1, "ODOM (time going back)": 2}
+    # a line a little out of order (0.1 s back) is kept, in time order
+    assert [s.utime for s in log.scans] == [1_000_100_000, 1_000_300_000, 1_000_200_000]
 
 
 def test_handwritten_snippet_imports_to_lcm(tmp_path):

@@ -32,8 +32,9 @@ Conversions: CARMEN angles are counter-clockwise (ROS-like); ``LIDAR`` carries t
 clockwise convention, so the one conversion :func:`botlab.messages.lidar_cw_angles` is applied.
 Readings at or beyond the maximum range, non-positive or non-finite are "no return" (0 m).
 Times: ``ipc_timestamp`` (s since the epoch) -> ``utime`` (us); events are written in time order.
-A line whose time goes back before the last line of its kind, or below 0 (a clock glitch: fr079
-ends with two ODOM lines at 0 and -0.96 s), is skipped and counted.
+A line whose time lies below 0 or more than ``GLITCH_S`` before the last line of its kind (a
+clock glitch: Intel and fr079 end with ODOM lines at 0-21 s among those at 1055-2500 s) is
+skipped and counted; lines a little out of order are kept.
 """
 
 from __future__ import annotations
@@ -105,6 +106,8 @@ class CarmenLog:
 MAX_LINE = 1_000_000
 # Timestamps (s) beyond this are damage (and would not fit a utime in int64 us).
 MAX_TIMESTAMP = 1e11
+# A line this many seconds before the last of its kind is a clock glitch (skipped).
+GLITCH_S = 10.0
 
 
 def _open_lines(path: Path) -> Iterator[tuple[int, str]]:
@@ -268,12 +271,14 @@ def read_carmen(path: str | Path) -> CarmenLog:
     last: dict[str, int] = {}  # the time of the last line of each kind
 
     def in_order(kind: str, utime: int) -> bool:
-        """Whether a line's time does not go back before the last of its kind (nor below 0): a
-        clock glitch (fr079 ends with two ODOM lines at 0 and -0.96 s) is skipped and counted."""
-        if utime < max(0, last.get(kind, 0)):
+        """Whether a line's time is not a clock glitch: below 0, or more than :data:`GLITCH_S`
+        before the last line of its kind (Intel and fr079 end with ODOM lines at 0-21 s among
+        those at 1055-2500 s); a glitch is skipped and counted. Smaller steps back (lines
+        interleaved out of order, up to a second in Intel) are kept: events are sorted."""
+        if utime < 0 or utime < last.get(kind, 0) - GLITCH_S * 1e6:
             skipped[f"{kind} (time going back)"] += 1
             return False
-        last[kind] = utime
+        last[kind] = max(utime, last.get(kind, 0))
         return True
 
     lineno = 0
