@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from botlab.maps.raycast import NO_HIT, first_wall
+from botlab.maps.raycast import NO_HIT, WallGrid, first_wall
 
 
 def _room() -> np.ndarray:
@@ -19,23 +19,23 @@ def _room() -> np.ndarray:
 
 def test_a_ray_along_x_enters_the_wall_at_its_edge():
     walls = _room()
-    t, px, py, face_x, step, td = first_wall(walls, 0.0, 0.0, 0.1, 1.05, 1.05, 0.0, 10.0, True)
+    t, px, py, face_x, step, td = first_wall(WallGrid(walls, 0.0, 0.0, 0.1), 1.05, 1.05, 0.0, 10.0, True)
     assert math.isclose(t * 0.1, 1.9 - 1.05) and (px, py) == (18, 10) and face_x and step == 1
     assert math.isclose(td, 1.0)
 
 
 def test_no_hit_within_range_and_outside_the_grid():
     walls = np.zeros((10, 10), np.uint8)
-    assert first_wall(walls, 0.0, 0.0, 0.1, 0.5, 0.5, 0.0, 0.2, True)[0] == NO_HIT
-    assert first_wall(walls, 0.0, 0.0, 0.1, 0.5, 0.5, 0.0, 5.0, False)[0] == NO_HIT
-    assert math.isclose(first_wall(walls, 0.0, 0.0, 0.1, 0.55, 0.5, 0.0, 5.0, True)[0] * 0.1, 0.45)
-    assert first_wall(walls, 0.0, 0.0, 0.1, -1.0, 0.5, 0.0, 5.0, True)[0] == 0.0
+    assert first_wall(WallGrid(walls, 0.0, 0.0, 0.1), 0.5, 0.5, 0.0, 0.2, True)[0] == NO_HIT
+    assert first_wall(WallGrid(walls, 0.0, 0.0, 0.1), 0.5, 0.5, 0.0, 5.0, False)[0] == NO_HIT
+    assert math.isclose(first_wall(WallGrid(walls, 0.0, 0.0, 0.1), 0.55, 0.5, 0.0, 5.0, True)[0] * 0.1, 0.45)
+    assert first_wall(WallGrid(walls, 0.0, 0.0, 0.1), -1.0, 0.5, 0.0, 5.0, True)[0] == 0.0
 
 
 @settings(deadline=None)
 @given(st.floats(0.15, 1.85), st.floats(0.15, 1.85), st.floats(-math.pi, math.pi))
 def test_the_hit_lies_on_the_rooms_inner_boundary(x, y, angle):
-    t, *_ = first_wall(_room(), 0.0, 0.0, 0.1, x, y, angle, 10.0, True)
+    t, *_ = first_wall(WallGrid(_room(), 0.0, 0.0, 0.1), x, y, angle, 10.0, True)
     hx, hy = x + t * 0.1 * math.cos(angle), y + t * 0.1 * math.sin(angle)
     on_edge = min(abs(hx - 0.1), abs(hx - 1.9), abs(hy - 0.1), abs(hy - 1.9))
     assert on_edge < 1e-9 and 0.1 - 1e-9 <= hx <= 1.9 + 1e-9 and 0.1 - 1e-9 <= hy <= 1.9 + 1e-9

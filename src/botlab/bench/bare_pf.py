@@ -18,10 +18,16 @@ from numba import njit
 
 
 @njit(cache=True, fastmath=True)
-def bare_update(x, y, t, w, noise, u, motion, ex, ey, table, width, height, ox, oy, cpm, out):
-    """One update of the cloud (x, y, t, weights w, in place); ``noise`` (3, n) standard
-    normals, ``u`` uniform in [0, 1), ``motion`` (rot1, trans, rot2, their sigmas); ``out``
-    gets the weighted mean pose."""
+def bare_update(cloud, w, noise, u, motion, rays, field, out):
+    """One update of the cloud (:class:`~botlab.slam.particle_filter.Cloud` and weights ``w``,
+    in place); ``noise`` (3, n) standard normals, ``u`` uniform in [0, 1), ``motion`` (rot1,
+    trans, rot2, their sigmas), the end points of the
+    :class:`~botlab.slam.sensor_model.Rays` read from the
+    :class:`~botlab.slam.sensor_model.Field`; ``out`` gets the weighted mean pose."""
+    x, y, t = cloud.x, cloud.y, cloud.theta
+    ex, ey = rays.ex, rays.ey
+    table, width, height = field.table, field.width, field.height
+    ox, oy, cpm = field.origin_x, field.origin_y, field.cells_per_meter
     n = x.size
     rot1, trans, rot2, s1, st, s2 = motion
     px, py, pt = x.copy(), y.copy(), t.copy()

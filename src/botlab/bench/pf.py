@@ -47,7 +47,7 @@ from botlab.slam.moving_laser_scan import (
     moving_laser_scan,
 )
 from botlab.maps.grid import OccupancyGrid
-from botlab.slam.particle_filter import PROBE_UPDATES, Estimate, ParticleFilter
+from botlab.slam.particle_filter import PROBE_UPDATES, Cloud, Estimate, ParticleFilter
 from botlab.slam.sensor_model import Rays
 from botlab.slam.pose_error import pose_errors, rms, rms_degrees
 from botlab.slam.synthetic import arena_grid, scan_msg
@@ -107,7 +107,7 @@ def _bare_update(config: Config, n: int, grid, body, motions) -> Callable[[], ob
     pf = _botlab_update(config, n, grid, body, motions, model="likelihood-field", parallel_min=0).filter
     f, rays = pf.sensor.field, pf.sensor.rays(body)
     rng = np.random.default_rng(0)
-    x, y, t = (v + 0.05 * rng.standard_normal(n) for v in POSE)
+    cloud = Cloud(*(v + 0.05 * rng.standard_normal(n) for v in POSE))
     w = np.full(n, 1.0 / n)
     out = np.zeros(3)
     ms = [np.array([m.rot1, m.trans, m.rot2, m.std_rot1, m.std_trans, m.std_rot2], float) for m in motions]
@@ -115,8 +115,7 @@ def _bare_update(config: Config, n: int, grid, body, motions) -> Callable[[], ob
 
     def update():
         step[0] += 1
-        bare_update(x, y, t, w, rng.standard_normal((3, n)), rng.random(), ms[step[0] % 2], rays.ex, rays.ey,
-                    f.table, f.width, f.height, f.origin_x, f.origin_y, f.cells_per_meter, out)
+        bare_update(cloud, w, rng.standard_normal((3, n)), rng.random(), ms[step[0] % 2], rays, f, out)
 
     return update
 

@@ -8,20 +8,35 @@ from a point along a direction, cell by cell, to the first wall cell (a nonzero 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
+import numpy as np
 from numba import njit
 
 NO_HIT = -1.0
 
 
+class WallGrid(NamedTuple):
+    """What a ray meets: ``walls`` (h, w; nonzero a wall), the grid's origin ``(ox, oy)`` and
+    cell size ``res`` (m). Any record with these fields will do (the simulator's
+    :class:`~botlab.sim.world.WorldArrays`)."""
+
+    walls: np.ndarray
+    ox: float
+    oy: float
+    res: float
+
+
 @njit(cache=True)
-def first_wall(walls, ox, oy, res, x, y, angle, max_dist, outside_is_wall):
-    """Trace from (x, y) m along ``angle`` (rad, CCW). Returns ``(t, px, py, face_x, step, td)``:
+def first_wall(grid, x, y, angle, max_dist, outside_is_wall):
+    """Trace from (x, y) m along ``angle`` (rad, CCW) through ``grid`` (:class:`WallGrid`).
+    Returns ``(t, px, py, face_x, step, td)``:
     ``t`` the distance in cells to where the ray enters the first wall cell (0 when (x, y) lies
     in one; :data:`NO_HIT` when none lies within ``max_dist`` m, or the ray leaves the grid and
     ``outside_is_wall`` is false), ``(px, py)`` the free cell it came from, ``face_x`` whether
     it crossed a vertical cell edge (x) or a horizontal one (y), ``step`` its direction along
     that axis (+-1) and ``td`` the ray's length in cells per cell along that axis."""
+    walls, ox, oy, res = grid.walls, grid.ox, grid.oy, grid.res
     h, w = walls.shape
     dx = math.cos(angle)
     dy = math.sin(angle)

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -62,10 +63,44 @@ _DY = np.array([0, 0, 1, -1, 1, -1, 1, -1], np.int64)
 
 # ----- compiled kernels ----------------------------------------------------------------------
 
+class StepCost(NamedTuple):
+    """What a step costs and which cells it may enter, as the kernels take it (metres): the cell
+    size, the distance at or below which a cell is refused (:attr:`SearchParams.threshold`),
+    ``D`` and ``p`` of the module docstring."""
+
+    meters_per_cell: float
+    clearance: float
+    max_distance: float
+    exponent: float
+
+
+class SearchArrays(NamedTuple):
+    """A search's per-cell arrays and its heap (:class:`Workspace`) as the kernels take them."""
+
+    g: np.ndarray
+    parent: np.ndarray
+    state: np.ndarray
+    hf: np.ndarray
+    hh: np.ndarray
+    hn: np.ndarray
+    pos: np.ndarray
+
+
+class PlanningMap(NamedTuple):
+    """The map a plan runs on: the obstacle ``dist`` array (float32, [y, x]), the ``regions``
+    of passable cells, the ALT ``landmarks`` costs (rows; none: shape (0, 0)) and the origin."""
+
+    dist: np.ndarray
+    regions: np.ndarray
+    landmarks: np.ndarray
+    origin_x: float
+    origin_y: float
+
+
 @njit(cache=True)
-def _search(dist, mpc, clear, max_d, expo, starts, goal, goal_mask, lm, g, parent, state, gen,
-            hf, hh, hn, pos):
-    """A* from the flat cells ``starts`` (cost 0 each). It stops at ``goal`` when ``goal >= 0``,
+def _search(dist, cost, starts, goal, goal_mask, lm, ws, gen):
+    """A* from the flat cells ``starts`` (cost 0 each) over ``dist`` with the :class:`StepCost`
+    ``cost``, in the :class:`SearchArrays` ``ws`` stamped ``gen``. It stops at ``goal`` when ``goal >= 0``,
     else at the first cell settled with ``goal_mask`` set (Dijkstra) when a mask is given, else
     it settles every reachable cell. Returns (the cell it stopped at or -1, cells expanded).
 
@@ -78,6 +113,8 @@ def _search(dist, mpc, clear, max_d, expo, starts, goal, goal_mask, lm, g, paren
     is a binary heap with decrease-key (``hf`` f, ``hh`` h, ``hn`` cell, ``pos`` each cell's slot),
     ordered by f and, on equal f, by the smaller h (the deeper cell); it holds each cell once,
     so its arrays need one slot per cell."""
+    mpc, clear, max_d, expo = cost.meters_per_cell, cost.clearance, cost.max_distance, cost.exponent
+    g, parent, state, hf, hh, hn, pos = ws.g, ws.parent, ws.state, ws.hf, ws.hh, ws.hn, ws.pos
     h, w = dist.shape
     use_mask = goal_mask.size == h * w
     gx = goal % w if goal >= 0 else 0
@@ -322,10 +359,16 @@ def _simplify(path, dist, w, clear, max_d):
 
 
 @njit(cache=True)
-def _poses(path, dist, w, mpc, ox, oy, clear, max_d, sx, sy, sth, gx, gy, gth):
-    """(n, 3) poses x, y, theta of the simplified ``path``: the start, kept cell centres, the
-    goal; each theta toward the next pose, the last the goal's (wrapped to (-pi, pi])."""
-    keep = _simplify(path, dist, w, clear, max_d)
+def _poses(path, dist, cost, origin, start, goal):
+    """(n, 3) poses x, y, theta of the simplified ``path`` on ``dist`` (origin (x, y) m): the
+    ``start`` pose, kept cell centres, the ``goal`` pose; each theta toward the next pose, the
+    last the goal's (wrapped to (-pi, pi])."""
+    w = dist.shape[1]
+    mpc = cost.meters_per_cell
+    ox, oy = origin
+    sx, sy, sth = start
+    gx, gy, gth = goal
+    keep = _simplify(path, dist, w, cost.clearance, cost.max_distance)
     inner = keep.size - 2 if keep.size >= 2 else 0
     n = inner + 2
     out = np.empty((n, 3))
@@ -364,11 +407,14 @@ def _end_cell(dist, x, y, ox, oy, mpc, clear):
 
 
 @njit(cache=True)
-def _plan(dist, regions, lm, mpc, ox, oy, clear, max_d, expo, sx, sy, sth, gx, gy, gth,
-          g, parent, state, gen, hf, hh, hn, pos):
-    """Planner.plan in one compiled call: returns (status, cells expanded, cost, poses, cell
-    path); status 0 found, 1 bad start, 2 bad goal, 3 start and goal in separate regions,
-    4 no path."""
+def _plan(pmap, cost, ws, gen, start, goal):
+    """Planner.plan in one compiled call on the :class:`PlanningMap` from pose ``start`` to
+    pose ``goal`` (x, y, theta): returns (status, cells expanded, cost, poses, cell path);
+    status 0 found, 1 bad start, 2 bad goal, 3 start and goal in separate regions, 4 no path."""
+    dist, regions, ox, oy = pmap.dist, pmap.regions, pmap.origin_x, pmap.origin_y
+    mpc, clear = cost.meters_per_cell, cost.clearance
+    sx, sy = start[0], start[1]
+    gx, gy = goal[0], goal[1]
     none = np.empty((0, 3))
     empty = np.empty(0, np.int64)
     s = _end_cell(dist, sx, sy, ox, oy, mpc, clear)
@@ -382,13 +428,12 @@ def _plan(dist, regions, lm, mpc, ox, oy, clear, max_d, expo, sx, sy, sth, gx, g
         return 3, 0, np.inf, none, empty
     starts = np.empty(1, np.int64)
     starts[0] = s
-    end, expanded = _search(dist, mpc, clear, max_d, expo, starts, t, np.zeros(0, np.bool_), lm, g,
-                            parent, state, gen, hf, hh, hn, pos)
+    end, expanded = _search(dist, cost, starts, t, np.zeros(0, np.bool_), pmap.landmarks, ws, gen)
     if end < 0:
         return 4, expanded, np.inf, none, empty
-    flat = _trace(parent, end)
-    poses = _poses(flat, dist, w, mpc, ox, oy, clear, max_d, sx, sy, sth, gx, gy, gth)
-    return 0, expanded, g[end], poses, flat
+    flat = _trace(ws.parent, end)
+    poses = _poses(flat, dist, cost, (ox, oy), start, goal)
+    return 0, expanded, ws.g[end], poses, flat
 
 
 # ----- plain functions over arrays -----------------------------------------------------------
@@ -413,6 +458,11 @@ class SearchParams:
         """The distance at or below which a cell is refused (the clearance, rounding-safe)."""
         return self.clearance * (1.0 + _CLEARANCE_RTOL)
 
+    def step_cost(self, meters_per_cell: float) -> StepCost:
+        """These parameters on cells of ``meters_per_cell`` m, as the kernels take them."""
+        return StepCost(float(meters_per_cell), self.threshold, float(self.max_distance_with_cost),
+                        float(self.cost_exponent))
+
 
 class Workspace:
     """The search's per-cell arrays and its heap, reused across searches on grids of one size."""
@@ -426,6 +476,7 @@ class Workspace:
         self.hn = np.empty(n_cells, np.int32)
         self.pos = np.empty(n_cells, np.int32)
         self.gen = 0
+        self.arrays = SearchArrays(self.g, self.parent, self.state, self.hf, self.hh, self.hn, self.pos)
 
     def search(self, dist: np.ndarray, meters_per_cell: float, params: "SearchParams",
                start: int | np.ndarray, goal: int, goal_mask: np.ndarray,
@@ -433,10 +484,8 @@ class Workspace:
         """Run the kernel (see ``_search``) in a fresh generation from one flat cell or many."""
         self.next_generation()
         starts = np.atleast_1d(np.asarray(start, dtype=np.int64))
-        return _search(dist, meters_per_cell, params.threshold, params.max_distance_with_cost,
-                       params.cost_exponent, starts, goal, goal_mask,
-                       _NO_LANDMARKS if landmarks is None else landmarks, self.g, self.parent,
-                       self.state, self.gen, self.hf, self.hh, self.hn, self.pos)
+        return _search(dist, params.step_cost(meters_per_cell), starts, goal, goal_mask,
+                       _NO_LANDMARKS if landmarks is None else landmarks, self.arrays, self.gen)
 
     def next_generation(self) -> int:
         """A fresh stamp: every cell counts as unvisited without clearing ``state``."""
@@ -798,10 +847,10 @@ class Planner:
         ws = self._ws
         ws.next_generation()
         p = self.params
-        status, expanded, cost, poses, flat = _plan(
-            self._dist, self.regions, self.landmarks if self._landmarks_ready else _NO_LANDMARKS, dg.meters_per_cell, dg.origin_x, dg.origin_y, p.threshold,
-            p.max_distance_with_cost, p.cost_exponent, sx, sy, sth, gx, gy, gth, ws.g, ws.parent,
-            ws.state, ws.gen, ws.hf, ws.hh, ws.hn, ws.pos)
+        pmap = PlanningMap(self._dist, self.regions, self.landmarks if self._landmarks_ready else _NO_LANDMARKS,
+                           dg.origin_x, dg.origin_y)
+        status, expanded, cost, poses, flat = _plan(pmap, p.step_cost(dg.meters_per_cell), ws.arrays,
+                                                    ws.gen, (sx, sy, sth), (gx, gy, gth))
         if status == 0:
             return Plan(poses, utime, "", float(cost), expanded, flat, self._dist.shape[1])
         if status == 1:
@@ -913,9 +962,9 @@ class Planner:
 
     def _poses_plan(self, flat: np.ndarray, cost: float, expanded: int, start, goal, utime: int) -> Plan:
         dg = self._require_map()
-        poses = _poses(flat, self._dist, self._dist.shape[1], dg.meters_per_cell, dg.origin_x,
-                       dg.origin_y, self.params.threshold, self.params.max_distance_with_cost,
-                       start[0], start[1], start[2], goal[0], goal[1], goal[2])
+        poses = _poses(flat, self._dist, self.params.step_cost(dg.meters_per_cell),
+                       (float(dg.origin_x), float(dg.origin_y)), tuple(map(float, start[:3])),
+                       tuple(map(float, goal[:3])))
         return Plan(poses, utime, "", cost, expanded, flat, self._dist.shape[1])
 
     @staticmethod

@@ -87,8 +87,7 @@ def cast_ray(world, x, y, angle, max_dist):
     (:class:`~botlab.sim.world.WorldArrays`), or -1 when none is within ``max_dist``; and |cos|
     of the angle between the ray and the wall's normal. Outside the grid is wall; a ray starting
     inside a wall hits at 0."""
-    t, px, py, face_x, step, _ = first_wall(world.walls, world.ox, world.oy, world.res, x, y, angle,
-                                            max_dist, True)
+    t, px, py, face_x, step, _ = first_wall(world, x, y, angle, max_dist, True)
     if t < 0.0:
         return -1.0, 0.0
     if step == 0:

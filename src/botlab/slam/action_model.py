@@ -26,16 +26,16 @@ filter is not updated (the motion keeps accumulating until it is). A translation
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from numba import njit
 
 from botlab.geometry import wrap, wrap_angle
 
 
-@dataclass(frozen=True)
-class Motion:
-    """One odometry step: the means (rot1, trans, rot2) and their standard deviations."""
+class Motion(NamedTuple):
+    """One odometry step: the means (rot1, trans, rot2) and their standard deviations (the
+    particle filter's kernel takes it as it is)."""
 
     rot1: float
     trans: float
@@ -96,12 +96,13 @@ class ActionModel:
 
 
 @njit(cache=True, inline="always")
-def sample_motion(x, y, theta, rot1, trans, rot2, n_rot1, n_trans, n_rot2):
-    """Move one particle by a motion whose three parts are already perturbed by its own noise
-    (``n_*`` = standard deviation times a standard normal). Returns (x, y, theta)."""
-    heading = theta + rot1 + n_rot1
-    d = trans + n_trans
+def sample_motion(x, y, theta, motion, z_rot1, z_trans, z_rot2):
+    """Move one particle by ``motion`` (:class:`Motion`), each of its three parts perturbed by
+    its standard deviation times the particle's own standard normal ``z_*``. Returns
+    (x, y, theta)."""
+    heading = theta + motion.rot1 + motion.std_rot1 * z_rot1
+    d = motion.trans + motion.std_trans * z_trans
     x = x + d * math.cos(heading)
     y = y + d * math.sin(heading)
-    t = heading + rot2 + n_rot2
+    t = heading + motion.rot2 + motion.std_rot2 * z_rot2
     return x, y, wrap(t)

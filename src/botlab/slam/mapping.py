@@ -30,6 +30,7 @@ and it keeps a ray end just outside the grid from being folded onto the border c
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -42,9 +43,43 @@ LOG_ODDS_MIN = -127
 RELATIVE_TOLERANCE = 0.05  # of a ray's range, added to outlier_tolerance (range noise grows with range)
 
 
+class LogOddsGrid(NamedTuple):
+    """The map as the kernel takes it: int8 log-odds ``cells`` (rows y) and their geometry."""
+
+    cells: np.ndarray
+    origin_x: float
+    origin_y: float
+    cells_per_meter: float
+
+
+class Beams(NamedTuple):
+    """Rays to integrate, map frame (float64): origins ``x``, ``y`` (m), headings ``theta``
+    (rad) and ``ranges`` (m)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    ranges: np.ndarray
+
+
+class OddsRule(NamedTuple):
+    """How a ray changes the cells it crosses (see the module docstring); ``wall_odds`` above
+    127 when no cell stops a ray."""
+
+    hit_odds: int
+    miss_odds: int
+    min_range: float
+    max_range: float
+    hit_gap: int
+    wall_odds: int
+
+
 @njit(cache=True)
-def _integrate(cells, origin_x, origin_y, cells_per_meter, rx, ry, rtheta, ranges,
-               hit_odds, miss_odds, min_range, max_range, hit_gap, wall_odds):
+def _integrate(grid, beams, rule):
+    cells, origin_x, origin_y, cells_per_meter = grid.cells, grid.origin_x, grid.origin_y, grid.cells_per_meter
+    rx, ry, rtheta, ranges = beams.x, beams.y, beams.theta, beams.ranges
+    hit_odds, miss_odds, hit_gap, wall_odds = rule.hit_odds, rule.miss_odds, rule.hit_gap, rule.wall_odds
+    min_range, max_range = rule.min_range, rule.max_range
     height, width = cells.shape
     flat = cells.reshape(-1)
     for k in range(ranges.size):
@@ -114,11 +149,11 @@ def integrate_rays(grid: OccupancyGrid, x, y, theta, ranges, hit_odds: int, miss
     the ``hit_gap`` cells just before a hit are not marked free, and a ray that meets a cell of
     at least ``wall_odds`` (1-127; 0: none) stops there, marking no hit."""
     f64 = np.float64
-    _integrate(grid.cells, f64(grid.origin_x), f64(grid.origin_y), f64(grid.cells_per_meter),
-               np.ascontiguousarray(x, f64), np.ascontiguousarray(y, f64),
-               np.ascontiguousarray(theta, f64), np.ascontiguousarray(ranges, f64),
-               int(hit_odds), int(miss_odds), f64(min_range), f64(max_range), int(hit_gap),
-               int(wall_odds) if wall_odds > 0 else LOG_ODDS_MAX + 1)
+    _integrate(LogOddsGrid(grid.cells, f64(grid.origin_x), f64(grid.origin_y), f64(grid.cells_per_meter)),
+               Beams(np.ascontiguousarray(x, f64), np.ascontiguousarray(y, f64),
+                     np.ascontiguousarray(theta, f64), np.ascontiguousarray(ranges, f64)),
+               OddsRule(int(hit_odds), int(miss_odds), f64(min_range), f64(max_range), int(hit_gap),
+                        int(wall_odds) if wall_odds > 0 else LOG_ODDS_MAX + 1))
 
 
 def isolated_returns(ranges: np.ndarray, tolerance: float) -> np.ndarray:

@@ -36,6 +36,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import numba
@@ -43,7 +44,7 @@ from numba import njit, prange
 
 from botlab.geometry import wrap_angle
 from botlab.slam.action_model import ActionModel, Motion, sample_motion
-from botlab.slam.sensor_model import Rays, SensorModel, pose_log_likelihood
+from botlab.slam.sensor_model import Field, Rays, SensorModel, pose_log_likelihood
 
 CHUNK_PARTICLES = 16384  # particles per block of the noise generators and of the sums
 MAX_CHUNKS = 16
@@ -103,48 +104,81 @@ def low_variance_indices(weights: np.ndarray, u: float, count: int = 0) -> np.nd
     return out
 
 
+class Cloud(NamedTuple):
+    """Particle poses as the kernels take them: ``x``, ``y`` (m), ``theta`` (rad)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+
+
+class Resampled(NamedTuple):
+    """What resampling chose: each new particle's ``parent`` (an index into the cloud) and its
+    prior log-weight."""
+
+    parents: np.ndarray
+    prior_logw: np.ndarray
+
+
+class Posterior(NamedTuple):
+    """What the update kernel writes: the moved cloud, its log-weights and the poses each
+    particle came from."""
+
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    logw: np.ndarray
+    parent_x: np.ndarray
+    parent_y: np.ndarray
+    parent_theta: np.ndarray
+
+
 @njit(cache=True, fastmath=True, inline="always")
-def _update_particle(i, parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex, ey,
-                     dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw,
-                     par_x, par_y, par_t):
-    rot1, trans, rot2, s_rot1, s_trans, s_rot2 = motion
-    j = parents[i]
-    par_x[i] = px[j]
-    par_y[i] = py[j]
-    par_t[i] = pt[j]
-    x, y, t = sample_motion(px[j], py[j], pt[j], rot1, trans, rot2, s_rot1 * noise[0, i],
-                            s_trans * noise[1, i], s_rot2 * noise[2, i])
-    out_x[i] = x
-    out_y[i] = y
-    out_t[i] = t
+def _update_particle(i, resampled, cloud, noise, motion, rays, field, out):
+    j = resampled.parents[i]
+    px, py, pt = cloud.x[j], cloud.y[j], cloud.theta[j]
+    out.parent_x[i] = px
+    out.parent_y[i] = py
+    out.parent_theta[i] = pt
+    x, y, t = sample_motion(px, py, pt, motion, noise[0, i], noise[1, i], noise[2, i])
+    out.x[i] = x
+    out.y[i] = y
+    out.theta[i] = t
     ll = 0.0
-    if use_sensor:
-        ll = pose_log_likelihood(kind, np.float32((x - ox) * cpm), np.float32((y - oy) * cpm),
-                                 np.float32(math.cos(t)), np.float32(math.sin(t)),
-                                 ex, ey, dx, dy, table, width, height)
-    out_logw[i] = prior_logw[j] + ll
+    if rays.ex.size > 0:
+        ll = pose_log_likelihood(np.float32((x - field.origin_x) * field.cells_per_meter),
+                                 np.float32((y - field.origin_y) * field.cells_per_meter),
+                                 np.float32(math.cos(t)), np.float32(math.sin(t)), rays, field)
+    out.logw[i] = resampled.prior_logw[j] + ll
 
 
 # Two kernels, not one function compiled twice: Numba's cache keys on the Python function, so a
 # serial and a parallel build of the same function would overwrite each other's cache entry.
+# (Records are not nested: a parallel loop cannot take a record held in a record.)
 @njit(cache=True, fastmath=True)
-def _update_serial(parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex, ey, dx,
-                   dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw, par_x,
-                   par_y, par_t):
-    for i in range(parents.size):
-        _update_particle(i, parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex,
-                         ey, dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw,
-                         par_x, par_y, par_t)
+def _update_serial(resampled, cloud, noise, motion, rays, field, out):
+    """Move every particle of the :class:`Cloud` from its parent by the
+    :class:`~botlab.slam.action_model.Motion` with its (3, n) standard normals ``noise``, and
+    weigh it by the :class:`~botlab.slam.sensor_model.Rays` on the
+    :class:`~botlab.slam.sensor_model.Field` (not at all when there are none); into the
+    :class:`Posterior` ``out``."""
+    for i in range(resampled.parents.size):
+        _update_particle(i, resampled, cloud, noise, motion, rays, field, out)
+
+
+@njit(cache=True, fastmath=True)
+def _update_one(i, resampled, cloud, noise, motion, rays, field, out):
+    """:func:`_update_particle` as a call of its own, for the parallel loop: a loop body that
+    reads a record's arrays itself loses its writes into them (numba issue 7135), a call
+    made from the body does not."""
+    _update_particle(i, resampled, cloud, noise, motion, rays, field, out)
 
 
 @njit(cache=True, fastmath=True, parallel=True)
-def _update_parallel(parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex, ey, dx,
-                     dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw, par_x,
-                     par_y, par_t):
-    for i in prange(parents.size):
-        _update_particle(i, parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex,
-                         ey, dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw,
-                         par_x, par_y, par_t)
+def _update_parallel(resampled, cloud, noise, motion, rays, field, out):
+    """:func:`_update_serial` over the particles in parallel."""
+    for i in prange(resampled.parents.size):
+        _update_one(i, resampled, cloud, noise, motion, rays, field, out)
 
 
 @njit(cache=True, inline="always")
@@ -278,6 +312,12 @@ def _cluster_estimate(x, y, t, w, bin_size):
     resultant = min(1.0, math.hypot(ss, sc) / sw)
     std_theta = math.sqrt(-2.0 * math.log(resultant)) if resultant > 0 else math.pi
     return mx, my, math.atan2(ss, sc), sw, math.sqrt(var / sw), std_theta
+
+
+# what the kernel reads when a step has no scan: no rays, of the same types as a scan's, so that
+# one compiled kernel serves both
+_NO_RAYS = Rays(*(np.zeros(0, np.float32),) * 4)
+_NO_FIELD = Field(np.zeros(1, np.float32), 1, 1, 0.0, 0.0, 1.0, 0)
 
 
 class ParticleFilter:
@@ -450,25 +490,13 @@ class ParticleFilter:
             prior_logw = np.log(self.weights)
         noise = self._noise(threaded)
         out_x, out_y, out_t, out_logw = self._buf
-        scored = rays if rays is not None and len(rays) > 0 else None
-        use_sensor = scored is not None
-        if scored is not None:
-            f = self.sensor.require_field()
-            ex, ey, dx, dy = scored.ex, scored.ey, scored.dx, scored.dy
-            table, width, height, ox, oy, cpm = (f.table, f.width, f.height, f.origin_x,
-                                                 f.origin_y, f.cells_per_meter)
-        else:
-            ex = ey = dx = dy = table = np.zeros(1, np.float32)
-            width = height = 1
-            ox = oy = 0.0
-            cpm = 1.0
+        scored = rays if rays is not None and rays.count > 0 else None
         kernel = _update_parallel if threaded else _update_serial
-        m = (float(motion.rot1), float(motion.trans), float(motion.rot2), float(motion.std_rot1),
-             float(motion.std_trans), float(motion.std_rot2))
         self.parent_x, self.parent_y, self.parent_theta = np.empty(n), np.empty(n), np.empty(n)
-        kernel(parents, prior_logw, self.x, self.y, self.theta, noise, m, use_sensor,
-               self.sensor.kind_id, ex, ey, dx, dy, table, width, height, ox, oy, cpm,
-               out_x, out_y, out_t, out_logw, self.parent_x, self.parent_y, self.parent_theta)
+        kernel(Resampled(parents, prior_logw), Cloud(self.x, self.y, self.theta), noise,
+               Motion._make(map(float, motion)), _NO_RAYS if scored is None else scored,
+               _NO_FIELD if scored is None else self.sensor.require_field(),
+               Posterior(out_x, out_y, out_t, out_logw, self.parent_x, self.parent_y, self.parent_theta))
         self.x, out_x = out_x, self.x
         self.y, out_y = out_y, self.y
         self.theta, out_t = out_t, self.theta
@@ -478,7 +506,7 @@ class ParticleFilter:
             self._inject(out_logw, scored)
         log_mean = (_normalize_parallel if threaded else _normalize_serial)(out_logw, self.weights, self._bounds)
         if scored is not None:
-            self._track_fit(self.sensor.fit(log_mean, len(scored)))
+            self._track_fit(self.sensor.fit(log_mean, scored.count))
         self.estimate = self._estimate()
         return self.estimate
 

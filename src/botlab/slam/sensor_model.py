@@ -30,7 +30,7 @@ Rays shorter than ``min_laser_distance`` or longer than ``max_laser_distance`` a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -46,10 +46,10 @@ KINDS = {"likelihood-field": LIKELIHOOD_FIELD, "endpoint": ENDPOINT}
 _NEIGHBOUR_FRACTION = np.float32(0.5)
 
 
-@dataclass(frozen=True)
-class Field:
+class Field(NamedTuple):
     """What a scored ray reads: ``table`` (float32, ``height * width + 1`` entries, row-major,
-    the last one for ray ends outside the map) and the grid's geometry."""
+    the last one for ray ends outside the map), the grid's geometry and the model ``kind`` that
+    reads it (:data:`LIKELIHOOD_FIELD` or :data:`ENDPOINT`); the kernels take it as it is."""
 
     table: np.ndarray
     width: int
@@ -57,10 +57,10 @@ class Field:
     origin_x: float
     origin_y: float
     cells_per_meter: float
+    kind: int
 
 
-@dataclass(frozen=True)
-class Rays:
+class Rays(NamedTuple):
     """The scored rays of one scan in the robot's frame at the scan's end, in cell units
     (float32): end points ``ex``, ``ey`` and unit directions ``dx``, ``dy`` times one cell."""
 
@@ -69,14 +69,18 @@ class Rays:
     dx: np.ndarray
     dy: np.ndarray
 
-    def __len__(self) -> int:
+    @property
+    def count(self) -> int:
+        """The number of rays (``len`` is the record's four arrays)."""
         return int(self.ex.size)
 
 
 @njit(cache=True, fastmath=True, inline="always")
-def pose_log_likelihood(kind, gx, gy, c, s, ex, ey, dx, dy, table, width, height):
-    """Log-likelihood of the rays from a pose at cell coordinates (gx, gy) with heading
-    cos ``c``, sin ``s`` (float32)."""
+def pose_log_likelihood(gx, gy, c, s, rays, field):
+    """Log-likelihood of the :class:`Rays` from a pose at cell coordinates (gx, gy) of the
+    :class:`Field` with heading cos ``c``, sin ``s`` (float32)."""
+    ex, ey, dx, dy = rays.ex, rays.ey, rays.dx, rays.dy
+    table, width, height, kind = field.table, field.width, field.height, field.kind
     n = ex.size
     outside = width * height
     fw = np.float32(width)
@@ -135,13 +139,14 @@ def _upsample(coarse, k, out, x0, y0, x1, y1):
 
 
 @njit(cache=True, fastmath=True)
-def _score(kind, x, y, theta, ex, ey, dx, dy, table, width, height, ox, oy, cpm, out):
+def _score(x, y, theta, rays, field, out):
+    ox, oy, cpm = field.origin_x, field.origin_y, field.cells_per_meter
     for i in range(x.size):
         gx = np.float32((x[i] - ox) * cpm)
         gy = np.float32((y[i] - oy) * cpm)
         c = np.float32(math.cos(theta[i]))
         s = np.float32(math.sin(theta[i]))
-        out[i] = pose_log_likelihood(kind, gx, gy, c, s, ex, ey, dx, dy, table, width, height)
+        out[i] = pose_log_likelihood(gx, gy, c, s, rays, field)
 
 
 
@@ -245,7 +250,7 @@ class SensorModel:
         self._coarse = (self._table[:-1].reshape(grid.cells.shape) if k == 1
                         else np.full(grid.cells.shape, far, dtype=np.float32))
         self.field = Field(self._table, grid.width * k, grid.height * k, float(grid.origin_x),
-                           float(grid.origin_y), float(grid.cells_per_meter) * k)
+                           float(grid.origin_y), float(grid.cells_per_meter) * k, self.kind_id)
         return self.field
 
     def _refresh(self, grid: OccupancyGrid, x0: int, y0: int, x1: int, y1: int) -> None:
@@ -320,9 +325,8 @@ class SensorModel:
         f = self.require_field()
         x = np.ascontiguousarray(x, np.float64)
         out = np.empty(x.size, dtype=np.float64)
-        _score(self.kind_id, x, np.ascontiguousarray(y, np.float64),
-               np.ascontiguousarray(theta, np.float64), rays.ex, rays.ey, rays.dx, rays.dy,
-               f.table, f.width, f.height, f.origin_x, f.origin_y, f.cells_per_meter, out)
+        _score(x, np.ascontiguousarray(y, np.float64),
+               np.ascontiguousarray(theta, np.float64), rays, f, out)
         return out
 
     def fit(self, log_mean_likelihood: float, num_rays: int) -> float:

@@ -15,7 +15,7 @@ from numba import njit
 
 from botlab.messages import lidar_cw_angles, lidar_msg
 from botlab.maps.grid import OccupancyGrid
-from botlab.maps.raycast import first_wall
+from botlab.maps.raycast import WallGrid, first_wall
 
 OCCUPIED = 100
 FREE = -100
@@ -43,11 +43,11 @@ def arena_grid(width: int = 200, height: int = 200, meters_per_cell: float = 0.0
 
 
 @njit(cache=True)
-def _cast(walls, ox, oy, mpc, x, y, angles, max_range, out):
+def _cast(grid, x, y, angles, max_range, out):
     for k in range(angles.size):
-        hit, _, _, _, _, td = first_wall(walls, ox, oy, mpc, x, y, angles[k], max_range, False)
+        hit, _, _, _, _, td = first_wall(grid, x, y, angles[k], max_range, False)
         # end on the centre line of the cell hit, across the axis the ray entered it by
-        out[k] = max_range if hit < 0.0 else min(max_range, (hit + 0.5 * td) * mpc)
+        out[k] = max_range if hit < 0.0 else min(max_range, (hit + 0.5 * td) * grid.res)
 
 
 def cast_rays(grid: OccupancyGrid, pose, angles, max_range: float = 12.0) -> np.ndarray:
@@ -55,8 +55,8 @@ def cast_rays(grid: OccupancyGrid, pose, angles, max_range: float = 12.0) -> np.
     the centre line of the first occupied cell; ``max_range`` where none is met."""
     a = np.asarray(angles, dtype=np.float64) + float(pose[2])
     out = np.empty(a.size)
-    _cast(grid.cells > 0, float(grid.origin_x), float(grid.origin_y), float(grid.meters_per_cell),
-          float(pose[0]), float(pose[1]), a, float(max_range), out)
+    walls = WallGrid(grid.cells > 0, float(grid.origin_x), float(grid.origin_y), float(grid.meters_per_cell))
+    _cast(walls, float(pose[0]), float(pose[1]), a, float(max_range), out)
     return out
 
 
