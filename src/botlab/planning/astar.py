@@ -51,6 +51,7 @@ from botlab.planning.obstacle_distance_grid import (
     update_obstacle_distances,
 )
 from botlab.maps.grid import OccupancyGrid, cell_coordinate, world_to_cell
+from botlab.runtime.kernel_call import BoundKernel
 
 SQRT2 = math.sqrt(2.0)
 # A distance within this fraction of the clearance counts as equal to it, and so as too close:
@@ -706,6 +707,7 @@ class Planner:
         self._dist: np.ndarray = np.zeros((0, 0))
         self._version: object = None
         self._ws = Workspace(0)
+        self._plan = BoundKernel(_plan)  # a plan is small: numba's typing of its records was a sixth of it
 
     @classmethod
     def from_config(cls, config: Config, robot_radius: float | None = None) -> "Planner":
@@ -848,9 +850,11 @@ class Planner:
         ws.next_generation()
         p = self.params
         pmap = PlanningMap(self._dist, self.regions, self.landmarks if self._landmarks_ready else _NO_LANDMARKS,
-                           dg.origin_x, dg.origin_y)
-        status, expanded, cost, poses, flat = _plan(pmap, p.step_cost(dg.meters_per_cell), ws.arrays,
-                                                    ws.gen, (sx, sy, sth), (gx, gy, gth))
+                           float(dg.origin_x), float(dg.origin_y))
+        # every other argument is floats and ints built here: the arrays fix the types
+        status, expanded, cost, poses, flat = self._plan(
+            (pmap.dist, pmap.regions, pmap.landmarks, ws.arrays), pmap, p.step_cost(dg.meters_per_cell),
+            ws.arrays, ws.gen, (sx, sy, sth), (gx, gy, gth))
         if status == 0:
             return Plan(poses, utime, "", float(cost), expanded, flat, self._dist.shape[1])
         if status == 1:

@@ -133,52 +133,53 @@ class Posterior(NamedTuple):
     parent_theta: np.ndarray
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def _update_particle(i, resampled, cloud, noise, motion, rays, field, out):
-    j = resampled.parents[i]
-    px, py, pt = cloud.x[j], cloud.y[j], cloud.theta[j]
-    out.parent_x[i] = px
-    out.parent_y[i] = py
-    out.parent_theta[i] = pt
-    x, y, t = sample_motion(px, py, pt, motion, noise[0, i], noise[1, i], noise[2, i])
-    out.x[i] = x
-    out.y[i] = y
-    out.theta[i] = t
-    ll = 0.0
-    if rays.ex.size > 0:
-        ll = pose_log_likelihood(np.float32((x - field.origin_x) * field.cells_per_meter),
-                                 np.float32((y - field.origin_y) * field.cells_per_meter),
-                                 np.float32(math.cos(t)), np.float32(math.sin(t)), rays, field)
-    out.logw[i] = resampled.prior_logw[j] + ll
+@njit(cache=True, fastmath=True)
+def _update_range(span, resampled, cloud, noise, motion, rays, field, out):
+    """Particles ``span[0]`` to ``span[1]`` (end excluded): each moved from its parent in the
+    :class:`Cloud` by the :class:`~botlab.slam.action_model.Motion` with its standard normals
+    (column ``i`` of the (3, n) ``noise``), weighed by the
+    :class:`~botlab.slam.sensor_model.Rays` on the :class:`~botlab.slam.sensor_model.Field`
+    (not at all when there are none), into the :class:`Posterior` ``out``.
+
+    The records' arrays are taken out once, before the loop: numba keeps them loop-invariant
+    then, and a parallel loop calling this loses no writes (numba issue 7135)."""
+    parents, prior_logw = resampled.parents, resampled.prior_logw
+    px, py, pt = cloud.x, cloud.y, cloud.theta
+    out_x, out_y, out_t, out_logw = out.x, out.y, out.theta, out.logw
+    par_x, par_y, par_t = out.parent_x, out.parent_y, out.parent_theta
+    use_sensor = rays.ex.size > 0
+    ox, oy, cpm = field.origin_x, field.origin_y, field.cells_per_meter
+    for i in range(span[0], span[1]):
+        j = parents[i]
+        par_x[i] = px[j]
+        par_y[i] = py[j]
+        par_t[i] = pt[j]
+        x, y, t = sample_motion(px[j], py[j], pt[j], motion, noise[0, i], noise[1, i], noise[2, i])
+        out_x[i] = x
+        out_y[i] = y
+        out_t[i] = t
+        ll = 0.0
+        if use_sensor:
+            ll = pose_log_likelihood(np.float32((x - ox) * cpm), np.float32((y - oy) * cpm),
+                                     np.float32(math.cos(t)), np.float32(math.sin(t)), rays, field)
+        out_logw[i] = prior_logw[j] + ll
 
 
 # Two kernels, not one function compiled twice: Numba's cache keys on the Python function, so a
 # serial and a parallel build of the same function would overwrite each other's cache entry.
-# (Records are not nested: a parallel loop cannot take a record held in a record.)
-@njit(cache=True, fastmath=True)
+@njit(cache=True)
 def _update_serial(resampled, cloud, noise, motion, rays, field, out):
-    """Move every particle of the :class:`Cloud` from its parent by the
-    :class:`~botlab.slam.action_model.Motion` with its (3, n) standard normals ``noise``, and
-    weigh it by the :class:`~botlab.slam.sensor_model.Rays` on the
-    :class:`~botlab.slam.sensor_model.Field` (not at all when there are none); into the
-    :class:`Posterior` ``out``."""
-    for i in range(resampled.parents.size):
-        _update_particle(i, resampled, cloud, noise, motion, rays, field, out)
+    """:func:`_update_range` over every particle."""
+    _update_range((0, resampled.parents.size), resampled, cloud, noise, motion, rays, field, out)
 
 
-@njit(cache=True, fastmath=True)
-def _update_one(i, resampled, cloud, noise, motion, rays, field, out):
-    """:func:`_update_particle` as a call of its own, for the parallel loop: a loop body that
-    reads a record's arrays itself loses its writes into them (numba issue 7135), a call
-    made from the body does not."""
-    _update_particle(i, resampled, cloud, noise, motion, rays, field, out)
-
-
-@njit(cache=True, fastmath=True, parallel=True)
-def _update_parallel(resampled, cloud, noise, motion, rays, field, out):
-    """:func:`_update_serial` over the particles in parallel."""
-    for i in prange(resampled.parents.size):
-        _update_one(i, resampled, cloud, noise, motion, rays, field, out)
+@njit(cache=True, parallel=True)
+def _update_parallel(resampled, cloud, noise, motion, rays, field, out, threads):
+    """:func:`_update_range` over one share of the particles for each of ``threads``."""
+    n = resampled.parents.size
+    k = threads
+    for c in prange(k):
+        _update_range((c * n // k, (c + 1) * n // k), resampled, cloud, noise, motion, rays, field, out)
 
 
 @njit(cache=True, inline="always")
@@ -491,12 +492,15 @@ class ParticleFilter:
         noise = self._noise(threaded)
         out_x, out_y, out_t, out_logw = self._buf
         scored = rays if rays is not None and rays.count > 0 else None
-        kernel = _update_parallel if threaded else _update_serial
         self.parent_x, self.parent_y, self.parent_theta = np.empty(n), np.empty(n), np.empty(n)
-        kernel(Resampled(parents, prior_logw), Cloud(self.x, self.y, self.theta), noise,
-               Motion._make(map(float, motion)), _NO_RAYS if scored is None else scored,
-               _NO_FIELD if scored is None else self.sensor.require_field(),
-               Posterior(out_x, out_y, out_t, out_logw, self.parent_x, self.parent_y, self.parent_theta))
+        args = (Resampled(parents, prior_logw), Cloud(self.x, self.y, self.theta), noise,
+                Motion._make(map(float, motion)), _NO_RAYS if scored is None else scored,
+                _NO_FIELD if scored is None else self.sensor.require_field(),
+                Posterior(out_x, out_y, out_t, out_logw, self.parent_x, self.parent_y, self.parent_theta))
+        if threaded:
+            _update_parallel(*args, numba.get_num_threads())
+        else:
+            _update_serial(*args)
         self.x, out_x = out_x, self.x
         self.y, out_y = out_y, self.y
         self.theta, out_t = out_t, self.theta
