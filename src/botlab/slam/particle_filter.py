@@ -43,6 +43,7 @@ import numba
 from numba import njit, prange
 
 from botlab.geometry import wrap_angle
+from botlab.runtime.kernel_call import BoundKernel
 from botlab.slam.action_model import ActionModel, Motion, sample_motion
 from botlab.slam.sensor_model import Field, Rays, SensorModel, pose_log_likelihood
 
@@ -360,6 +361,9 @@ class ParticleFilter:
         self.sampler: Callable[[int, np.random.Generator], np.ndarray] | None = None
         self._buf = [np.empty(self.n) for _ in range(4)]
         self._bounds = _chunks(self.n)
+        # numba's typing of the update's seven records was a tenth of an update of 100 particles
+        self._update_serial = BoundKernel(_update_serial)
+        self._update_parallel = BoundKernel(_update_parallel)
 
     @classmethod
     def from_config(cls, slam, num_particles: int | None = None, seed: int | None = None) -> "ParticleFilter":
@@ -487,20 +491,23 @@ class ParticleFilter:
             parents = low_variance_indices(self.weights, self.rng.random())
             prior_logw = np.zeros(n)
         else:
-            parents = np.arange(n)
+            parents = np.arange(n, dtype=np.int64)
             prior_logw = np.log(self.weights)
         noise = self._noise(threaded)
         out_x, out_y, out_t, out_logw = self._buf
         scored = rays if rays is not None and rays.count > 0 else None
         self.parent_x, self.parent_y, self.parent_theta = np.empty(n), np.empty(n), np.empty(n)
-        args = (Resampled(parents, prior_logw), Cloud(self.x, self.y, self.theta), noise,
-                Motion._make(map(float, motion)), _NO_RAYS if scored is None else scored,
+        # The kernel runs on the entry point of its first call's types (BoundKernel, with no key):
+        # every array below is made here, by the sensor model, or brought to those types.
+        cloud = Cloud(*(np.ascontiguousarray(a, np.float64) for a in (self.x, self.y, self.theta)))
+        scan = _NO_RAYS if scored is None else Rays(*(np.ascontiguousarray(a, np.float32) for a in scored))
+        args = (Resampled(parents, prior_logw), cloud, noise, Motion._make(map(float, motion)), scan,
                 _NO_FIELD if scored is None else self.sensor.require_field(),
                 Posterior(out_x, out_y, out_t, out_logw, self.parent_x, self.parent_y, self.parent_theta))
         if threaded:
-            _update_parallel(*args, numba.get_num_threads())
+            self._update_parallel((), *args, numba.get_num_threads())
         else:
-            _update_serial(*args)
+            self._update_serial((), *args)
         self.x, out_x = out_x, self.x
         self.y, out_y = out_y, self.y
         self.theta, out_t = out_t, self.theta
