@@ -708,6 +708,8 @@ class Planner:
         self._version: object = None
         self._ws = Workspace(0)
         self._plan = BoundKernel(_plan)  # a plan is small: numba's typing of its records was a sixth of it
+        self._records: tuple[PlanningMap, StepCost, SearchArrays] | None = None
+        self._records_of: tuple[object, object] = (None, None)
 
     @classmethod
     def from_config(cls, config: Config, robot_radius: float | None = None) -> "Planner":
@@ -849,12 +851,10 @@ class Planner:
         ws = self._ws
         ws.next_generation()
         p = self.params
-        pmap = PlanningMap(self._dist, self.regions, self.landmarks if self._landmarks_ready else _NO_LANDMARKS,
-                           float(dg.origin_x), float(dg.origin_y))
-        # every other argument is floats and ints built here: the arrays fix the types
-        status, expanded, cost, poses, flat = self._plan(
-            (pmap.dist, pmap.regions, pmap.landmarks, ws.arrays), pmap, p.step_cost(dg.meters_per_cell),
-            ws.arrays, ws.gen, (sx, sy, sth), (gx, gy, gth))
+        records = self._plan_records(dg)
+        # the records' arrays fix the types; the rest is floats and ints built here
+        status, expanded, cost, poses, flat = self._plan(records, *records, ws.gen, (sx, sy, sth),
+                                                         (gx, gy, gth))
         if status == 0:
             return Plan(poses, utime, "", float(cost), expanded, flat, self._dist.shape[1])
         if status == 1:
@@ -868,6 +868,19 @@ class Planner:
             why = (f"no path from ({sx:.3f}, {sy:.3f}) to ({gx:.3f}, {gy:.3f}) with "
                    f"{p.clearance:g} m clearance")
         return self._no_path(sx, sy, sth, utime, why, expanded)
+
+    def _plan_records(self, dg: ObstacleDistanceGrid) -> tuple[PlanningMap, StepCost, SearchArrays]:
+        """The map, step cost and search arrays :func:`_plan` takes, made again only when one
+        of the arrays or parameters behind them was replaced."""
+        lm = self.landmarks if self._landmarks_ready else _NO_LANDMARKS
+        r = self._records
+        if (r is None or r[0].dist is not self._dist or r[0].regions is not self.regions
+                or r[0].landmarks is not lm or r[2] is not self._ws.arrays
+                or self._records_of[0] is not self.params or self._records_of[1] is not dg):
+            self._records_of = (self.params, dg)
+            r = self._records = (PlanningMap(self._dist, self.regions, lm, float(dg.origin_x), float(dg.origin_y)),
+                                 self.params.step_cost(dg.meters_per_cell), self._ws.arrays)
+        return r
 
     def escape_start(self, pose, radius: float) -> tuple[float, float, float] | None:
         """Where to plan from: ``pose`` itself, or, when the robot stands closer to a wall than

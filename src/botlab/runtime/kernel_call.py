@@ -31,9 +31,10 @@ class BoundKernel:
         self._entry: Callable[..., Any] | None = None
 
     def __call__(self, key: tuple[object, ...], *args: Any) -> Any:
-        """``kernel(*args)``; ``key``: the objects that fix the types of ``args``."""
-        if (self._entry is not None and len(key) == len(self._key)
-                and all(a is b for a, b in zip(key, self._key))):
+        """``kernel(*args)``; ``key``: the objects that fix the types of ``args`` (the same tuple
+        again is the quickest check)."""
+        if self._entry is not None and (key is self._key or (
+                len(key) == len(self._key) and all(a is b for a, b in zip(key, self._key)))):
             return self._entry(*args)
         result = self.kernel(*args)
         signature = tuple(self.kernel.typeof_pyval(a) for a in args)
