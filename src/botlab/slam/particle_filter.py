@@ -36,14 +36,16 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import numba
 from numba import njit, prange
 
 from botlab.geometry import wrap_angle
+from botlab.runtime.kernel_call import BoundKernel
 from botlab.slam.action_model import ActionModel, Motion, sample_motion
-from botlab.slam.sensor_model import Rays, SensorModel, pose_log_likelihood
+from botlab.slam.sensor_model import Field, Rays, SensorModel, pose_log_likelihood
 
 CHUNK_PARTICLES = 16384  # particles per block of the noise generators and of the sums
 MAX_CHUNKS = 16
@@ -103,48 +105,82 @@ def low_variance_indices(weights: np.ndarray, u: float, count: int = 0) -> np.nd
     return out
 
 
-@njit(cache=True, fastmath=True, inline="always")
-def _update_particle(i, parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex, ey,
-                     dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw,
-                     par_x, par_y, par_t):
-    rot1, trans, rot2, s_rot1, s_trans, s_rot2 = motion
-    j = parents[i]
-    par_x[i] = px[j]
-    par_y[i] = py[j]
-    par_t[i] = pt[j]
-    x, y, t = sample_motion(px[j], py[j], pt[j], rot1, trans, rot2, s_rot1 * noise[0, i],
-                            s_trans * noise[1, i], s_rot2 * noise[2, i])
-    out_x[i] = x
-    out_y[i] = y
-    out_t[i] = t
-    ll = 0.0
-    if use_sensor:
-        ll = pose_log_likelihood(kind, np.float32((x - ox) * cpm), np.float32((y - oy) * cpm),
-                                 np.float32(math.cos(t)), np.float32(math.sin(t)),
-                                 ex, ey, dx, dy, table, width, height)
-    out_logw[i] = prior_logw[j] + ll
+class Cloud(NamedTuple):
+    """Particle poses as the kernels take them: ``x``, ``y`` (m), ``theta`` (rad)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+
+
+class Resampled(NamedTuple):
+    """What resampling chose: each new particle's ``parent`` (an index into the cloud) and its
+    prior log-weight."""
+
+    parents: np.ndarray
+    prior_logw: np.ndarray
+
+
+class Posterior(NamedTuple):
+    """What the update kernel writes: the moved cloud, its log-weights and the poses each
+    particle came from."""
+
+    x: np.ndarray
+    y: np.ndarray
+    theta: np.ndarray
+    logw: np.ndarray
+    parent_x: np.ndarray
+    parent_y: np.ndarray
+    parent_theta: np.ndarray
+
+
+@njit(cache=True, fastmath=True)
+def _update_range(span, resampled, cloud, noise, motion, rays, field, out):
+    """Particles ``span[0]`` to ``span[1]`` (end excluded): each moved from its parent in the
+    :class:`Cloud` by the :class:`~botlab.slam.action_model.Motion` with its standard normals
+    (column ``i`` of the (3, n) ``noise``), weighed by the
+    :class:`~botlab.slam.sensor_model.Rays` on the :class:`~botlab.slam.sensor_model.Field`
+    (not at all when there are none), into the :class:`Posterior` ``out``.
+
+    The records' arrays are taken out once, before the loop: numba keeps them loop-invariant
+    then, and a parallel loop calling this loses no writes (numba issue 7135)."""
+    parents, prior_logw = resampled.parents, resampled.prior_logw
+    px, py, pt = cloud.x, cloud.y, cloud.theta
+    out_x, out_y, out_t, out_logw = out.x, out.y, out.theta, out.logw
+    par_x, par_y, par_t = out.parent_x, out.parent_y, out.parent_theta
+    use_sensor = rays.ex.size > 0
+    ox, oy, cpm = field.origin_x, field.origin_y, field.cells_per_meter
+    for i in range(span[0], span[1]):
+        j = parents[i]
+        par_x[i] = px[j]
+        par_y[i] = py[j]
+        par_t[i] = pt[j]
+        x, y, t = sample_motion(px[j], py[j], pt[j], motion, noise[0, i], noise[1, i], noise[2, i])
+        out_x[i] = x
+        out_y[i] = y
+        out_t[i] = t
+        ll = 0.0
+        if use_sensor:
+            ll = pose_log_likelihood(np.float32((x - ox) * cpm), np.float32((y - oy) * cpm),
+                                     np.float32(math.cos(t)), np.float32(math.sin(t)), rays, field)
+        out_logw[i] = prior_logw[j] + ll
 
 
 # Two kernels, not one function compiled twice: Numba's cache keys on the Python function, so a
 # serial and a parallel build of the same function would overwrite each other's cache entry.
-@njit(cache=True, fastmath=True)
-def _update_serial(parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex, ey, dx,
-                   dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw, par_x,
-                   par_y, par_t):
-    for i in range(parents.size):
-        _update_particle(i, parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex,
-                         ey, dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw,
-                         par_x, par_y, par_t)
+@njit(cache=True)
+def _update_serial(resampled, cloud, noise, motion, rays, field, out):
+    """:func:`_update_range` over every particle."""
+    _update_range((0, resampled.parents.size), resampled, cloud, noise, motion, rays, field, out)
 
 
-@njit(cache=True, fastmath=True, parallel=True)
-def _update_parallel(parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex, ey, dx,
-                     dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw, par_x,
-                     par_y, par_t):
-    for i in prange(parents.size):
-        _update_particle(i, parents, prior_logw, px, py, pt, noise, motion, use_sensor, kind, ex,
-                         ey, dx, dy, table, width, height, ox, oy, cpm, out_x, out_y, out_t, out_logw,
-                         par_x, par_y, par_t)
+@njit(cache=True, parallel=True)
+def _update_parallel(resampled, cloud, noise, motion, rays, field, out, threads):
+    """:func:`_update_range` over one share of the particles for each of ``threads``."""
+    n = resampled.parents.size
+    k = threads
+    for c in prange(k):
+        _update_range((c * n // k, (c + 1) * n // k), resampled, cloud, noise, motion, rays, field, out)
 
 
 @njit(cache=True, inline="always")
@@ -280,6 +316,12 @@ def _cluster_estimate(x, y, t, w, bin_size):
     return mx, my, math.atan2(ss, sc), sw, math.sqrt(var / sw), std_theta
 
 
+# what the kernel reads when a step has no scan: no rays, of the same types as a scan's, so that
+# one compiled kernel serves both
+_NO_RAYS = Rays(*(np.zeros(0, np.float32),) * 4)
+_NO_FIELD = Field(np.zeros(1, np.float32), 1, 1, 0.0, 0.0, 1.0, 0)
+
+
 class ParticleFilter:
     """Particles (x, y, theta arrays, float64), their normalised weights, and the update."""
 
@@ -319,6 +361,9 @@ class ParticleFilter:
         self.sampler: Callable[[int, np.random.Generator], np.ndarray] | None = None
         self._buf = [np.empty(self.n) for _ in range(4)]
         self._bounds = _chunks(self.n)
+        # numba's typing of the update's seven records was a tenth of an update of 100 particles
+        self._update_serial = BoundKernel(_update_serial)
+        self._update_parallel = BoundKernel(_update_parallel)
 
     @classmethod
     def from_config(cls, slam, num_particles: int | None = None, seed: int | None = None) -> "ParticleFilter":
@@ -446,29 +491,23 @@ class ParticleFilter:
             parents = low_variance_indices(self.weights, self.rng.random())
             prior_logw = np.zeros(n)
         else:
-            parents = np.arange(n)
+            parents = np.arange(n, dtype=np.int64)
             prior_logw = np.log(self.weights)
         noise = self._noise(threaded)
         out_x, out_y, out_t, out_logw = self._buf
-        scored = rays if rays is not None and len(rays) > 0 else None
-        use_sensor = scored is not None
-        if scored is not None:
-            f = self.sensor.require_field()
-            ex, ey, dx, dy = scored.ex, scored.ey, scored.dx, scored.dy
-            table, width, height, ox, oy, cpm = (f.table, f.width, f.height, f.origin_x,
-                                                 f.origin_y, f.cells_per_meter)
-        else:
-            ex = ey = dx = dy = table = np.zeros(1, np.float32)
-            width = height = 1
-            ox = oy = 0.0
-            cpm = 1.0
-        kernel = _update_parallel if threaded else _update_serial
-        m = (float(motion.rot1), float(motion.trans), float(motion.rot2), float(motion.std_rot1),
-             float(motion.std_trans), float(motion.std_rot2))
+        scored = rays if rays is not None and rays.count > 0 else None
         self.parent_x, self.parent_y, self.parent_theta = np.empty(n), np.empty(n), np.empty(n)
-        kernel(parents, prior_logw, self.x, self.y, self.theta, noise, m, use_sensor,
-               self.sensor.kind_id, ex, ey, dx, dy, table, width, height, ox, oy, cpm,
-               out_x, out_y, out_t, out_logw, self.parent_x, self.parent_y, self.parent_theta)
+        # The kernel runs on the entry point of its first call's types (BoundKernel, with no key):
+        # every array below is made here, by the sensor model, or brought to those types.
+        cloud = Cloud(*(np.ascontiguousarray(a, np.float64) for a in (self.x, self.y, self.theta)))
+        scan = _NO_RAYS if scored is None else Rays(*(np.ascontiguousarray(a, np.float32) for a in scored))
+        args = (Resampled(parents, prior_logw), cloud, noise, Motion._make(map(float, motion)), scan,
+                _NO_FIELD if scored is None else self.sensor.require_field(),
+                Posterior(out_x, out_y, out_t, out_logw, self.parent_x, self.parent_y, self.parent_theta))
+        if threaded:
+            self._update_parallel((), *args, numba.get_num_threads())
+        else:
+            self._update_serial((), *args)
         self.x, out_x = out_x, self.x
         self.y, out_y = out_y, self.y
         self.theta, out_t = out_t, self.theta
@@ -478,7 +517,7 @@ class ParticleFilter:
             self._inject(out_logw, scored)
         log_mean = (_normalize_parallel if threaded else _normalize_serial)(out_logw, self.weights, self._bounds)
         if scored is not None:
-            self._track_fit(self.sensor.fit(log_mean, len(scored)))
+            self._track_fit(self.sensor.fit(log_mean, scored.count))
         self.estimate = self._estimate()
         return self.estimate
 
