@@ -49,7 +49,9 @@ def _text(r: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from botlab.missions.explore import Mission, build_mission, install_mission_faults, mission_succeeded, run_mission
+    from botlab.missions.explore import (Mission, build_mission, install_mission_faults, kernel_warm_ups,
+                                         mission_succeeded, run_mission)
+    from botlab.runtime.kernel_cache import precompile
     from botlab.sim.worlds import load_world
 
     if not args.time_limit > 0:
@@ -64,6 +66,8 @@ def run(args: argparse.Namespace) -> int:
         world = world.with_start(*parse_pose(args.start, "--start"))
     elif Path(args.world).suffix:
         world = world.with_start(0.0, 0.0, 0.0)
+    # with no kernel cache yet (a first run), the mission's kernels compile in parallel processes
+    precompile(kernel_warm_ups(config, world, args.seed))
     if not world.disc_is_free(world.start[0], world.start[1], config.robot.radius):
         raise BotlabError(f"start ({world.start[0]:g}, {world.start[1]:g}) is not free for a robot of "
                           f"radius {config.robot.radius:g} m in world {world.name}")

@@ -20,17 +20,22 @@ import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.control.motion_controller_node import MotionControllerNode
 from botlab.fileio import atomic_open
-from botlab.messages import channels
+from botlab.messages import channels, lidar_msg
 from botlab.missions.scoring import score_map
 from botlab.planning.exploration import State
 from botlab.maps.picture import map_picture
+from botlab.planning.astar import Planner, warm_up as warm_up_planner
 from botlab.planning.exploration_node import ExplorationNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.runtime.recorder import LogRecorder
 from botlab.missions.faults import InstalledFaults, Restartable, install_faults
+from botlab.sim.sim import Sim
 from botlab.sim.sim_node import SimNode
 from botlab.sim.world import World
+from botlab.slam.moving_laser_scan import LidarScan
+from botlab.slam.sensor_model import Rays
+from botlab.slam.slam import FULL, Slam
 from botlab.slam.slam_node import SlamNode
 
 # What the run's log carries: the lab's channels plus SLAM's and exploration's outputs.
@@ -110,6 +115,42 @@ def build_mission(config: Config, world: World, seed: int, out_dir: Path | None 
         nodes.append(recorder)
     runner = LockstepRunner(nodes)
     return Mission(config, world, runner, sim, slam, exploration, monitor, out_dir, recorder)
+
+
+def kernel_warm_ups(config: Config, world: World, seed: int) -> dict[str, Callable[[], None]]:
+    """Three independent calls that compile (or load) every kernel the mission runs, with the
+    types it runs them with (for :func:`botlab.runtime.kernel_cache.precompile`): the simulator
+    steps until a lidar turn ends; SLAM maps and localizes in a synthetic room (and scores
+    poses alone, as augmented MCL does); exploration's planner plans
+    (:func:`botlab.planning.astar.warm_up`)."""
+    config = mission_config(config, world)
+
+    def sim() -> None:
+        world.disc_is_free(world.start[0], world.start[1], config.robot.radius)
+        s = Sim(config, world, seed)
+        for _ in range(1000):
+            if s.step(0.2, 0.2).scan is not None:
+                break
+
+    def slam() -> None:
+        core = Slam(config, FULL)
+        x, y, theta = world.start
+        n, period = 290, 150_000
+        angles = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+        ranges = 1.0 + 0.5 * np.abs(np.cos(2 * angles))   # a room of about 2 by 2 m
+        core.add_odometry(0, (x, y, theta))
+        for k in range(8):
+            u = k * period
+            core.add_scan(LidarScan.from_msg(lidar_msg(u, ranges, angles, u + np.arange(n) * (period // n))))
+            core.add_odometry(u + period, (x + 0.05 * (k + 1), y, theta))
+        pf = core.filter
+        assert pf is not None  # full mode
+        pf.sensor.log_likelihood(pf.x, pf.y, pf.theta, Rays(*(np.zeros(1, np.float32) for _ in range(4))))
+
+    def planning() -> None:
+        warm_up_planner(Planner.from_config(config, robot_radius=config.exploration.planning_clearance))
+
+    return {"sim": sim, "slam": slam, "planning": planning}
 
 
 def install_mission_faults(m: Mission, seed: int) -> InstalledFaults:

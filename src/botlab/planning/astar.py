@@ -923,15 +923,17 @@ class Planner:
         return Plan(np.array([[x, y, wrap_angle(theta)]]), utime, reason, math.inf, expanded)
 
 
-def warm_up() -> None:
+def warm_up(planner: Planner | None = None) -> None:
     """Load every compiled kernel (from numba's cache, or compile it) with one small plan of
-    each kind, so that the first real plan is not charged for it."""
-    grid = OccupancyGrid.empty(12, 12, 0.05, 0.0, 0.0)
+    each kind by ``planner`` (default: 0.05 m clearance, ALT landmarks), in a 2 m square room
+    with a wall across most of it, so that the first real plan is not charged for it."""
+    grid = OccupancyGrid.empty(40, 40, 0.05, 0.0, 0.0)
     grid.cells[:] = -100
-    grid.cells[6, 2:10] = 100
-    planner = Planner(SearchParams(0.05, 0.2, 2.0), 0.05)
+    grid.cells[20, :28] = 100
+    planner = planner or Planner(SearchParams(0.05, 0.2, 2.0), 0.05, landmarks=1)
     planner.set_map(grid)
-    plan = planner.plan((0.15, 0.15), (0.45, 0.5))
+    start, goal = (0.5, 0.5), (0.5, 1.5)
+    plan = planner.plan(start, goal)
     planner.path_blocked(plan.poses)
-    planner.plan_to_nearest((0.15, 0.15), grid.cells > 50)
-    planner.path_from_field(planner.cost_to_go((0.15, 0.15)), (0.15, 0.15), (0.45, 0.5))
+    planner.plan_to_nearest(start, grid.cells > 50)
+    planner.path_from_field(planner.cost_to_go(start), start, goal)
