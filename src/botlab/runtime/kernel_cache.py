@@ -12,8 +12,8 @@ it. Call it in the package's ``__init__`` before any of its kernels is defined.
 A cold start compiles every kernel a job needs, one after another, as the job first calls each.
 :func:`precompile` runs a job's warm-ups (each calls some of its kernels with the types the job
 will) at once, each in a forked process: the cache is files, so the job then loads what they
-compiled. A warm-up that has run for these sources leaves a record (the index files it filled)
-beside the cached kernels, and is not run again while those files are there.
+compiled. A warm-up that has run leaves a record (the index files it filled) beside the cached
+kernels, and is not run again while those files are there.
 """
 
 from __future__ import annotations
@@ -208,8 +208,11 @@ class CompileWatch(event.Listener):
 
 
 def _record_path(name: str, task: Callable[[], None]) -> Path:
-    """The record of warm-up ``name`` (a function of a botlab module): beside the cached kernels
-    of its module, tagged with the sources that module imports, Numba's and Python's versions."""
+    """The record of warm-up ``name`` (a function of any module): beside the cached kernels of
+    its module, tagged with that file's time stamp and size (as Numba keys its own cache),
+    Numba's and Python's versions. The kernels' sources need no tag: an edit renames the index
+    files of the kernels that can see it (:func:`install`), and a record naming a file that is
+    gone is void."""
     source = inspect.getfile(task)
     classes: list[Any] = caching.CacheImpl._locator_classes
     for cls in classes:
@@ -219,7 +222,8 @@ def _record_path(name: str, task: Callable[[], None]) -> Path:
     else:
         raise RuntimeError(f"no cache folder for {source}")
     locator.ensure_cache_path()
-    tag = hashlib.sha256(source_stamp(Path(source)) + f"{numba.__version__} {sys.implementation.cache_tag}".encode())
+    st = os.stat(source)
+    tag = hashlib.sha256(f"{st.st_mtime_ns} {st.st_size} {numba.__version__} {sys.implementation.cache_tag}".encode())
     return Path(locator.get_cache_path()) / f"{Path(source).stem}.{name}-{tag.hexdigest()[:12]}.warm"
 
 
@@ -278,11 +282,11 @@ def _cores() -> int:
 
 
 def precompile(tasks: Mapping[str, Callable[[], None]]) -> int:
-    """Compile the kernels that ``tasks`` call (name -> a function of a botlab module that calls
-    some of a job's kernels with the job's types), each task whose record does not say it ran
-    for these sources in a forked process of its own, all at once, and wait for them: this
-    process then finds every kernel in the cache. One such task, a single core, no ``fork``, or
-    other threads in this process (a fork copies only the calling thread, and a lock another
+    """Compile the kernels that ``tasks`` call (name -> a function that calls some of a job's
+    kernels with the job's types) ahead of the job: each task whose record does not show its
+    kernels cached runs in a forked process of its own, all at once, and this process waits
+    for them, then finds every kernel in the cache. One such task, a single core, no ``fork``,
+    or other threads in this process (a fork copies only the calling thread, and a lock another
     one held stays locked in the child): they run here. Returns how many processes started."""
     cold = {name: task for name, task in tasks.items() if not _warm(name, task)}
     if (len(cold) < 2 or _cores() < 2 or threading.active_count() > 1
