@@ -495,7 +495,7 @@ class ParticleFilter:
             prior_logw = np.log(self.weights)
         noise = self._noise(threaded)
         out_x, out_y, out_t, out_logw = self._buf
-        scored = rays if rays is not None and rays.count > 0 else None
+        scored = rays if rays is not None and rays.n_rays > 0 else None
         self.parent_x, self.parent_y, self.parent_theta = np.empty(n), np.empty(n), np.empty(n)
         # The kernel runs on the entry point of its first call's types (BoundKernel, with no key):
         # every array below is made here, by the sensor model, or brought to those types.
@@ -517,7 +517,7 @@ class ParticleFilter:
             self._inject(out_logw, scored)
         log_mean = (_normalize_parallel if threaded else _normalize_serial)(out_logw, self.weights, self._bounds)
         if scored is not None:
-            self._track_fit(self.sensor.fit(log_mean, scored.count))
+            self._track_fit(self.sensor.fit(log_mean, scored.n_rays))
         self.estimate = self._estimate()
         return self.estimate
 

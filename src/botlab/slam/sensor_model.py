@@ -70,7 +70,7 @@ class Rays(NamedTuple):
     dy: np.ndarray
 
     @property
-    def count(self) -> int:
+    def n_rays(self) -> int:
         """The number of rays (``len`` is the record's four arrays)."""
         return int(self.ex.size)
 
