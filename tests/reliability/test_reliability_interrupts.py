@@ -89,3 +89,21 @@ def test_a_recording_survives_the_signal(name, sig, tmp_path):
     info = _log_info(log)
     assert info["error"] is None and info["events"] > 0 and log.stat().st_size >= min_bytes
     assert _temps(tmp_path) == []
+
+
+def test_an_interruption_wrapped_by_an_import_is_still_an_interruption():
+    # SIGTERM while a node's modules load, inside a dataclass body: Python wraps the exception
+    # in "RuntimeError: Error calling __set_name__"; botlab must still stop quietly (exit 143)
+    from botlab.cli import _interruption
+    from botlab.fileio import Terminated
+
+    stop = Terminated()
+    try:
+        try:
+            raise stop
+        except Terminated as e:
+            raise RuntimeError("Error calling __set_name__ on 'Field' instance") from e
+    except RuntimeError as wrapped:
+        assert _interruption(wrapped) is stop
+    assert _interruption(RuntimeError("a real bug")) is None
+    assert _interruption(KeyboardInterrupt()) is not None

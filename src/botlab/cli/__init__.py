@@ -117,12 +117,26 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return _main(argv)
-    except (KeyboardInterrupt, Terminated) as exc:
-        # stopped before the command began (while its modules load): nothing to keep
+    except (KeyboardInterrupt, Terminated, Exception) as exc:
+        # stopped before the command began (while its modules load): nothing to keep; an
+        # import interrupted inside a class body comes wrapped (RuntimeError from __set_name__)
+        stop = _interruption(exc)
+        if stop is None:
+            raise
         print("botlab: interrupted", file=sys.stderr)
-        return 143 if isinstance(exc, Terminated) else 130
+        return 143 if isinstance(stop, Terminated) else 130
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def _interruption(exc: BaseException | None) -> BaseException | None:
+    """The SIGINT / SIGTERM behind ``exc`` (itself, or what caused it), or None."""
+    seen = 0
+    while exc is not None and seen < 20:
+        if isinstance(exc, (KeyboardInterrupt, Terminated)):
+            return exc
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return None
 
 
 def _main(argv: list[str] | None) -> int:
