@@ -66,3 +66,14 @@ def test_a_growing_grid_keeps_every_cell_where_it_was(w, h, x, y, bw, bh, block,
     # the old cells are where they were in the world
     assert grid.origin_x + dx * 0.05 == pytest.approx(before.origin_x)
     assert grid.origin_y + dy * 0.05 == pytest.approx(before.origin_y)
+
+
+def test_a_grid_does_not_grow_past_its_cell_limit():
+    # a pose kilometres off (a hostile odometry message within the bus's 1000 km bound) asked
+    # the SLAM's grid for 1.8e10 cells (67 GiB of likelihood field): it stays as it is
+    g = OccupancyGrid.empty(10, 10, 0.05, 0.0, 0.0)
+    g.cells[3, 4] = 50
+    assert g.grow_to_cover(0.0, 0.0, 5000.0, 5000.0) is None  # 1e10 cells
+    assert g.cells.shape == (10, 10) and g.cells[3, 4] == 50 and (g.origin_x, g.origin_y) == (0.0, 0.0)
+    assert g.grow_to_cover(0.0, 0.0, 0.6, 0.2, max_cells=400) is None  # 100 x 10 > 400
+    assert g.grow_to_cover(0.0, 0.0, 0.6, 0.2) == (0, 0) and g.width == 110

@@ -61,6 +61,8 @@ EXPLORED_LOG_ODDS = 10
 # A growing grid extends itself by this many cells at a time (5 m at 5 cm): copying the grid
 # is rare, and a scan that reaches the edge gets room for several more metres of driving.
 GROW_BLOCK_CELLS = 100
+# A grid grows to at most this many cells (as many as one occupancy_grid_t may carry: 100 MB).
+MAX_GROWN_CELLS = 100_000_000
 
 
 class MapFileError(BotlabError):
@@ -136,12 +138,13 @@ class OccupancyGrid:
         return bool(inside) if inside.ndim == 0 else inside
 
     def grow_to_cover(self, x_min: float, y_min: float, x_max: float, y_max: float,
-                      block: int = GROW_BLOCK_CELLS) -> tuple[int, int] | None:
+                      block: int = GROW_BLOCK_CELLS, max_cells: int = MAX_GROWN_CELLS) -> tuple[int, int] | None:
         """Extend the grid (in place, in whole blocks of ``block`` cells on each side that
         needs it) until it covers the world box [x_min, x_max] x [y_min, y_max] (m). Every
         cell keeps its value and its place in the world: the origin moves by whole cells.
         Returns the shift (dx, dy) in cells of the old cells inside the new array (cells added
-        below and left), or None when the box was covered already."""
+        below and left), or None when the box was covered already or covering it would take
+        more than ``max_cells`` cells (a pose kilometres off: the grid stays as it is)."""
         lo_x, lo_y = self.world_to_cell(x_min, y_min)
         hi_x, hi_y = self.world_to_cell(x_max, y_max)
         if lo_x >= 0 and lo_y >= 0 and hi_x < self.width and hi_y < self.height:
@@ -149,6 +152,8 @@ class OccupancyGrid:
         blocks = lambda short: -(-short // block) * block if short > 0 else 0  # noqa: E731
         left, below = blocks(-lo_x), blocks(-lo_y)
         right, above = blocks(hi_x - self.width + 1), blocks(hi_y - self.height + 1)
+        if (self.height + below + above) * (self.width + left + right) > max_cells:
+            return None
         cells = np.zeros((self.height + below + above, self.width + left + right), np.int8)
         cells[below:below + self.height, left:left + self.width] = self.cells
         self.cells = cells
