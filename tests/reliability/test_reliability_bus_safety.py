@@ -64,6 +64,9 @@ def _map(width, height, cells, utime):
 HOSTILE = {
     "odometry_utime_2^62": (channels.ODOMETRY, lambda t: pose_msg(BIG_UTIME, 0.0, 0.0, 0.0, t=msgs.odometry_t), 0),
     "odometry_utime_0": (channels.ODOMETRY, lambda t: pose_msg(0, 3.0, 3.0, 1.0, t=msgs.odometry_t), 0),
+    # stamped now, within the coordinate bound: a pose the wheels cannot have reached
+    "odometry_1km_off": (channels.ODOMETRY, lambda t: pose_msg(t, 1000.0, -1000.0, 0.0, t=msgs.odometry_t), 0),
+    "odometry_1km_off_flood": (channels.ODOMETRY, lambda t: pose_msg(t, -1000.0, 500.0, 0.0, t=msgs.odometry_t), 2.0),
     "reset_odometry_nan": (channels.RESET_ODOMETRY, lambda t: _reset(NAN, 0.0, 0.0), 0),
     "reset_odometry_inf": (channels.RESET_ODOMETRY, lambda t: _reset(0.0, INF, -INF), 0),
     "path_nan_waypoint": (channels.CONTROLLER_PATH, lambda t: _path([(0.0, 0.0, 0.0), (NAN, 1.0, 0.0)], t), 0),
@@ -191,6 +194,30 @@ def test_the_stack_survives_a_hostile_message(kind):
     assert moved_after > 0.5, figures                # the controller still drives
     assert m.sim.sim.collisions == 0, figures        # and never into a wall
     assert all(math.isfinite(v) and math.isfinite(w) for _, v, w in own)
+
+
+def test_an_odometry_reset_far_away_moves_neither_slam_nor_its_map():
+    """A valid ``RESET_ODOMETRY`` to (500, -300) m mid-mission: the firmware's odometry restarts
+    there; the nodes follow the new track once it holds (quiet 1 s, consistent), and SLAM takes the
+    reset for no motion: its pose stays on the truth and its map does not grow toward it."""
+    m = build_mission(default_config(), load_world("maze:1:4x4"), 0, None, record=False)
+    watch = m.runner.add(Watch(m.slam))
+    m.runner.run_for(AT_S)
+    cells = m.slam.slam.grid.cells.size
+    m.runner.bus.publish(channels.RESET_ODOMETRY, _reset(500.0, -300.0, 2.0))
+    m.runner.run_for(AFTER_S)
+    at = round(AT_S * 1e6)
+    error = pose_error(watch, at)
+    moved_after = moved(watch.true, at + 2_000_000, m.runner.utime)
+    figures = {"bus": "memq", "kind": "reset_odometry_500m", "slam_error_after_m": round(error, 4),
+               "moved_after_m": round(moved_after, 3), "odometry_resets": m.slam.slam.odometry.resets,
+               "map_cells_before": cells, "map_cells_after": int(m.slam.slam.grid.cells.size)}
+    _report(figures)
+    assert m.slam.slam.odometry.resets == 1, figures
+    assert error < 0.15, figures
+    assert moved_after > 0.5, figures
+    assert m.slam.slam.grid.cells.size <= 4 * cells, figures
+    assert m.sim.sim.collisions == 0, figures
 
 
 class Flood(Node):

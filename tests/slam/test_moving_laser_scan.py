@@ -3,12 +3,21 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import assume, given, strategies as st
 
 import mbot_lcm_msgs as msgs
 from botlab.messages import lidar_cw_angles
 from botlab.geometry import wrap_angle
-from botlab.geometry import between
-from botlab.slam.moving_laser_scan import LidarScan, interpolate_poses, moving_laser_scan
+from botlab.geometry import between, compose
+from botlab.runtime.validation import DEFAULT_LIMITS
+from botlab.slam.moving_laser_scan import (
+    ODOMETRY_MAX_JUMP,
+    ODOMETRY_MAX_SPEED,
+    LidarScan,
+    OdometryHistory,
+    interpolate_poses,
+    moving_laser_scan,
+)
 
 
 def lidar_msg(angles_ccw, ranges, times):
@@ -69,3 +78,24 @@ def test_a_scan_without_ray_times_uses_its_utime():
     m = lidar_msg([0.0, 1.0], [1.0, 1.0], [0, 0])
     m.utime = 42
     assert list(LidarScan.from_msg(m).times) == [42, 42]
+
+
+@given(st.floats(-1e5, 1e5), st.floats(-1e5, 1e5), st.floats(-3.0, 3.0), st.integers(1, 30))
+def test_an_odometry_reset_is_no_motion_and_later_steps_keep_their_shape(x, y, th, at):
+    """Odometry driving a curve, reset at step ``at`` to (x, y, th) far away (more than the
+    wheels can drive): the history stands still across the reset, and every later step is the
+    raw one (the relative motion kept), so SLAM sees the drive and not the jump."""
+    raw = [np.array([0.02 * k, 0.001 * k * k, 0.05 * k]) for k in range(40)]
+    jumped = [p if k < at else compose(np.array([x, y, th]), between(raw[at], p)) for k, p in enumerate(raw)]
+    assume(np.hypot(*(jumped[at][:2] - raw[at - 1][:2])) > 2.0)
+    h = OdometryHistory()
+    for k, p in enumerate(jumped):
+        h.add(20_000 * k, p)
+    _, kept = h.arrays()
+    assert h.resets == 1
+    assert np.allclose(kept[at], kept[at - 1])
+    for k in range(at + 1, 40):
+        assert np.allclose(between(kept[k - 1], kept[k]), between(raw[k - 1], raw[k]), atol=1e-9)
+    assert np.allclose(kept[:at], raw[:at])
+    assert ODOMETRY_MAX_SPEED == DEFAULT_LIMITS.max_odometry_speed
+    assert ODOMETRY_MAX_JUMP == DEFAULT_LIMITS.max_odometry_jump

@@ -5,7 +5,7 @@ the lockstep runner and wall time in the real-time runner. The same node code ru
 
 Every message a node subscribes to is checked before its handler runs
 (:mod:`botlab.runtime.validation`: finite numbers, sizes within limits, a ``utime`` within a
-window of its channel's clock). A bad message never reaches the handler: it is counted in
+window of its channel's clock, an odometry position within reach of the last). A bad message never reaches the handler: it is counted in
 :attr:`Node.rejected` and the first on each channel is logged, naming the node, the channel
 and the field.
 """
@@ -18,7 +18,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from botlab.runtime.validation import DEFAULT_LIMITS, Limits, MessageClock, message_problem
+import mbot_lcm_msgs as msgs
+from botlab.runtime.validation import DEFAULT_LIMITS, Limits, MessageClock, OdometryTrack, message_problem
 from botlab.runtime.bus import Bus
 
 log = logging.getLogger("botlab.node")
@@ -43,6 +44,7 @@ class Node:
         self._subscriptions: list[tuple[str, type, Callable[[Any], None]]] = []
         self.rejected: Counter[str] = Counter()  # messages dropped as unusable, per channel
         self._message_clock = MessageClock(self.limits)
+        self._odometry_track = OdometryTrack(self.limits)
         self._timers: list[Timer] = []
         self._bus: Bus | None = None
         self._clock: Callable[[], int] = lambda: 0
@@ -67,9 +69,14 @@ class Node:
         """Whether ``msg`` may touch the node's state; a bad one is counted in ``rejected``
         and the first on each channel logged (node, channel, field, problem)."""
         found = message_problem(msg, self.limits)
+        odometry = isinstance(msg, msgs.odometry_t)
+        if found is None and odometry:
+            found = self._odometry_track.problem(channel, msg.x, msg.y, self.now())
         if found is None and hasattr(msg, "utime"):
             found = self._message_clock.problem(channel, msg.utime, self.now())
         if found is None:
+            if odometry:
+                self._odometry_track.accept(channel, msg.x, msg.y, self.now())
             return True
         self.rejected[channel] += 1
         if self.rejected[channel] == 1:

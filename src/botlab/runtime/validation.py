@@ -17,7 +17,14 @@ messages beside a live sender never moves it: the sender's own messages keep bei
 first message on a channel is judged against the node's clock itself (offset 0), so one hostile
 message cannot set the reference.
 
-:class:`botlab.runtime.node.Node` applies both to every message it subscribes to.
+:class:`OdometryTrack` checks an ``odometry_t``'s position against the channel's last accepted
+one: odometry integrates the wheels, so it cannot move farther than ``max_odometry_jump`` plus
+``max_odometry_speed`` times the node time since then; a pose beyond that (kilometres off within
+the coordinate bound, which would grow SLAM's map toward it) is dropped, and the channel follows a
+new track (odometry reset, firmware restarted) by the same rule as the clock: quiet for
+:data:`RESYNC_QUIET` s and the last :data:`RESYNC_COUNT` rejected poses continuous among themselves.
+
+:class:`botlab.runtime.node.Node` applies all three to every message it subscribes to.
 """
 
 from __future__ import annotations
@@ -50,6 +57,8 @@ class Limits:
     max_ray_time_offset: float = 1.0  # a ray's time from its scan's utime
     max_future: float = 10.0          # a utime ahead of its channel's clock
     max_past: float = 5.0             # a utime behind its channel's clock
+    max_odometry_speed: float = 10.0  # m/s an odometry position may move from its last ...
+    max_odometry_jump: float = 0.5    # ... plus this (m)
 
 
 DEFAULT_LIMITS = Limits()
@@ -185,3 +194,41 @@ class MessageClock:
             self._rejected.pop(channel)
         ahead = "ahead of" if d > 0 else "behind"
         return "utime", f"{abs(d) / 1e6:.3g} s {ahead} the channel's clock"
+
+
+class OdometryTrack:
+    """Per channel, the last accepted odometry position (see the module's text)."""
+
+    def __init__(self, limits: Limits = DEFAULT_LIMITS) -> None:
+        self.limits = limits
+        self._last: dict[str, tuple[float, float, int]] = {}  # x, y, node time
+        self._rejected: dict[str, list[tuple[float, float, int]]] = {}
+
+    def _reach(self, dt_us: int) -> float:
+        return self.limits.max_odometry_jump + self.limits.max_odometry_speed * max(dt_us, 0) / 1e6
+
+    def problem(self, channel: str, x: float, y: float, now: int) -> tuple[str, str] | None:
+        """None when (x, y) is within reach of the channel's last accepted position at node
+        time ``now`` (us), else ``("x", why)``; changes nothing but the record of rejections."""
+        last = self._last.get(channel)
+        if last is None:
+            return None
+        d = math.hypot(x - last[0], y - last[1])
+        if d <= self._reach(now - last[2]):
+            return None
+        recent = self._rejected.setdefault(channel, [])
+        recent.append((x, y, now))
+        del recent[:-RESYNC_COUNT]
+        if len(recent) == RESYNC_COUNT and now - last[2] >= RESYNC_QUIET * 1e6 and all(
+                math.hypot(b[0] - a[0], b[1] - a[1]) <= self._reach(b[2] - a[2])
+                for a, b in zip(recent, recent[1:])):
+            # a new track (odometry reset): follow it from the next message
+            self._last[channel] = recent[-1]
+            self._rejected.pop(channel)
+        return "x", (f"{d:.4g} m from the channel's last pose {(now - last[2]) / 1e6:.3g} s before "
+                     f"(odometry moves at most {self.limits.max_odometry_speed:g} m/s)")
+
+    def accept(self, channel: str, x: float, y: float, now: int) -> None:
+        """Record an accepted message's position."""
+        self._last[channel] = (float(x), float(y), int(now))
+        self._rejected.pop(channel, None)

@@ -41,7 +41,7 @@ from botlab.config import Config
 from botlab.slam.mapping import Mapping
 from botlab.geometry import between, compose, inverse, pose_tuple, transform_points
 from botlab.maps.grid import OccupancyGrid
-from botlab.slam.moving_laser_scan import LidarScan, MovingLaserScan, PoseHistory, moving_laser_scan
+from botlab.slam.moving_laser_scan import LidarScan, MovingLaserScan, OdometryHistory, moving_laser_scan
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
 from botlab.slam.scan_matcher import Match, Pyramid, Window, refine, score
 from botlab.slam.slam import GRAPH, SlamResult, queue_scan
@@ -75,7 +75,7 @@ class GraphSlam:
         self.start = (s.start_x, s.start_y, s.start_theta)
         self.mapping = Mapping(s.hit_odds, s.miss_odds, s.min_laser_distance, g.max_range,
                                s.hit_gap, s.outlier_tolerance, s.wall_odds)
-        self.odometry = PoseHistory()
+        self.odometry = OdometryHistory()
         self.pending: deque[LidarScan] = deque()
         self.dropped_scans = 0
         self.scans = 0

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from botlab.messages import lidar_ccw_angles
-from botlab.geometry import between, wrap, wrap_angle
+from botlab.geometry import between, compose, inverse, wrap, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -194,3 +194,36 @@ class PoseHistory:
         """The pose (3,) interpolated at ``utime``."""
         t, p = self.arrays()
         return interpolate_poses([utime], t, p)[0]
+
+
+# An odometry step farther than the wheels can drive (a reset, a firmware restart) is no motion:
+# at most this fast (m/s), plus this (m); the nodes' bus check uses the same bounds
+# (``botlab.runtime.validation.Limits``).
+ODOMETRY_MAX_SPEED = 10.0
+ODOMETRY_MAX_JUMP = 0.5
+
+
+class OdometryHistory(PoseHistory):
+    """A :class:`PoseHistory` of odometry that takes its resets out: a step farther than
+    ``ODOMETRY_MAX_JUMP`` + ``ODOMETRY_MAX_SPEED`` x its time is the odometry's frame moving, not
+    the robot, so it and every later pose are re-anchored to continue from the last one (the
+    robot stood still across it). ``resets`` counts them."""
+
+    def __init__(self, horizon_us: int = 10_000_000) -> None:
+        super().__init__(horizon_us)
+        self.resets = 0
+        self._offset: np.ndarray | None = None  # frame of the re-anchored poses from the raw ones
+        self._last_raw: tuple[int, np.ndarray] | None = None
+
+    def add(self, utime: int, pose) -> None:
+        raw = np.array(pose[:3], dtype=float)
+        last = self._last_raw
+        if last is not None and int(utime) > last[0]:
+            reach = ODOMETRY_MAX_JUMP + ODOMETRY_MAX_SPEED * (int(utime) - last[0]) / 1e6
+            if np.hypot(*(raw[:2] - last[1][:2])) > reach:
+                self.resets += 1
+                held = last[1] if self._offset is None else compose(self._offset, last[1])
+                self._offset = compose(held, inverse(raw))
+        if last is None or int(utime) >= last[0]:
+            self._last_raw = (int(utime), raw)
+        super().add(utime, raw if self._offset is None else compose(self._offset, raw))

@@ -38,7 +38,7 @@ from botlab.geometry import between, compose, pose_tuple, wrap_angle
 from botlab.slam.global_localization import (ConvergenceMonitor, FreeSpaceSampler, Verdict, judge, reseed,
                                              spread_uniformly)
 from botlab.slam.mapping import Mapping
-from botlab.slam.moving_laser_scan import LidarScan, PoseHistory, moving_laser_scan
+from botlab.slam.moving_laser_scan import LidarScan, OdometryHistory, PoseHistory, moving_laser_scan
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.particle_filter import Estimate, ParticleFilter
 from botlab.slam.pose_search import Hypothesis, PoseSearch, ScanHistory
@@ -116,7 +116,7 @@ class Slam:
         self.mapping = Mapping.from_config(s)
         self.lidar_offset = config.robot.lidar_offset_x
         self.start = (s.start_x, s.start_y, wrap_angle(s.start_theta))
-        self.odometry = PoseHistory()
+        self.odometry = OdometryHistory()
         self.poses = PoseHistory()
         self.pending: deque[LidarScan] = deque()
         self.dropped_scans = 0
