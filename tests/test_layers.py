@@ -132,10 +132,6 @@ def test_every_import_points_down():
 # its types; only these conversions between arrays may they use (docs/architecture.md).
 CORE_PACKAGES = ("control", "sim", "slam", "planning")
 ARRAY_CONVERSIONS = {"lidar_ccw_angles", "lidar_cw_angles"}
-# Cores still short of the rule, each with what keeps it there.
-NOT_YET = {
-    "slam/synthetic.py": "scan_msg, the tests' and benches' synthetic lidar_t (waits for the one ray caster)",
-}
 
 
 def _lcm_uses(source: str) -> set[str]:
@@ -165,7 +161,7 @@ def test_only_the_nodes_of_the_cores_speak_lcm():
             uses = _lcm_uses(path.read_text())
             if uses and not path.stem.endswith("_node"):
                 found[str(path.relative_to(SRC))] = sorted(uses)
-    assert set(found) == set(NOT_YET), found
+    assert found == {}, found
 
 
 def test_the_lcm_check_catches_what_it_is_for():

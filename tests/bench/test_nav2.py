@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from botlab.bench import nav2
-from botlab.slam.moving_laser_scan import LidarScan
-from botlab.slam.synthetic import arena_grid, scan_msg
+from botlab.slam.synthetic import arena_grid, synthetic_scan
 
 have_sources = bool(os.environ.get("BOTLAB_NAV2_SDIST")) or (nav2.CACHE / f"amcl-{nav2.VERSION}").is_dir() \
     or any(nav2.CACHE.glob("nav2_amcl_*.so"))
@@ -25,7 +24,7 @@ pytestmark = pytest.mark.skipif(not (shutil.which("g++") and shutil.which("gcc")
 def test_nav2_peer_localizes_on_the_same_map(model):
     grid = arena_grid()
     pose = (-0.2, 0.0, 0.3)
-    scan = LidarScan.from_msg(scan_msg(grid, pose, num_rays=290, noise=0.005, rng=np.random.default_rng(1)))
+    scan = synthetic_scan(grid, pose, num_rays=290, noise=0.005, rng=np.random.default_rng(1))
     ok = (scan.ranges > 0.15) & (scan.ranges < 5.0)
     start = (pose[0] + 0.05, pose[1] - 0.05, pose[2] + 0.05)
     peer = nav2.Nav2Amcl(model, 500, grid, z_hit=0.9, z_short=0.0, z_max=0.0, z_rand=0.1, sigma_hit=0.05,

@@ -36,8 +36,8 @@ def test_fault_keys_reach_explore(tmp_path):
 
 def test_slam_on_a_damaged_log_exits_1(tmp_path, capsys):
     """The README's rule: the job ran (on the events before the damage) but the log is damaged."""
-    from botlab.messages import pose_msg
-    from botlab.slam.synthetic import arena_grid, scan_msg
+    from botlab.messages import lidar_msg_of, pose_msg
+    from botlab.slam.synthetic import arena_grid, synthetic_scan
 
     grid = arena_grid()
     log = tmp_path / "run.log"
@@ -45,7 +45,7 @@ def test_slam_on_a_damaged_log_exits_1(tmp_path, capsys):
         for k in range(20):
             t = 1_000_000 + k * 150_000
             w.write(channels.ODOMETRY, pose_msg(t, 0.0, 0.0, 0.0).encode(), t)
-            w.write(channels.LIDAR, scan_msg(grid, (0.0, 0.0, 0.0), utime=t).encode(), t)
+            w.write(channels.LIDAR, lidar_msg_of(synthetic_scan(grid, (0.0, 0.0, 0.0), utime=t)).encode(), t)
     log.write_bytes(log.read_bytes()[:-100])  # cut inside the last scan
     code = main(["slam", str(log), "--out-map", str(tmp_path / "m.map"), "--out-log", str(tmp_path / "o.log")])
     out = capsys.readouterr().out

@@ -7,7 +7,8 @@ import math
 import numpy as np
 
 from botlab.maps.grid import OccupancyGrid
-from botlab.slam.synthetic import scan_msg
+from botlab.messages import lidar_msg_of
+from botlab.slam.synthetic import synthetic_scan
 
 
 def lap(n: int = 120, radius: float = 0.8, centre=(0.2, 0.25)) -> np.ndarray:
@@ -38,5 +39,5 @@ def drive(grid: OccupancyGrid, truth: np.ndarray, seed: int = 1, drift: float = 
             odom = odom + [co * fwd - so * side, so * fwd + co * side, dth]
             prev = pose
         utime = 1_000_000 + k * period_us
-        msg = scan_msg(grid, pose, utime=utime, period_us=0, noise=range_noise, rng=rng)
+        msg = lidar_msg_of(synthetic_scan(grid, pose, utime=utime, period_us=0, noise=range_noise, rng=rng))
         yield utime, odom.copy(), np.asarray(pose), msg

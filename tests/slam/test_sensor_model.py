@@ -12,11 +12,11 @@ from scipy.ndimage import distance_transform_edt
 from botlab.slam.moving_laser_scan import LidarScan, moving_laser_scan
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.sensor_model import SensorModel
-from botlab.slam.synthetic import scan_msg
+from botlab.slam.synthetic import synthetic_scan
 
 
 def body_scan(grid, pose, n=180):
-    scan = LidarScan.from_msg(scan_msg(grid, pose, num_rays=n))
+    scan = synthetic_scan(grid, pose, num_rays=n)
     return moving_laser_scan(scan, [scan.end_time], [pose], frame_pose=pose)
 
 

@@ -12,7 +12,7 @@ from botlab.errors import BotlabError
 from botlab.geometry import wrap_angle
 from botlab.slam.moving_laser_scan import LidarScan
 from botlab.slam.slam import MAX_PENDING_SCANS, Slam
-from botlab.slam.synthetic import arena_grid, scan_msg
+from botlab.slam.synthetic import arena_grid, synthetic_scan
 
 from slam_helpers import drive, lap
 
@@ -126,11 +126,11 @@ def test_a_growing_map_is_the_map_a_big_enough_one_makes(arena):
     grown, big = Slam(small, "mapping-only"), Slam(fixed, "mapping-only")
     sizes = []
     for k, pose in enumerate(poses):
-        msg = scan_msg(arena, pose, utime=1_000_000 * (k + 1), period_us=0)
+        scan = synthetic_scan(arena, pose, utime=1_000_000 * (k + 1), period_us=0)
         for slam in (grown, big):
             slam.add_pose(1_000_000 * (k + 1) - 1, pose)
             slam.add_pose(1_000_000 * (k + 1) + 1, pose)
-            slam.add_scan(LidarScan.from_msg(msg))
+            slam.add_scan(scan)
         g, b = grown.grid, big.grid
         sizes.append((g.origin_x, g.origin_y, g.width, g.height))
         ox, oy = round((g.origin_x - b.origin_x) / 0.05), round((g.origin_y - b.origin_y) / 0.05)

@@ -15,9 +15,9 @@ import numpy as np
 from botlab.bench.common import figure, timings
 from botlab.config import Config
 from botlab.slam.mapping import Mapping, integrate_rays
-from botlab.slam.moving_laser_scan import LidarScan, moving_laser_scan
+from botlab.slam.moving_laser_scan import moving_laser_scan
 from botlab.maps.grid import OccupancyGrid
-from botlab.slam.synthetic import arena_grid, scan_msg
+from botlab.slam.synthetic import arena_grid, synthetic_scan
 
 
 def run(config: Config, quick: bool = False) -> list[dict]:
@@ -35,7 +35,7 @@ def run(config: Config, quick: bool = False) -> list[dict]:
                  wall_median=float(np.median(n / samples.wall)))
 
     arena = arena_grid()
-    scan = LidarScan.from_msg(scan_msg(arena, (-0.2, 0.0, 0.3), num_rays=290))
+    scan = synthetic_scan(arena, (-0.2, 0.0, 0.3), num_rays=290)
     pose_t = [scan.start_time, scan.end_time]
     poses = [(-0.22, 0.0, 0.28), (-0.2, 0.0, 0.3)]
     mapping = Mapping.from_config(s)

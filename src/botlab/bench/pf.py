@@ -50,7 +50,7 @@ from botlab.maps.grid import OccupancyGrid
 from botlab.slam.particle_filter import PROBE_UPDATES, Cloud, Estimate, ParticleFilter
 from botlab.slam.sensor_model import Rays
 from botlab.slam.pose_error import pose_errors, rms, rms_degrees
-from botlab.slam.synthetic import arena_grid, scan_msg
+from botlab.slam.synthetic import arena_grid, synthetic_scan
 
 COUNTS = (100, 300, 500, 1000, 3000, 10000, 30000, 100000)
 PEER_MAX_QUICK = 3000  # nav2 needs 10-40 ms per 1000 particles: a quick run times it up to here
@@ -65,8 +65,7 @@ BARE = "bare numba filter"
 
 def _setup(config: Config):
     grid = arena_grid()
-    msg = scan_msg(grid, POSE, num_rays=290, noise=0.005, rng=np.random.default_rng(1))
-    scan = LidarScan.from_msg(msg)
+    scan = synthetic_scan(grid, POSE, num_rays=290, noise=0.005, rng=np.random.default_rng(1))
     body = moving_laser_scan(scan, [scan.end_time], [(0.0, 0.0, 0.0)], frame_pose=(0.0, 0.0, 0.0))
     am = ActionModel.from_config(config.slam)
     motions = (am.motion((0, 0, 0), (0.02, 0.0, 0.02)), am.motion((0, 0, 0), (-0.02, 0.0, -0.02)))

@@ -75,6 +75,12 @@ def lidar_cw_angles(ccw) -> np.ndarray:
     return np.mod(-np.asarray(ccw, dtype=float), 2.0 * math.pi)
 
 
+def lidar_msg_of(scan):
+    """The ``lidar_t`` of a scan in botlab's conventions (``utime``, ``ranges``, counter-clockwise
+    ``angles``, per-ray ``times``: a ``botlab.slam.moving_laser_scan.LidarScan``)."""
+    return lidar_msg(scan.utime, scan.ranges, lidar_cw_angles(scan.angles), scan.times)
+
+
 def pose_msg(utime: int, x: float, y: float, theta: float, t: type = msgs.pose_xyt_t):
     """A pose_xyt_t (or odometry_t) from values."""
     m = t()

@@ -3,7 +3,9 @@
 ``arena_grid`` draws walls and box obstacles into an occupancy grid (occupied +100, free -100);
 ``cast_rays`` follows rays from a pose by grid traversal (:mod:`botlab.maps.raycast`) to the
 first occupied cell, and ends them on the line through that cell's centre: a map built from scans puts each surface inside the cells its rays hit, so
-synthetic surfaces run through cell centres, not along cell edges.
+synthetic surfaces run through cell centres, not along cell edges. ``synthetic_scan`` makes a
+:class:`~botlab.slam.moving_laser_scan.LidarScan` of them as the robot's ``lidar_t`` would carry
+it (float32 ranges and clockwise angles); ``botlab.messages.lidar_msg_of`` puts one on the wire.
 """
 
 from __future__ import annotations
@@ -13,9 +15,10 @@ import math
 import numpy as np
 from numba import njit
 
-from botlab.messages import lidar_cw_angles, lidar_msg
+from botlab.messages import lidar_ccw_angles, lidar_cw_angles
 from botlab.maps.grid import OccupancyGrid
 from botlab.maps.raycast import WallGrid, first_wall
+from botlab.slam.moving_laser_scan import LidarScan
 
 OCCUPIED = 100
 FREE = -100
@@ -60,12 +63,19 @@ def cast_rays(grid: OccupancyGrid, pose, angles, max_range: float = 12.0) -> np.
     return out
 
 
-def scan_msg(grid: OccupancyGrid, pose, num_rays: int = 290, utime: int = 0,
-             period_us: int = 150_000, noise: float = 0.0, rng: np.random.Generator | None = None):
-    """A ``lidar_t`` (clockwise thetas, as the robot sends) of ``grid`` from a fixed ``pose``."""
+def synthetic_scan(grid: OccupancyGrid, pose, num_rays: int = 290, utime: int = 0,
+                   period_us: int = 150_000, noise: float = 0.0,
+                   rng: np.random.Generator | None = None) -> LidarScan:
+    """One lidar turn of ``grid`` from a fixed ``pose``: ``num_rays`` rays evenly spread
+    counter-clockwise from the robot's x axis, ray ``k`` at ``utime + k * (period_us //
+    num_rays)``, ranges with Gaussian ``noise`` (m), rounded to float32 as on the wire."""
     angles = np.arange(num_rays) * (2 * math.pi / num_rays)
     ranges = cast_rays(grid, pose, angles)
     if noise > 0:
         ranges = ranges + noise * (rng or np.random.default_rng(0)).standard_normal(num_rays)
-    times = int(utime) + np.arange(num_rays) * (period_us // num_rays)
-    return lidar_msg(utime, ranges, lidar_cw_angles(angles), times)
+    times = int(utime) + np.arange(num_rays, dtype=np.int64) * (period_us // num_rays)
+    if num_rays == 0 or times[0] == times[-1]:
+        times = np.full(num_rays, int(utime), dtype=np.int64)
+    wire = lidar_cw_angles(angles).astype(np.float32).astype(np.float64)
+    return LidarScan(int(utime), ranges.astype(np.float32).astype(np.float64),
+                     np.atleast_1d(lidar_ccw_angles(wire)), times)
