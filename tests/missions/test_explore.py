@@ -116,3 +116,14 @@ def test_a_first_run_compiles_the_missions_kernels_ahead_in_parallel_and_the_mis
     index = next(p for p in json.loads(record.read_text()) if "particle_filter" in p)
     Path(index).unlink()
     assert run("check") == ["slam"]
+
+
+def test_explore_with_graph_slam(tmp_path, capsys):
+    """``slam.mode = "graph"`` explores with graph SLAM (it was ignored: exploration always ran the
+    particle filter)."""
+    rc = main(["--set", "slam.mode=graph", "explore", "--world", "maze:3:4x4", "--seed", "1", "--json"])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 0, summary
+    assert summary["status"] == "completed" and summary["collisions"] == 0
+    assert summary["slam_mode"] == "graph"
+    assert summary["home_error_true_m"] <= 0.05 and summary["coverage"] >= 0.95

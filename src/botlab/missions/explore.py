@@ -35,7 +35,7 @@ from botlab.sim.sim_node import SimNode
 from botlab.sim.world import World
 from botlab.slam.moving_laser_scan import LidarScan
 from botlab.slam.sensor_model import Rays
-from botlab.slam.slam import FULL, Slam
+from botlab.slam.slam import FULL, GRAPH, Slam
 from botlab.slam.slam_node import SlamNode
 
 # What the run's log carries: the lab's channels plus SLAM's and exploration's outputs.
@@ -99,12 +99,18 @@ def mission_config(config: Config, world: World) -> Config:
     return config.replace(slam={"start_x": x, "start_y": y, "start_theta": th})
 
 
+def exploring_slam_mode(config: Config) -> str:
+    """The SLAM that explores: graph SLAM when ``slam.mode = "graph"``, else the lab's particle
+    filter in full mode (the other modes need a map or poses given)."""
+    return GRAPH if config.slam.mode == GRAPH else FULL
+
+
 def build_mission(config: Config, world: World, seed: int, out_dir: Path | None = None,
                   record: bool = True) -> Mission:
     """Assemble simulator, SLAM, motion controller and exploration in one lockstep runner."""
     config = mission_config(config, world)
     sim = SimNode(config, world, seed=seed)
-    slam = SlamNode(config, mode="full")
+    slam = SlamNode(config, mode=exploring_slam_mode(config))
     controller = MotionControllerNode(config)
     exploration = ExplorationNode(config, map_path=out_dir / "map.map" if out_dir else None)
     monitor = TruthMonitor()
@@ -159,7 +165,8 @@ def install_mission_faults(m: Mission, seed: int) -> InstalledFaults:
     cfg = m.config
     controller = next(n for n in m.runner.nodes if n.name == MotionControllerNode.name)
     restartable = {
-        "slam": Restartable(m.slam, lambda: SlamNode(cfg, mode="full"), lambda n: setattr(m, "slam", n)),
+        "slam": Restartable(m.slam, lambda: SlamNode(cfg, mode=exploring_slam_mode(cfg)),
+                            lambda n: setattr(m, "slam", n)),
         "motion_controller": Restartable(controller, lambda: MotionControllerNode(cfg)),
         "exploration": Restartable(m.exploration, lambda: ExplorationNode(cfg),
                                    lambda n: setattr(m, "exploration", n)),
@@ -213,6 +220,7 @@ def summarize(m: Mission, wall_s: float) -> dict:
         status, reason = "failed", "no map was made (coverage 0)"
     summary = {
         "world": m.world.name,
+        "slam_mode": exploring_slam_mode(m.config),
         "status": status,
         "state": core.state.name.lower(),
         "reason_by_slam": reason,
