@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -234,7 +234,7 @@ def summarize(m: Mission, wall_s: float) -> dict:
         "home_error_slam_m": round(math.hypot(slam[0] - home[0], slam[1] - home[1]), 4) if slam else None,
         "slam_error_vs_true_m": round(math.hypot(slam[0] - true[0], slam[1] - true[1]), 4) if slam else None,
         **score.as_dict(),
-        **_call_times(core.call_seconds),
+        **_call_times(core.call_seconds, core.calls),
         "coverage_over_time": m.history,
     }
     if m.out_dir is not None:
@@ -250,13 +250,13 @@ def summarize(m: Mission, wall_s: float) -> dict:
     return summary
 
 
-def _call_times(calls: list[tuple[float, float]]) -> dict:
-    """The exploration core's calls (map update, frontiers, planning): how many, and the
-    largest and 99th-percentile wall and thread CPU times, ms."""
+def _call_times(calls: Sequence[tuple[float, float]], count: int) -> dict:
+    """The exploration core's calls (map update, frontiers, planning): how many (``count``), and
+    the largest and 99th-percentile wall and thread CPU times of ``calls`` (the last ones), ms."""
     if not calls:
-        return {"planning_calls": 0}
+        return {"planning_calls": count}
     a = np.asarray(calls) * 1e3
-    return {"planning_calls": len(calls),
+    return {"planning_calls": count,
             "planning_call_max_wall_ms": round(float(a[:, 0].max()), 2),
             "planning_call_max_cpu_ms": round(float(a[:, 1].max()), 2),
             "planning_call_p99_wall_ms": round(float(np.percentile(a[:, 0], 99)), 2),

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
@@ -44,6 +45,9 @@ from botlab.geometry import pose_tuple, wrap_angle
 from botlab.planning.astar import Plan, Planner, segment_clear
 from botlab.planning.frontiers import find_frontiers
 from botlab.maps.grid import OccupancyGrid
+
+# Timed updates kept for the summary's figures (about 15 minutes of a mission at 100 a second).
+CALLS_KEPT = 100_000
 
 
 class State(IntEnum):
@@ -154,7 +158,9 @@ class Exploration:
         self._map_version: object = None
         # per use of _at_rest ("home", "short"): the pose the robot rests at and since when
         self._rest: dict[str, tuple[tuple[float, float, float], int]] = {}
-        self.call_seconds: list[tuple[float, float]] = []  # (wall, thread CPU) per update
+        # (wall, thread CPU) per update, the last CALLS_KEPT of them (a robot running for days)
+        self.call_seconds: deque[tuple[float, float]] = deque(maxlen=CALLS_KEPT)
+        self.calls = 0
 
     # ----- helpers -----------------------------------------------------------------------
 
@@ -316,12 +322,14 @@ class Exploration:
                map_version: object = None) -> Decision:
         """One step of the state machine at time ``utime`` (us) with the latest map and pose;
         its wall and thread CPU seconds are kept in ``call_seconds`` (what the robot waited for
-        each plan, map update and frontier search)."""
+        each plan, map update and frontier search; the last ``CALLS_KEPT``), and counted in
+        ``calls``."""
         c0, t0 = time.thread_time(), time.perf_counter()
         try:
             return self._update(utime, grid, pose, lost, map_version)
         finally:
             self.call_seconds.append((time.perf_counter() - t0, time.thread_time() - c0))
+            self.calls += 1
 
     def _update(self, utime: int, grid: OccupancyGrid | None, pose, lost: bool,
                 map_version: object) -> Decision:
