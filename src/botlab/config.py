@@ -196,6 +196,7 @@ class SlamConfig:
     search_heading_step: float
     search_sigma: float
     search_points: int
+    search_peaks: int
     search_voxel: float
     search_window: float
     mode: str
@@ -492,7 +493,7 @@ _RULES.update({
     "slam.global_particles": (0, None, True), "slam.converged_weight": (0.0, 1.0, False),
     "slam.search_margin": (0.0, None, False), "slam.recover_margin": (0.0, None, False),
     "slam.doubt_threshold": (0.0, 1.0, False), "slam.search_patience": (0.0, None, False), "slam.search_every": (0.0, None, False),
-    **{f"slam.search_{k}": (0, None, True) for k in ("stride", "heading_step", "sigma", "points", "voxel", "window")},
+    **{f"slam.search_{k}": (0, None, True) for k in ("stride", "heading_step", "sigma", "points", "peaks", "voxel", "window")},
     "lidar.dropout_probability": (0.0, 1.0, False), "sim.slip_probability": (0.0, 1.0, False),
     "sim.encoder_glitch_probability": (0.0, 1.0, False), "gui.port": (0, 65535, False),
 })
@@ -538,6 +539,7 @@ _RULES.update({
     "slam.map_width": (0.0, 100_000, True), "slam.map_height": (0.0, 100_000, True),
     "slam.meters_per_cell": (0.001, 10.0, False), "slam.likelihood_upsample": (0.0, 16, True),
     "slam.ray_stride": (0.0, 100_000, True), "slam.search_points": (0, 1_000_000, True),
+    "slam.search_peaks": (0, 10_000, True),
     "slam.map_publish_period": (0.0, None, True), "slam.seed": (0, 2**63 - 1, False),
     "slam.k1": (0.0, None, False), "slam.k2": (0.0, None, False),
     **{f"slam.alpha{i}": (0.0, None, False) for i in range(1, 5)},

@@ -19,6 +19,20 @@ def test_global_localization_converges_and_is_right(capsys):
     assert r["claims_while_wrong"] == 0 and r["collisions"] == 0
 
 
+def test_a_look_alike_place_is_not_claimed_when_the_coarse_pass_ranks_the_true_place_low(capsys):
+    """maze:16:5x6, seed 11: the cloud gathers at a look-alike place 2.9 m off; the exhaustive
+    search's coarse pass ranks the true place 84th, so refining only its 12 best peaks missed it
+    and the look-alike was claimed as unique. With ``slam.search_peaks`` peaks it finds the true
+    place, and the filter converges there."""
+    rc = main(["localize", "--world", "maze:16:5x6", "--global", "--seed", "11", "--json"])
+    r = json.loads(capsys.readouterr().out)
+    assert r["claims_while_wrong"] == 0, r
+    assert rc == 0 and r["converged"] and r["final_error_m"] <= 0.05, r
+    rc = main(["--set", "slam.search_peaks=12", "localize", "--world", "maze:16:5x6", "--global", "--seed", "11",
+               "--json"])
+    assert json.loads(capsys.readouterr().out)["claims_while_wrong"] > 0  # what it guards against
+
+
 def test_wander_drives_into_open_space_and_turns_away_from_walls():
     p = WanderParams(robot_radius=0.1)
     angles = np.linspace(-np.pi, np.pi, 360, endpoint=False)

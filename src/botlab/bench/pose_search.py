@@ -40,7 +40,7 @@ def _history(world, poses) -> ScanHistory:
 def _search_figure(config: Config, name: str, world, poses, repeats: int) -> dict:
     s = config.slam
     search = PoseSearch(known_map(world), SensorModel.from_config(s), config.robot.radius * 0.8,
-                        s.search_stride, math.radians(s.search_heading_step), s.search_sigma, s.search_points)
+                        s.search_stride, math.radians(s.search_heading_step), s.search_sigma, s.search_points, s.search_peaks)
     x, y = _history(world, poses).relative_to(poses[-1])
     samples = timings(lambda: search.hypotheses(x, y), repeats)
     return figure(f"pose search, {name}", samples, "ms", scale=1e3, params={

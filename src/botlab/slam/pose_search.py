@@ -112,14 +112,14 @@ class PoseSearch:
 
     def __init__(self, grid: OccupancyGrid, sensor: SensorModel, clearance: float = 0.08,
                  stride: float = 0.1, heading_step: float = math.radians(3.0),
-                 coarse_sigma: float = 0.1, max_points: int = 500) -> None:
+                 coarse_sigma: float = 0.1, max_points: int = 500, peaks: int = 40) -> None:
         self.fine = sensor
         if sensor.field is None:
             sensor.set_map(grid)
         self.coarse = replace_sigma(sensor, coarse_sigma)
         self.coarse.set_map(grid)
         self.stride, self.heading_step = float(stride), float(heading_step)
-        self.max_points = int(max_points)
+        self.max_points, self.peaks = int(max_points), int(peaks)
         free = grid.cells < 0
         clear = distance_transform_edt(grid.cells <= 0) * grid.meters_per_cell >= clearance
         step = max(1, int(round(stride / grid.meters_per_cell)))
@@ -139,14 +139,15 @@ class PoseSearch:
             x, y = x[pick], y[pick]
         return x, y
 
-    def hypotheses(self, x: np.ndarray, y: np.ndarray, count: int = 12,
+    def hypotheses(self, x: np.ndarray, y: np.ndarray, count: int | None = None,
                    separation: float = 0.25, separation_angle: float = 0.35) -> list[Hypothesis]:
-        """The ``count`` best distinct poses (no two within ``separation`` m and
+        """The ``count`` (default ``peaks``) best distinct poses (no two within ``separation`` m and
         ``separation_angle`` rad of each other) for points ``x``, ``y`` (m, robot frame), best
         first, each refined on the fine field."""
         x, y = self._points(np.asarray(x, float), np.asarray(y, float))
         if x.size == 0 or self.positions.size == 0:
             return []
+        count = self.peaks if count is None else count
         px, py, pt = self._cx, self._cy, self._ct
         coarse, fine = _rays(self.coarse, x, y), _rays(self.fine, x, y)
         scores = self.coarse.log_likelihood(px, py, pt, coarse)

@@ -255,7 +255,7 @@ class Slam:
         if self.search is None or self.search_version != self.map_version:
             self.search = PoseSearch(self.grid, self._require_filter().sensor, self.config.robot.radius * 0.8,
                                      s.search_stride, math.radians(s.search_heading_step),
-                                     s.search_sigma, s.search_points)
+                                     s.search_sigma, s.search_points, s.search_peaks)
             self.search_version = self.map_version
         verdict = judge(self.search.hypotheses(x, y), self.search.score(pose, x, y), margin)
         self.checks += 1
