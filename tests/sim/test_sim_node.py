@@ -42,13 +42,18 @@ class Driver(Node):
 
 
 class Listener(Node):
-    """Keeps every message of the given channels, decoded."""
+    """Keeps every message of the given channels, decoded, as sent (unchecked: a node's own
+    checks would hold back a reset odometry's jump until the new track holds)."""
 
     def __init__(self, names=PUBLISHED) -> None:
         super().__init__()
+        self.names = names
         self.got: dict[str, list] = defaultdict(list)
-        for ch in names:
-            self.subscribe(ch, CHANNEL_TYPES[ch], lambda m, ch=ch: self.got[ch].append(m))
+
+    def attach(self, bus, clock, call_at=None) -> None:
+        super().attach(bus, clock, call_at)
+        for ch in self.names:
+            bus.subscribe(ch, CHANNEL_TYPES[ch], lambda m, ch=ch: self.got[ch].append(m))
 
 
 def _wander(t: float) -> tuple[float, float]:
