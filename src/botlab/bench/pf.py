@@ -165,11 +165,15 @@ def _repeats(fn: Callable[[], object], quick: bool, budget: float | None = None,
 def _most_within(make: Callable[[int], Callable[[], object]], n_ref: int, t_ref: float,
                  quick: bool) -> tuple[int, float]:
     """The largest particle count whose median update (wall time: a 10 Hz loop waits for the
-    wall clock) takes at most ``BUDGET_S``, searched from a linear guess; returns (count, its
-    median seconds)."""
+    wall clock) takes at most ``BUDGET_S``, searched from a linear guess, with more tries while
+    none has fitted (on a loaded machine the first guesses can all run over); returns (count,
+    its median seconds)."""
     n = max(100, int(n_ref * BUDGET_S / t_ref))
     best = (0, 0.0)
-    for _ in range(3 if quick else 5):
+    tries = 3 if quick else 5
+    for k in range(4 * tries):
+        if k >= tries and best[0]:
+            break
         fn = make(n)
         t = timings(fn, 3 if quick else 7).median_wall
         if t <= BUDGET_S and n > best[0]:
