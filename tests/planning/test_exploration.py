@@ -68,7 +68,7 @@ def test_home_inside_the_clearance_is_reached():
         d = ex.update(t, g, ex.goal, map_version=1)
         t += S // 10
     assert d.state == State.COMPLETED_EXPLORATION, d.reason
-    assert "home, 0.020 m from the start" in ex.reason
+    assert f"home, {ex.cfg.home_backoff:.3f} m from the start" in ex.reason
 
 
 def test_a_robot_stopped_short_beside_the_wall_drives_the_last_stretch_from_where_it_stands():
