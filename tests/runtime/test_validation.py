@@ -7,6 +7,8 @@ import math
 
 from hypothesis import given, strategies as st
 
+import mbot_lcm_msgs as msgs
+from botlab.messages import pose_msg
 from botlab.runtime.validation import RESYNC_COUNT, RESYNC_QUIET, OdometryTrack
 
 STEP_US = 20_000  # odometry at 50 Hz
@@ -17,9 +19,10 @@ def _feed(track: OdometryTrack, poses, t0: int = 0) -> list[bool]:
     passed = []
     for k, (x, y) in enumerate(poses):
         now = t0 + k * STEP_US
-        ok = track.problem("ODOMETRY", x, y, now) is None
+        msg = pose_msg(now, x, y, 0.0, t=msgs.odometry_t)
+        ok = track.problem("ODOMETRY", msg, now) is None
         if ok:
-            track.accept("ODOMETRY", x, y, now)
+            track.accept("ODOMETRY", msg, now)
         passed.append(ok)
     return passed
 
@@ -39,7 +42,7 @@ def test_a_far_pose_is_dropped_and_the_next_good_one_used():
     track = OdometryTrack()
     passed = _feed(track, [(0.0, 0.0), (0.01, 0.0), (1000.0, -1000.0), (0.03, 0.0), (0.04, 0.0)])
     assert passed == [True, True, False, True, True]
-    found = track.problem("ODOMETRY", 50.0, 0.0, 5 * STEP_US)
+    found = track.problem("ODOMETRY", pose_msg(5 * STEP_US, 50.0, 0.0, 0.0, t=msgs.odometry_t), 5 * STEP_US)
     assert found is not None and found[0] == "x" and "m/s" in found[1]
 
 

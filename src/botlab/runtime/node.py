@@ -18,7 +18,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import mbot_lcm_msgs as msgs
 from botlab.runtime.validation import DEFAULT_LIMITS, Limits, MessageClock, OdometryTrack, message_problem
 from botlab.runtime.bus import Bus
 
@@ -69,14 +68,12 @@ class Node:
         """Whether ``msg`` may touch the node's state; a bad one is counted in ``rejected``
         and the first on each channel logged (node, channel, field, problem)."""
         found = message_problem(msg, self.limits)
-        odometry = isinstance(msg, msgs.odometry_t)
-        if found is None and odometry:
-            found = self._odometry_track.problem(channel, msg.x, msg.y, self.now())
+        if found is None:
+            found = self._odometry_track.problem(channel, msg, self.now())
         if found is None and hasattr(msg, "utime"):
             found = self._message_clock.problem(channel, msg.utime, self.now())
         if found is None:
-            if odometry:
-                self._odometry_track.accept(channel, msg.x, msg.y, self.now())
+            self._odometry_track.accept(channel, msg, self.now())
             return True
         self.rejected[channel] += 1
         if self.rejected[channel] == 1:

@@ -197,7 +197,8 @@ class MessageClock:
 
 
 class OdometryTrack:
-    """Per channel, the last accepted odometry position (see the module's text)."""
+    """Per channel, the last accepted ``odometry_t`` position (see the module's text); other
+    messages pass untouched."""
 
     def __init__(self, limits: Limits = DEFAULT_LIMITS) -> None:
         self.limits = limits
@@ -207,12 +208,14 @@ class OdometryTrack:
     def _reach(self, dt_us: int) -> float:
         return self.limits.max_odometry_jump + self.limits.max_odometry_speed * max(dt_us, 0) / 1e6
 
-    def problem(self, channel: str, x: float, y: float, now: int) -> tuple[str, str] | None:
-        """None when (x, y) is within reach of the channel's last accepted position at node
-        time ``now`` (us), else ``("x", why)``; changes nothing but the record of rejections."""
+    def problem(self, channel: str, msg, now: int) -> tuple[str, str] | None:
+        """None when ``msg`` is no odometry or its position is within reach of the channel's
+        last accepted one at node time ``now`` (us), else ``("x", why)``; changes nothing but
+        the record of rejections."""
         last = self._last.get(channel)
-        if last is None:
+        if last is None or not isinstance(msg, msgs.odometry_t):
             return None
+        x, y = msg.x, msg.y
         d = math.hypot(x - last[0], y - last[1])
         if d <= self._reach(now - last[2]):
             return None
@@ -228,7 +231,8 @@ class OdometryTrack:
         return "x", (f"{d:.4g} m from the channel's last pose {(now - last[2]) / 1e6:.3g} s before "
                      f"(odometry moves at most {self.limits.max_odometry_speed:g} m/s)")
 
-    def accept(self, channel: str, x: float, y: float, now: int) -> None:
-        """Record an accepted message's position."""
-        self._last[channel] = (float(x), float(y), int(now))
-        self._rejected.pop(channel, None)
+    def accept(self, channel: str, msg, now: int) -> None:
+        """Record an accepted message's position (if it is odometry)."""
+        if isinstance(msg, msgs.odometry_t):
+            self._last[channel] = (float(msg.x), float(msg.y), int(now))
+            self._rejected.pop(channel, None)
