@@ -246,6 +246,11 @@ class GraphSlamConfig:
     huber: float
     max_residual_xy: float
     max_residual_theta: float
+    final_rounds: int
+    final_weight: float
+    final_sigma_xy: float
+    final_sigma_theta: float
+    final_tolerance: float
 
 
 @dataclass(frozen=True)
@@ -556,10 +561,12 @@ _RULES.update({
         "max_range", "resolution", "sigma", "match_points", "submap_scans", "local_window",
         "local_angle", "loop_every", "loop_distance", "loop_candidates", "loop_points", "loop_window", "loop_angle",
         "loop_exclusion", "odometry_sigma_xy", "odometry_sigma_theta", "loop_sigma_xy",
-        "loop_sigma_theta", "huber", "max_residual_xy", "max_residual_theta")},
+        "loop_sigma_theta", "huber", "max_residual_xy", "max_residual_theta", "final_sigma_xy",
+        "final_sigma_theta")},
     **{f"graph_slam.{k}": (0.0, None, False) for k in (
         "match_voxel", "submap_voxel", "refine_resolution", "refine_sigma", "node_distance", "node_angle", "local_turn_share", "translation_weight",
-        "rotation_weight", "odometry_translation_weight", "odometry_rotation_weight", "loop_min_gap", "loop_recent")},
+        "rotation_weight", "odometry_translation_weight", "odometry_rotation_weight", "loop_min_gap", "loop_recent",
+        "final_rounds", "final_weight", "final_tolerance")},
     **{f"graph_slam.{k}": (0.0, 1.0, False) for k in ("local_min_score", "loop_min_score", "loop_ambiguity", "odometry_margin")},
 })
 _CHOICES: dict[str, tuple[str, ...]] = {

@@ -112,6 +112,52 @@ def test_a_loop_closes_and_pulls_the_drift_back(ring):
     assert err.max() < 0.1
 
 
+def test_aligning_every_node_with_the_whole_map_takes_out_its_jitter(ring):
+    """The offline end's alignment (finish): round the ring, then each node's pose jittered by
+    3 cm and 1 degree; aligned with the map of all of them (three times, each with the map of
+    the last), consecutive nodes' relative poses (the relative error of Kuemmerle et al. 2009)
+    come at least 3x nearer the truth's."""
+    truth = ring_path()
+    slam = GraphSlam(graph_config(final_rounds=0))
+    run(slam, ring, truth, drift=0.02, bias=math.radians(0.2))
+    first = {}
+    for k, (_, node, since) in enumerate(slam._reports):
+        if since == (0.0, 0.0, 0.0):
+            first.setdefault(node, k)
+    node_truth = truth[[first[i] for i in range(len(slam.nodes))]]
+    rng = np.random.default_rng(0)
+    jittered = slam._poses[:len(slam.nodes)] + rng.normal(0.0, [0.03, 0.03, math.radians(1.0)], (len(slam.nodes), 3))
+
+    def relative_error(poses):
+        e = [between(between(node_truth[i], node_truth[i + 1]), between(poses[i], poses[i + 1]))
+             for i in range(len(poses) - 1)]
+        return float(np.mean([math.hypot(x, y) for x, y, _ in e]))
+
+    aligned = jittered
+    for _ in range(3):
+        aligned = slam._aligned_to_map(aligned)
+    assert relative_error(jittered) > 0.03
+    assert relative_error(aligned) < relative_error(jittered) / 3
+
+
+def test_finish_aligns_the_nodes_and_keeps_a_closed_loop_closed(ring):
+    """finish() with the configured alignment rounds: the optimized trajectory stays within
+    the loop-closed one's tolerance of the truth, and its consecutive relative error is no
+    worse than without the alignment."""
+    truth = ring_path()
+    results = {}
+    for rounds in (0, 10):
+        slam = GraphSlam(graph_config(final_rounds=rounds))
+        run(slam, ring, truth, drift=0.02, bias=math.radians(0.2))
+        slam.finish()
+        _, poses = slam.trajectory()
+        t = truth[:len(poses)]
+        rel = [between(between(t[i], t[i + 1]), between(poses[i], poses[i + 1])) for i in range(len(poses) - 1)]
+        results[rounds] = (np.hypot(*(poses[:, :2] - t[:, :2]).T).max(), np.mean([math.hypot(x, y) for x, y, _ in rel]))
+    assert results[10][0] < 0.1
+    assert results[10][1] <= results[0][1] * 1.05
+
+
 def _seen(grid, poses, max_range):
     """End points (world frame) of 360-ray scans from ``poses``, and the last scan's in the
     robot frame."""

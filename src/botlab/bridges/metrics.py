@@ -42,7 +42,7 @@ from scipy.spatial import cKDTree
 
 import mbot_lcm_msgs as msgs
 from botlab.errors import BotlabError
-from botlab.geometry import se2, wrap_angle
+from botlab.geometry import se2, umeyama_2d, wrap_angle
 from botlab.maps.grid import OccupancyGrid
 from botlab.messages import fingerprint
 from botlab.runtime.lcmlog import read_events
@@ -86,18 +86,6 @@ def interpolate(ref: Trajectory, utime: np.ndarray, max_gap_s: float = 0.5) -> t
     xy = p0[:, :2] + a * (p1[:, :2] - p0[:, :2])
     th = wrap_angle(p0[:, 2] + a[:, 0] * wrap_angle(p1[:, 2] - p0[:, 2]))
     return np.column_stack([xy, th]), ok
-
-
-def umeyama_2d(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The rotation R (2x2) and translation t minimising ``sum |dst - (R src + t)|^2``
-    (Umeyama, IEEE TPAMI 1991, without scale; a proper rotation, det R = +1)."""
-    src, dst = np.asarray(src, float), np.asarray(dst, float)
-    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
-    cov = (dst - mu_d).T @ (src - mu_s) / len(src)
-    u, _, vt = np.linalg.svd(cov)
-    s = np.diag([1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt)) or 1.0])
-    r = u @ s @ vt
-    return r, mu_d - r @ mu_s
 
 
 def _stats(e: np.ndarray) -> dict:

@@ -11,8 +11,9 @@ from botlab.geometry.se2 import (
     inverse,
     pose_tuple,
     transform_points,
+    umeyama_2d,
     wrap,
     wrap_angle,
 )
 
-__all__ = ["between", "compose", "inverse", "pose_tuple", "transform_points", "wrap", "wrap_angle"]
+__all__ = ["between", "compose", "inverse", "pose_tuple", "transform_points", "umeyama_2d", "wrap", "wrap_angle"]

@@ -92,3 +92,15 @@ def transform_points(pose, points) -> np.ndarray:
     p = np.asarray(points, dtype=float)
     c, s = math.cos(theta), math.sin(theta)
     return np.stack([x + c * p[..., 0] - s * p[..., 1], y + s * p[..., 0] + c * p[..., 1]], axis=-1)
+
+
+def umeyama_2d(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rotation R (2x2) and translation t minimising ``sum |dst - (R src + t)|^2``
+    (Umeyama, IEEE TPAMI 1991, without scale; a proper rotation, det R = +1)."""
+    src, dst = np.asarray(src, float), np.asarray(dst, float)
+    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
+    cov = (dst - mu_d).T @ (src - mu_s) / len(src)
+    u, _, vt = np.linalg.svd(cov)
+    s = np.diag([1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt)) or 1.0])
+    r = u @ s @ vt
+    return r, mu_d - r @ mu_s

@@ -39,15 +39,16 @@ import numpy as np
 
 from botlab.config import Config
 from botlab.slam.mapping import Mapping
-from botlab.geometry import between, compose, inverse, pose_tuple, transform_points
+from botlab.geometry import between, compose, inverse, pose_tuple, transform_points, umeyama_2d, wrap_angle
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.moving_laser_scan import LidarScan, MovingLaserScan, OdometryHistory, moving_laser_scan
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
 from botlab.slam.scan_matcher import Match, Pyramid, Window, refine, score
 from botlab.slam.slam import GRAPH, SlamResult, queue_scan
-from botlab.slam.submaps import Field, Submap, thin
+from botlab.slam.submaps import Field, Submap, likelihood_field, thin
 
 PYRAMID_CACHE = 12  # finished submaps whose search levels are kept
+ALIGN_TILE = 40.0   # m, the final alignment's tiles of nodes (a field spans one and its scans' reach)
 
 
 @dataclass
@@ -343,10 +344,48 @@ class GraphSlam:
         return OccupancyGrid.empty(w, h, mpc, float(lo[0]), float(lo[1]))
 
     def finish(self) -> None:
-        """An offline run's end: a batch optimization of the whole graph, the map rebuilt."""
-        if self.nodes and self.graph.loops:
-            self._poses[:len(self.nodes)] = self.graph.polish()
-            self.map_version += 1
+        """An offline run's end: a batch optimization of the whole graph, then up to
+        ``final_rounds`` alignments of every node with the whole map (:meth:`_aligned_to_map`),
+        each followed by a batch optimization that holds the nodes to their aligned poses
+        (priors of ``final_sigma_*``) beside the graph's constraints, until no node moves by
+        more than ``final_tolerance`` m; the map rebuilt. The alignment corrects the map's shape,
+        not where it lies: its common rigid motion is taken out (:func:`_kept_in_place`)."""
+        n, g = len(self.nodes), self.g
+        if n == 0:
+            return
+        if self.graph.loops:
+            self._poses[:n] = self.graph.polish()
+        prior = Sigmas(g.final_sigma_xy, math.radians(g.final_sigma_theta))
+        for _ in range(g.final_rounds):
+            before = self._poses[:n].copy()
+            self._poses[:n] = self.graph.polish((_kept_in_place(self._aligned_to_map(before), before), prior))
+            if np.hypot(*(self._poses[:n, :2] - before[:, :2]).T).max() <= g.final_tolerance:
+                break
+        self.map_version += 1
+
+    def _aligned_to_map(self, poses: np.ndarray) -> np.ndarray:
+        """Each node's pose (of ``poses``, (n, 3)) refined by Gauss-Newton (:func:`refine`, held to
+        it by ``final_weight`` per m and per rad) on the likelihood field of every node's points
+        placed by ``poses``: the whole map in place of the submap it was matched on, the scans
+        seen later and on revisits included. Nodes are taken in tiles of ``ALIGN_TILE`` m, each
+        with the field over its scans' reach, so a field's memory does not grow with the map."""
+        g = self.g
+        resolution, sigma = g.refine_resolution or g.resolution, g.refine_sigma or g.sigma
+        world = [transform_points(p, node.points) for p, node in zip(poses, self.nodes)]
+        every = np.concatenate(world)
+        tiles = np.floor(poses[:, :2] / ALIGN_TILE).astype(np.int64)
+        out = poses.copy()
+        for key in np.unique(tiles, axis=0):
+            members = [k for k in np.flatnonzero((tiles == key).all(axis=1)) if len(world[k]) >= 10]
+            if not members:
+                continue
+            reach = np.concatenate([world[k] for k in members])
+            lo, hi = reach.min(axis=0) - 3 * sigma, reach.max(axis=0) + 3 * sigma
+            inside = every[((every >= lo) & (every <= hi)).all(axis=1)]
+            field = likelihood_field(thin(inside, g.submap_voxel), resolution, sigma)
+            for k in members:
+                out[k] = refine(field, self.nodes[k].points, poses[k], g.final_weight, g.final_weight).pose
+        return out
 
 
 LOOK_ALIKE = "look-alike"
@@ -372,6 +411,14 @@ def match_loop(pyramid: Pyramid, points: np.ndarray, guess, window: Window, g,
     if rival is not None:
         return None, LOOK_ALIKE  # another place fits nearly as well
     return r, ""
+
+
+def _kept_in_place(poses: np.ndarray, before: np.ndarray) -> np.ndarray:
+    """``poses`` ((n, 3)) moved by the rigid motion that best carries them back onto ``before``
+    (least squares over the positions, :func:`~botlab.geometry.umeyama_2d`): aligning every node
+    with a map made of them all leaves where the whole lies free, and it would wander."""
+    r, t = umeyama_2d(poses[:, :2], before[:, :2])
+    return np.column_stack((poses[:, :2] @ r.T + t, wrap_angle(poses[:, 2] + math.atan2(r[1, 0], r[0, 0]))))
 
 
 def _compact(rays: MovingLaserScan) -> MovingLaserScan:

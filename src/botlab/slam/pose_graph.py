@@ -133,12 +133,22 @@ class PoseGraph:
             self.isam.update()
         self._estimate = None
 
-    def polish(self) -> np.ndarray:
+    def polish(self, priors: tuple[np.ndarray, Sigmas] | None = None) -> np.ndarray:
         """A batch Levenberg-Marquardt optimization of the whole graph from iSAM2's estimate
-        (what an offline run ends with); returns the poses."""
+        (what an offline run ends with); with ``priors`` (poses (n, 3) and their sigmas), started
+        from those poses and each node also held to its own by a prior factor. Returns the
+        poses; iSAM2's own estimate stays as it was."""
         graph = gtsam.NonlinearFactorGraph()
         for factor in self._factors.values():
             graph.add(factor)
-        lm = gtsam.LevenbergMarquardtOptimizer(graph, self.estimate_values())
+        start = self.estimate_values()
+        if priors is not None:
+            poses, sigmas = priors
+            noise = sigmas.noise()
+            start = gtsam.Values()
+            for i, p in enumerate(poses):
+                graph.add(gtsam.PriorFactorPose2(i, _pose(p), noise))
+                start.insert(i, _pose(p))
+        lm = gtsam.LevenbergMarquardtOptimizer(graph, start)
         result = lm.optimize()
         return gtsam.utilities.extractPose2(result).reshape(-1, 3)
