@@ -179,6 +179,8 @@ class SlamConfig:
     resample_threshold: float
     cluster_radius: float
     random_injection: bool
+    start_anchor_radius: float
+    start_anchor_min_score: float
     parallel_min_particles: int
     seed: int
     mapping_pose_channel: str
@@ -497,6 +499,7 @@ _RULES.update({
     "slam.resample_threshold": (0.0, 1.0, False), "slam.cluster_radius": (0.0, None, True),
     "slam.global_particles": (0, None, True), "slam.converged_weight": (0.0, 1.0, False),
     "slam.search_margin": (0.0, None, False), "slam.recover_margin": (0.0, None, False),
+    "slam.start_anchor_radius": (0.0, None, False), "slam.start_anchor_min_score": (0.0, 1.0, False),
     "slam.doubt_threshold": (0.0, 1.0, False), "slam.search_patience": (0.0, None, False), "slam.search_every": (0.0, None, False),
     **{f"slam.search_{k}": (0, None, True) for k in ("stride", "heading_step", "sigma", "points", "peaks", "voxel", "window")},
     "lidar.dropout_probability": (0.0, 1.0, False), "sim.slip_probability": (0.0, 1.0, False),

@@ -42,7 +42,7 @@ import numpy as np
 import numba
 from numba import njit, prange
 
-from botlab.geometry import wrap_angle
+from botlab.geometry import compose, wrap_angle
 from botlab.runtime.kernel_call import BoundKernel
 from botlab.slam.action_model import ActionModel, Motion, sample_motion
 from botlab.slam.sensor_model import Field, Rays, SensorModel, pose_log_likelihood
@@ -393,6 +393,15 @@ class ParticleFilter:
         self.parent_x, self.parent_y, self.parent_theta = self.x.copy(), self.y.copy(), self.theta.copy()
         self.weights = np.full(self.n, 1.0 / self.n)
         self.w_slow = self.w_fast = 0.0
+        self.estimate = self._estimate()
+
+    def move(self, delta) -> None:
+        """Every particle (and its parent) carried by the rigid motion ``delta`` (x, y, theta)
+        of the map frame, p -> delta ⊕ p; the weights stay."""
+        p = compose(delta, np.column_stack((self.x, self.y, self.theta)))
+        self.x, self.y, self.theta = (np.ascontiguousarray(p[:, k]) for k in range(3))
+        q = compose(delta, np.column_stack((self.parent_x, self.parent_y, self.parent_theta)))
+        self.parent_x, self.parent_y, self.parent_theta = (np.ascontiguousarray(q[:, k]) for k in range(3))
         self.estimate = self._estimate()
 
     def resize(self, num_particles: int) -> None:

@@ -34,7 +34,7 @@ import numpy as np
 
 from botlab.config import Config
 from botlab.errors import BotlabError
-from botlab.geometry import between, compose, pose_tuple, wrap_angle
+from botlab.geometry import between, compose, inverse, pose_tuple, wrap_angle
 from botlab.slam.global_localization import (ConvergenceMonitor, FreeSpaceSampler, Verdict, judge, reseed,
                                              spread_uniformly)
 from botlab.slam.mapping import Mapping
@@ -42,6 +42,7 @@ from botlab.slam.moving_laser_scan import LidarScan, OdometryHistory, PoseHistor
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.particle_filter import Estimate, ParticleFilter
 from botlab.slam.pose_search import Hypothesis, PoseSearch, ScanHistory
+from botlab.slam.start_anchor import StartAnchor
 
 FULL, MAPPING_ONLY, LOCALIZATION_ONLY, ACTION_ONLY = "full", "mapping-only", "localization-only", "action-only"
 GRAPH = "graph"  # :class:`botlab.slam.graph_slam.GraphSlam`
@@ -155,6 +156,9 @@ class Slam:
         self._search_after_jump = False          # ... and whether a jump of the estimate began it
         self._search_end_odometry: np.ndarray | None = None  # the odometry when the last one ended
         self._jumped_from: tuple[float, float, float] | None = None  # the estimate had it not jumped
+        # Full mode on a fresh map: the first scan anchors the start (botlab.slam.start_anchor).
+        self._anchoring = mode == FULL and grid is None and s.start_anchor_radius > 0
+        self.anchor: StartAnchor | None = None
         if mode != MAPPING_ONLY:
             if global_localization and num_particles is None:
                 num_particles = s.global_particles
@@ -236,6 +240,9 @@ class Slam:
         lost = pf.lost or jumped
         if self._watch_jumps:
             lost = self._held(self._recover(jumped, body, pose, odom_end, scan.end_time), scan.end_time)
+        if self._anchoring and not lost and self._search_since is None:
+            pose = self._anchor(body, pose, odom_end)
+            estimate = pf.estimate
         if self.mode == ACTION_ONLY or (self.mode == FULL and not lost):
             self._map(body.transformed(pose))  # never map from a pose that cannot be trusted
         converged = monitor.converged
@@ -243,6 +250,24 @@ class Slam:
             self.history.add(body, odom_end)
             converged = converged and self._verify(pose, odom_end)
         return SlamResult(scan.end_time, pose, updated, estimate, lost, converged)
+
+    def _anchor(self, body, pose, odom) -> tuple[float, float, float]:
+        """The start anchor: made from the first scan; a later scan near the start that aligns
+        with it moves the particles rigidly onto the alignment, whose pose it returns."""
+        s = self.config.slam
+        ex, ey = body.endpoints()
+        hit = (body.ranges >= s.min_laser_distance) & (body.ranges <= s.max_laser_distance)
+        points = np.column_stack((ex[hit], ey[hit]))
+        if self.anchor is None:
+            if self.scans == 1:
+                self.anchor = StartAnchor(pose, points, s.start_anchor_radius, s.start_anchor_min_score)
+            return pose
+        aligned = self.anchor.align(pose, points)
+        if aligned is None:
+            return pose
+        self._require_filter().move(compose(aligned, inverse(pose)))
+        self._reported = (aligned, odom)
+        return aligned
 
     def _check(self, pose, odom, margin: float):
         """The exhaustive search's verdict on ``pose`` for the scan history, the robot at the
