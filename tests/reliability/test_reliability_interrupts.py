@@ -107,3 +107,27 @@ def test_an_interruption_wrapped_by_an_import_is_still_an_interruption():
         assert _interruption(wrapped) is stop
     assert _interruption(RuntimeError("a real bug")) is None
     assert _interruption(KeyboardInterrupt()) is not None
+
+
+def test_a_signal_raised_inside_a_ctypes_callback_is_not_lost(capfd):
+    """SIGTERM arriving while Numba compiles lands in a ctypes callback, where Python can only
+    print the exception and drop it (a traceback on stderr, the command running on): the
+    command's unraisable hook raises the signal again, and it ends the command once the
+    callback has returned, with no traceback."""
+    import ctypes
+
+    from botlab import cli
+    from botlab.fileio import Terminated
+
+    callback = ctypes.CFUNCTYPE(None)(lambda: os.kill(os.getpid(), signal.SIGTERM) or time.sleep(0.01))
+    previous = signal.signal(signal.SIGTERM, cli._terminate)
+    previous_hook, sys.unraisablehook = sys.unraisablehook, cli._unraisable
+    try:
+        with pytest.raises(Terminated):
+            callback()
+            for _ in range(100):
+                time.sleep(0.01)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        sys.unraisablehook = previous_hook
+    assert "Traceback" not in capfd.readouterr().err

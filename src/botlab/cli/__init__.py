@@ -93,6 +93,22 @@ def _terminate(*_args) -> None:
     raise Terminated()
 
 
+def _unraisable(hook_args) -> None:
+    """``sys.unraisablehook``: SIGINT or SIGTERM raised where Python cannot pass the exception on
+    (inside a ctypes callback: Numba calls back into Python through one while it compiles) would
+    be printed as a traceback and lost; the signal is sent again from another thread a moment
+    later (raised here, it would land in this hook), to land once the callback has returned.
+    Anything else goes to Python's own hook."""
+    exc = hook_args.exc_value
+    if isinstance(exc, (Terminated, KeyboardInterrupt)):
+        sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        later = threading.Timer(0.01, os.kill, (os.getpid(), sig))
+        later.daemon = True
+        later.start()
+    else:
+        sys.__unraisablehook__(hook_args)
+
+
 def _merge_global_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """One ``config``, ``overrides``, ``verbose`` and ``json`` from both places (after the
     command name wins for ``--config``; ``--set`` keeps the order given)."""
@@ -115,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     if threading.current_thread() is not threading.main_thread():
         return _main(argv)  # only the main thread may take signals
     previous = signal.signal(signal.SIGTERM, _terminate)
+    previous_hook, sys.unraisablehook = sys.unraisablehook, _unraisable
     try:
         return _main(argv)
     except (KeyboardInterrupt, Terminated, Exception) as exc:
@@ -127,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         return 143 if isinstance(stop, Terminated) else 130
     finally:
         signal.signal(signal.SIGTERM, previous)
+        sys.unraisablehook = previous_hook
 
 
 def _interruption(exc: BaseException | None) -> BaseException | None:
