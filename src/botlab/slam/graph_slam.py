@@ -48,7 +48,8 @@ from botlab.slam.slam import GRAPH, SlamResult, queue_scan
 from botlab.slam.submaps import Field, Submap, likelihood_field, thin
 
 PYRAMID_CACHE = 12  # finished submaps whose search levels are kept
-ALIGN_TILE = 40.0   # m, the final alignment's tiles of nodes (a field spans one and its scans' reach)
+ALIGN_TILE = 100.0  # m, the final alignment's tiles of nodes (a field spans one and its scans' reach)
+ALIGN_ITERATIONS = 5  # Gauss-Newton steps per node and round (the next round goes on from there)
 
 
 @dataclass
@@ -99,6 +100,7 @@ class GraphSlam:
         self._grid_poses: np.ndarray | None = None
         self.loop_searches = 0
         self.loops_ambiguous = 0  # matches left out as look-alikes
+        self.alignment_rounds = 0  # the offline end's alignments with the whole map
         self._poses = np.empty((1024, 3))   # every node's map pose, refreshed when a loop closes
         self._node_submaps: list[list[int]] = []
         self._closed_with: dict[int, int] = {}  # submap -> the last node that closed a loop with it
@@ -287,7 +289,8 @@ class GraphSlam:
         """Counts for a summary: nodes, submaps, loop-closure searches, loops kept and taken out."""
         return {"nodes": len(self.nodes), "submaps": len(self.submaps), "loop_searches": self.loop_searches,
                 "loops_ambiguous": self.loops_ambiguous,
-                "loops_accepted": len(self.graph.loops), "loops_rejected_by_graph": len(self.graph.rejected)}
+                "loops_accepted": len(self.graph.loops), "loops_rejected_by_graph": len(self.graph.rejected),
+                "alignment_rounds": self.alignment_rounds}
 
     # ----- the map --------------------------------------------------------------------------
 
@@ -347,8 +350,8 @@ class GraphSlam:
         """An offline run's end: a batch optimization of the whole graph, then up to
         ``final_rounds`` alignments of every node with the whole map (:meth:`_aligned_to_map`),
         each followed by a batch optimization that holds the nodes to their aligned poses
-        (priors of ``final_sigma_*``) beside the graph's constraints, until no node moves by
-        more than ``final_tolerance`` m; the map rebuilt. The alignment corrects the map's shape,
+        (priors of ``final_sigma_*``) beside the graph's constraints, until the nodes move by
+        ``final_tolerance`` m RMS or less; the map rebuilt. The alignment corrects the map's shape,
         not where it lies: its common rigid motion is taken out (:func:`_kept_in_place`)."""
         n, g = len(self.nodes), self.g
         if n == 0:
@@ -356,10 +359,12 @@ class GraphSlam:
         if self.graph.loops:
             self._poses[:n] = self.graph.polish()
         prior = Sigmas(g.final_sigma_xy, math.radians(g.final_sigma_theta))
-        for _ in range(g.final_rounds):
+        for k in range(g.final_rounds):
+            self.alignment_rounds = k + 1
             before = self._poses[:n].copy()
             self._poses[:n] = self.graph.polish((_kept_in_place(self._aligned_to_map(before), before), prior))
-            if np.hypot(*(self._poses[:n, :2] - before[:, :2]).T).max() <= g.final_tolerance:
+            moved = np.hypot(*(self._poses[:n, :2] - before[:, :2]).T)
+            if math.sqrt(np.mean(moved ** 2)) <= g.final_tolerance:
                 break
         self.map_version += 1
 
@@ -368,23 +373,29 @@ class GraphSlam:
         it by ``final_weight`` per m and per rad) on the likelihood field of every node's points
         placed by ``poses``: the whole map in place of the submap it was matched on, the scans
         seen later and on revisits included. Nodes are taken in tiles of ``ALIGN_TILE`` m, each
-        with the field over its scans' reach, so a field's memory does not grow with the map."""
+        with the field over its scans' reach, so a field's memory does not grow with the map
+        (about 40 MB at most at 5 cm)."""
         g = self.g
         resolution, sigma = g.refine_resolution or g.resolution, g.refine_sigma or g.sigma
-        world = [transform_points(p, node.points) for p, node in zip(poses, self.nodes)]
-        every = np.concatenate(world)
-        tiles = np.floor(poses[:, :2] / ALIGN_TILE).astype(np.int64)
+        counts = np.array([len(node.points) for node in self.nodes])
+        owner = np.repeat(np.arange(len(poses)), counts)
+        body = np.concatenate([node.points for node in self.nodes])
+        c, s = np.cos(poses[owner, 2]), np.sin(poses[owner, 2])
+        world = np.column_stack((poses[owner, 0] + c * body[:, 0] - s * body[:, 1],
+                                 poses[owner, 1] + s * body[:, 0] + c * body[:, 1]))
+        every = thin(world, g.submap_voxel)
+        tiles = np.floor((poses[:, :2] - poses[:, :2].min(axis=0)) / ALIGN_TILE).astype(np.int64)
         out = poses.copy()
         for key in np.unique(tiles, axis=0):
-            members = [k for k in np.flatnonzero((tiles == key).all(axis=1)) if len(world[k]) >= 10]
-            if not members:
+            members = np.flatnonzero((tiles == key).all(axis=1) & (counts >= 10))
+            if not len(members):
                 continue
-            reach = np.concatenate([world[k] for k in members])
+            reach = world[np.isin(owner, members)]
             lo, hi = reach.min(axis=0) - 3 * sigma, reach.max(axis=0) + 3 * sigma
-            inside = every[((every >= lo) & (every <= hi)).all(axis=1)]
-            field = likelihood_field(thin(inside, g.submap_voxel), resolution, sigma)
+            field = likelihood_field(every[((every >= lo) & (every <= hi)).all(axis=1)], resolution, sigma)
             for k in members:
-                out[k] = refine(field, self.nodes[k].points, poses[k], g.final_weight, g.final_weight).pose
+                out[k] = refine(field, self.nodes[k].points, poses[k], g.final_weight, g.final_weight,
+                                ALIGN_ITERATIONS).pose
         return out
 
 
