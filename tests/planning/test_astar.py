@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
@@ -134,6 +134,7 @@ def test_cost_to_go_is_dijkstra_everywhere_and_nearest_goal_is_its_minimum(world
 
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(0, 4), st.sampled_from([0.1, 0.2, 0.35]))
+@example(seed=1500, landmarks=1, wall_p=0.35)  # no cell clear of the walls: no region, no landmark
 def test_landmark_heuristic_keeps_plans_cheapest(seed, landmarks, wall_p):
     rng = np.random.default_rng(seed)
     h, w = rng.integers(8, 30, size=2)
@@ -142,7 +143,8 @@ def test_landmark_heuristic_keeps_plans_cheapest(seed, landmarks, wall_p):
     planner = Planner(SearchParams(0.05, 0.3, 2.0), 0.05, True, landmarks)
     planner.set_map(grid)
     planner.prepare()
-    assert planner.landmarks.shape == ((landmarks, h * w) if landmarks else (0, 0))
+    regions = int(planner.regions.max())
+    assert planner.landmarks.shape == ((landmarks, h * w) if landmarks and regions else (0, 0))
     dist = planner.distances.distances
     for _ in range(5):
         s, g = rng.integers(0, [w, h], size=(2, 2))
