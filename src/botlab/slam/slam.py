@@ -255,6 +255,8 @@ class Slam:
         """The start anchor: made from the first scan; a later scan near the start that aligns
         with it moves the particles rigidly onto the alignment, whose pose it returns."""
         s = self.config.slam
+        if self.anchor is not None and not self.anchor.near(pose):
+            return pose  # far from the start: no end points to place
         ex, ey = body.endpoints()
         hit = (body.ranges >= s.min_laser_distance) & (body.ranges <= s.max_laser_distance)
         points = np.column_stack((ex[hit], ey[hit]))
