@@ -6,13 +6,15 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from botlab.config import default_config
 from botlab.geometry import between, compose
 from botlab.slam.graph_slam import LOOK_ALIKE, GraphSlam, match_loop
 from botlab.slam.moving_laser_scan import LidarScan
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
-from botlab.slam.scan_matcher import Pyramid, Window, refine
+from botlab.slam.scan_matcher import Pyramid, Window, _max_levels, refine
 from botlab.slam.submaps import likelihood_field
 from botlab.slam.synthetic import arena_grid, cast_rays
 
@@ -76,6 +78,23 @@ def run(slam: GraphSlam, grid, truth, drift: float, seed: int = 3, bias: float =
 @pytest.fixture(scope="module")
 def ring():
     return arena_grid(**RING)
+
+
+@settings(max_examples=40, deadline=None)
+@given(h=st.integers(1, 40), w=st.integers(1, 40), depth=st.integers(1, 6), pad=st.integers(0, 40),
+       seed=st.integers(0, 2 ** 16))
+def test_each_search_level_holds_the_max_of_its_block(h, w, depth, pad, seed):
+    """Level d's cell (y, x) is the largest quantized field value over the 2^d x 2^d cells of
+    the zero-padded field from (y, x) on: the bound that makes branch and bound exact."""
+    cells = np.random.default_rng(seed).random((h, w)).astype(np.float32) ** 3
+    quantized = np.minimum(cells * 255.0 + 0.5, 255.0).astype(np.uint8)
+    got = _max_levels(cells, depth, pad)
+    for d in range(depth):
+        b = 1 << d
+        padded = np.zeros((h + 2 * pad + b - 1, w + 2 * pad + b - 1), np.uint8)  # zeros past the end too
+        padded[pad:pad + h, pad:pad + w] = quantized
+        blocks = np.lib.stride_tricks.sliding_window_view(padded, (b, b))
+        assert np.array_equal(got[d], blocks.max(axis=(2, 3)))
 
 
 def test_refine_recovers_a_shifted_pose(ring):

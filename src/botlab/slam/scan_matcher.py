@@ -78,31 +78,32 @@ class _Refine(NamedTuple):
 
 
 @njit(cache=True)
-def _max_levels(cells, depth, pad):
+def _quantized(cells, out, pad):
+    """``cells`` (0-1) into ``out`` (0-255) from (pad, pad) on, rounded."""
+    h, w = cells.shape
+    for y in range(h):
+        for x in range(w):
+            out[y + pad, x + pad] = np.uint8(min(255.0, cells[y, x] * 255.0 + 0.5))
+
+
+def _max_levels(cells: np.ndarray, depth: int, pad: int) -> np.ndarray:
     """Level d (0..depth-1): cell (y, x) holds the max of the zero-padded field over the
-    2^d x 2^d cells from (y, x) on (built by doubling), in 0-255 for 0-1 (a quarter of float32's
-    memory; the refinement reads the float field)."""
+    2^d x 2^d cells from (y, x) on, in 0-255 for 0-1 (a quarter of float32's memory; the
+    refinement reads the float field). Built by doubling, rows then columns, each a whole-array
+    ``np.maximum`` (SIMD on bytes: 3 times a compiled loop's speed)."""
     h, w = cells.shape
     hp, wp = h + 2 * pad, w + 2 * pad
     out = np.zeros((depth, hp, wp), np.uint8)
-    for y in range(h):
-        for x in range(w):
-            out[0, y + pad, x + pad] = np.uint8(min(255.0, cells[y, x] * 255.0 + 0.5))
+    _quantized(cells, out[0], pad)
+    rows = np.empty((hp, wp), np.uint8)
     for d in range(1, depth):
         s = 1 << (d - 1)
+        sx, sy = min(s, wp), min(s, hp)  # a shift past the end leaves the values as they are
         prev, cur = out[d - 1], out[d]
-        for y in range(hp):
-            y2 = y + s
-            for x in range(wp):
-                x2 = x + s
-                v = prev[y, x]
-                if x2 < wp:
-                    v = max(v, prev[y, x2])
-                if y2 < hp:
-                    v = max(v, prev[y2, x])
-                    if x2 < wp:
-                        v = max(v, prev[y2, x2])
-                cur[y, x] = v
+        np.maximum(prev[:, :wp - sx], prev[:, s:], out=rows[:, :wp - sx])
+        rows[:, wp - sx:] = prev[:, wp - sx:]
+        np.maximum(rows[:hp - sy], rows[s:], out=cur[:hp - sy])
+        cur[hp - sy:] = rows[hp - sy:]
     return out
 
 
@@ -118,6 +119,36 @@ def _score(level, cx, cy, a, ox, oy, pad):
         if 0 <= x < wp and 0 <= y < hp:
             total += level[y, x]
     return total / (255.0 * n)
+
+
+@njit(cache=True)
+def _score4(level, cx, cy, a, ox, oy, h, pad, out):
+    """:func:`_score` of the four blocks at (ox, oy), (ox, oy + h), (ox + h, oy) and
+    (ox + h, oy + h) into ``out``, in one pass over the points (each point's cells read once)."""
+    hp, wp = level.shape
+    n = cx.shape[1]
+    t0, t1, t2, t3 = 0, 0, 0, 0
+    for k in range(n):
+        x = cx[a, k] + ox + pad
+        y = cy[a, k] + oy + pad
+        if 0 <= x and x + h < wp and 0 <= y and y + h < hp:
+            t0 += level[y, x]
+            t1 += level[y + h, x]
+            t2 += level[y, x + h]
+            t3 += level[y + h, x + h]
+            continue
+        xin, x2in = 0 <= x < wp, 0 <= x + h < wp
+        yin, y2in = 0 <= y < hp, 0 <= y + h < hp
+        if xin and yin:
+            t0 += level[y, x]
+        if xin and y2in:
+            t1 += level[y + h, x]
+        if x2in and yin:
+            t2 += level[y, x + h]
+        if x2in and y2in:
+            t3 += level[y + h, x + h]
+    total = 255.0 * n
+    out[0], out[1], out[2], out[3] = t0 / total, t1 / total, t2 / total, t3 / total
 
 
 @njit(cache=True)
@@ -168,6 +199,7 @@ def _branch_and_bound(levels, cx, cy, b):
     cxs = np.empty(4, np.int64)
     cys = np.empty(4, np.int64)
     cs = np.empty(4)
+    four = np.empty(4)
     while n > 0:
         n -= 1
         a, x, y, d, s = sa[n], sx[n], sy[n], sd[n], ss[n]
@@ -181,6 +213,7 @@ def _branch_and_bound(levels, cx, cy, b):
         if _excluded(x, y, 1 << d, b):
             continue
         h = 1 << (d - 1)
+        _score4(levels[d - 1], cx, cy, a, x, y, h, b.pad, four)
         k = 0
         for qx in range(2):
             for qy in range(2):
@@ -188,7 +221,7 @@ def _branch_and_bound(levels, cx, cy, b):
                 if x2 > b.half_x or y2 > b.half_y:
                     continue
                 ca[k], cxs[k], cys[k] = a, x2, y2
-                cs[k] = _score(levels[d - 1], cx, cy, a, x2, y2, b.pad)
+                cs[k] = four[2 * qx + qy]
                 k += 1
         idx = np.argsort(cs[:k])  # ascending: the best child goes on top of the stack
         for j in range(k):
@@ -261,6 +294,15 @@ def _refine(cells, px, py, start, r):
     return pose, total / max(n, 1)
 
 
+def _percentile_90(values: np.ndarray) -> float:
+    """``np.percentile(values, 90)`` (linear interpolation) by partial sorting."""
+    q = 0.9 * (len(values) - 1)
+    lo = int(q)
+    hi = min(lo + 1, len(values) - 1)
+    part = np.partition(values, (lo, hi))
+    return float(part[lo] + (part[hi] - part[lo]) * (q - lo))
+
+
 def angular_step(resolution: float, max_range: float) -> float:
     """The heading step that moves a point ``max_range`` m away by one cell (Hess et al. eq. 7)."""
     d = max(max_range, resolution)
@@ -292,15 +334,15 @@ class Pyramid:
         res = f.resolution
         # the heading step of the points' 90th-percentile range (the farthest few are off by a
         # few cells at the best leaf, which the refinement takes up): 2-3 times fewer headings
-        reach = float(np.percentile(np.sqrt((points ** 2).sum(axis=1)), 90)) if len(points) else res
+        reach = _percentile_90(np.sqrt((points ** 2).sum(axis=1))) if len(points) else res
         step = angular_step(res, reach)
         k = int(math.ceil(window.angular / step))
         angles = guess[2] + np.arange(-k, k + 1) * step
         c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
         wx = guess[0] + c * points[:, 0] - s * points[:, 1]
         wy = guess[1] + s * points[:, 0] + c * points[:, 1]
-        cx = np.floor((wx - f.origin_x) / res).astype(np.int64)
-        cy = np.floor((wy - f.origin_y) / res).astype(np.int64)
+        cx = np.floor((wx - f.origin_x) / res).astype(np.int32)
+        cy = np.floor((wy - f.origin_y) / res).astype(np.int32)
         half = int(math.ceil(window.linear / res))
         ex, ey, er = 0.0, 0.0, -1.0
         if exclude is not None:
