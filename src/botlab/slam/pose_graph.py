@@ -65,7 +65,9 @@ class PoseGraph:
         self.max_residual = max_residual
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(0.01)
-        params.relinearizeSkip = 1
+        # relinearized at every 10th update (GTSAM's default; at every one, fr079's graph took
+        # 13 CPU s more of 29) and wherever a loop closure needs it (:meth:`add_loop`)
+        params.relinearizeSkip = 10
         self.isam = gtsam.ISAM2(params)
         self.count = 0
         self.loops: list[LoopClosure] = []
@@ -90,8 +92,10 @@ class PoseGraph:
         return i
 
     def add_loop(self, loop: LoopClosure, iterations: int = 3) -> bool:
-        """Add ``loop`` and optimize; False (and the constraint taken out again) when the graph
-        cannot agree with it."""
+        """Add ``loop`` and optimize (``iterations`` iSAM2 steps); False (and the constraint taken
+        out again) when the graph cannot agree with it. A loop the graph seems to disagree with
+        gets one more step, relinearizing everything that moved (a big correction is not judged
+        on a stale linearization), before it is taken out."""
         graph = gtsam.NonlinearFactorGraph()
         graph.add(gtsam.BetweenFactorPose2(loop.anchor, loop.target, _pose(loop.relative), self.loop_noise))
         result = self.isam.update(graph, gtsam.Values())
@@ -99,18 +103,23 @@ class PoseGraph:
         self._factors[index] = graph.at(0)
         for _ in range(iterations - 1):
             self.isam.update()
+        if not self._agrees(loop):
+            self._step()
         self._estimate = None
-        t, r = residual(self.isam.calculateEstimatePose2(loop.anchor),
-                        self.isam.calculateEstimatePose2(loop.target), loop.relative)
-        if t > self.max_residual[0] or r > self.max_residual[1]:
+        if not self._agrees(loop):
             self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), [index])
             del self._factors[index]
-            self.isam.update()
-            self._estimate = None
+            self._step()
             self.rejected.append(loop)
             return False
         self.loops.append(loop)
         return True
+
+    def _agrees(self, loop: LoopClosure) -> bool:
+        """Whether iSAM2's estimate meets ``loop`` within ``max_residual``."""
+        t, r = residual(self.isam.calculateEstimatePose2(loop.anchor),
+                        self.isam.calculateEstimatePose2(loop.target), loop.relative)
+        return t <= self.max_residual[0] and r <= self.max_residual[1]
 
     def estimate_values(self) -> gtsam.Values:
         if self._estimate is None:
@@ -130,8 +139,12 @@ class PoseGraph:
     def optimize(self, iterations: int = 5) -> None:
         """More iSAM2 steps (relinearization); a final batch polish is :meth:`polish`."""
         for _ in range(iterations):
-            self.isam.update()
+            self._step()
         self._estimate = None
+
+    def _step(self) -> None:
+        """One more iSAM2 step, relinearizing every variable that moved past the threshold."""
+        self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), [], None, None, None, True)
 
     def polish(self, priors: tuple[np.ndarray, Sigmas] | None = None) -> np.ndarray:
         """A batch Levenberg-Marquardt optimization of the whole graph from iSAM2's estimate
