@@ -45,7 +45,7 @@ from botlab.slam.moving_laser_scan import LidarScan, MovingLaserScan, OdometryHi
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
 from botlab.slam.scan_matcher import Match, Pyramid, Window, refine, score
 from botlab.slam.slam import GRAPH, SlamResult, queue_scan
-from botlab.slam.submaps import Field, Submap, likelihood_field, thin
+from botlab.slam.submaps import Field, Submap, likelihood_field, spread, thin
 
 PYRAMID_CACHE = 12  # finished submaps whose search levels are kept
 ALIGN_TILE = 100.0  # m, the final alignment's tiles of nodes (a field spans one and its scans' reach)
@@ -138,7 +138,7 @@ class GraphSlam:
         ex, ey = rays.endpoints()
         hit = (rays.ranges >= self.mapping.min_range) & (rays.ranges <= g.max_range)
         points = np.column_stack((ex[hit], ey[hit]))
-        match_points = _spread(thin(points, g.match_voxel), g.match_points)
+        match_points = spread(thin(points, g.match_voxel), g.match_points)
         if not self.nodes:
             local = pose_tuple(self.start)
         else:
@@ -257,7 +257,7 @@ class GraphSlam:
         if len(node.points) < 10:
             return False
         found: list[tuple[int, LoopClosure]] = []
-        points = _spread(node.points, g.loop_points)
+        points = spread(node.points, g.loop_points)
         for sm in self._candidates(i):
             pyramid, fine = self._pyramid(sm)
             guess = between(self._poses[sm.anchor], self._poses[i])
@@ -437,9 +437,3 @@ def _compact(rays: MovingLaserScan) -> MovingLaserScan:
     f = np.float32
     return MovingLaserScan(rays.x.astype(f), rays.y.astype(f), rays.theta.astype(f), rays.ranges.astype(f), rays.times)
 
-
-def _spread(points: np.ndarray, count: int) -> np.ndarray:
-    """At most ``count`` of the points, evenly through them."""
-    if len(points) <= count:
-        return points
-    return points[np.linspace(0, len(points) - 1, count).astype(np.int64)]

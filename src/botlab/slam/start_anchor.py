@@ -18,7 +18,7 @@ import numpy as np
 
 from botlab.geometry import between, transform_points
 from botlab.slam.scan_matcher import refine
-from botlab.slam.submaps import Field, likelihood_field, thin
+from botlab.slam.submaps import Field, likelihood_field, spread, thin
 
 RESOLUTION = 0.025     # m, the first scan's field ...
 SIGMA = 0.05           # m, ... and its Gaussian round each end point
@@ -46,9 +46,7 @@ class StartAnchor:
         or the fit is poor or moves it too far."""
         if not self.near(pose) or len(points) < 10:
             return None
-        pts = thin(points, VOXEL)
-        if len(pts) > MATCH_POINTS:
-            pts = pts[np.linspace(0, len(pts) - 1, MATCH_POINTS).astype(np.int64)]
+        pts = spread(thin(points, VOXEL), MATCH_POINTS)
         m = refine(self.field, pts, pose)
         d = between(pose, m.pose)
         if m.score < self.min_score or math.hypot(d[0], d[1]) > MAX_CORRECTION[0] or abs(d[2]) > MAX_CORRECTION[1]:

@@ -65,6 +65,13 @@ def thin(points: np.ndarray, voxel: float) -> np.ndarray:
     return points[np.sort(first)]
 
 
+def spread(points: np.ndarray, count: int) -> np.ndarray:
+    """At most ``count`` of the points, evenly through them."""
+    if len(points) <= count:
+        return points
+    return points[np.linspace(0, len(points) - 1, count).astype(np.int64)]
+
+
 def likelihood_field(points: np.ndarray, resolution: float, sigma: float) -> Field:
     """The field of ``points`` ((n, 2), m) over their bounding box grown by 3 sigma plus a cell."""
     radius = int(math.ceil(3.0 * sigma / resolution))
