@@ -131,3 +131,26 @@ def test_a_signal_raised_inside_a_ctypes_callback_is_not_lost(capfd):
         signal.signal(signal.SIGTERM, previous)
         sys.unraisablehook = previous_hook
     assert "Traceback" not in capfd.readouterr().err
+
+
+def test_a_wrapped_interrupt_still_keeps_the_recording(tmp_path, monkeypatch, capsys):
+    """A signal that reaches the command wrapped in another exception (Numba wraps what a
+    compilation's callback raised) still closes the recording in progress into place."""
+    from botlab import cli
+    from botlab.fileio import Terminated
+    from botlab.runtime.lcmlog import LogWriter, read_events
+
+    path = tmp_path / "run.log"
+
+    def command(_argv):
+        w = LogWriter(path, keep=True)
+        w.write("ODOMETRY", b"\x00" * 8, 1)
+        try:
+            raise Terminated()
+        except Terminated as exc:
+            raise RuntimeError("compiling a kernel failed") from exc
+
+    monkeypatch.setattr(cli, "_main", command)
+    assert cli.main([]) == 143
+    assert f"kept the recording {path}" in capsys.readouterr().err
+    assert [ev.channel for ev in read_events(path)] == ["ODOMETRY"]

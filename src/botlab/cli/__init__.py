@@ -135,16 +135,26 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _main(argv)
     except (KeyboardInterrupt, Terminated, Exception) as exc:
-        # stopped before the command began (while its modules load): nothing to keep; an
-        # import interrupted inside a class body comes wrapped (RuntimeError from __set_name__)
+        # stopped while modules load (an import interrupted inside a class body comes wrapped:
+        # RuntimeError from __set_name__) or inside a kernel's compilation (Numba wraps what its
+        # callback raised), a recording perhaps already under way
         stop = _interruption(exc)
         if stop is None:
             raise
-        print("botlab: interrupted", file=sys.stderr)
-        return 143 if isinstance(stop, Terminated) else 130
+        return _interrupted(stop)
     finally:
         signal.signal(signal.SIGTERM, previous)
         sys.unraisablehook = previous_hook
+
+
+def _interrupted(stop: BaseException) -> int:
+    """Close the recordings in progress (kept with all they received), say so, and give the
+    exit status of the signal behind ``stop`` (143 SIGTERM, 130 SIGINT)."""
+    from botlab.runtime.lcmlog import close_open_writers
+
+    kept = close_open_writers()
+    print("botlab: interrupted" + "".join(f"; kept the recording {p}" for p in kept), file=sys.stderr)
+    return 143 if isinstance(stop, Terminated) else 130
 
 
 def _interruption(exc: BaseException | None) -> BaseException | None:
@@ -176,11 +186,7 @@ def _main(argv: list[str] | None) -> int:
         print(f"botlab: error: {exc}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, Terminated) as exc:
-        from botlab.runtime.lcmlog import close_open_writers
-
-        kept = close_open_writers()
-        print("botlab: interrupted" + "".join(f"; kept the recording {p}" for p in kept), file=sys.stderr)
-        return 143 if isinstance(exc, Terminated) else 130
+        return _interrupted(exc)
     except BrokenPipeError:
         # The reader of stdout went away (``| head``): stop quietly, as Unix tools do.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

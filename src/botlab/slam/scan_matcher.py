@@ -122,9 +122,9 @@ def _score(level, cx, cy, a, ox, oy, pad):
 
 
 @njit(cache=True)
-def _score4(level, cx, cy, a, ox, oy, h, pad, out):
+def _score4(level, cx, cy, a, ox, oy, h, pad):
     """:func:`_score` of the four blocks at (ox, oy), (ox, oy + h), (ox + h, oy) and
-    (ox + h, oy + h) into ``out``, in one pass over the points (each point's cells read once)."""
+    (ox + h, oy + h), in one pass over the points (each point's cells read once)."""
     hp, wp = level.shape
     n = cx.shape[1]
     t0, t1, t2, t3 = 0, 0, 0, 0
@@ -148,7 +148,7 @@ def _score4(level, cx, cy, a, ox, oy, h, pad, out):
         if x2in and y2in:
             t3 += level[y + h, x + h]
     total = 255.0 * n
-    out[0], out[1], out[2], out[3] = t0 / total, t1 / total, t2 / total, t3 / total
+    return t0 / total, t1 / total, t2 / total, t3 / total
 
 
 @njit(cache=True)
@@ -199,7 +199,6 @@ def _branch_and_bound(levels, cx, cy, b):
     cxs = np.empty(4, np.int64)
     cys = np.empty(4, np.int64)
     cs = np.empty(4)
-    four = np.empty(4)
     while n > 0:
         n -= 1
         a, x, y, d, s = sa[n], sx[n], sy[n], sd[n], ss[n]
@@ -213,7 +212,7 @@ def _branch_and_bound(levels, cx, cy, b):
         if _excluded(x, y, 1 << d, b):
             continue
         h = 1 << (d - 1)
-        _score4(levels[d - 1], cx, cy, a, x, y, h, b.pad, four)
+        four = _score4(levels[d - 1], cx, cy, a, x, y, h, b.pad)
         k = 0
         for qx in range(2):
             for qy in range(2):
