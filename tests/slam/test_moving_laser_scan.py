@@ -98,4 +98,16 @@ def test_an_odometry_reset_is_no_motion_and_later_steps_keep_their_shape(x, y, t
         assert np.allclose(between(kept[k - 1], kept[k]), between(raw[k - 1], raw[k]), atol=1e-9)
     assert np.allclose(kept[:at], raw[:at])
     assert ODOMETRY_MAX_SPEED == DEFAULT_LIMITS.max_odometry_speed
+
+
+def test_an_odometry_jump_at_the_last_poses_time_is_a_reset_too():
+    """A pose 500 km off with the same time as the last one (no time to drive it) is a reset:
+    graph SLAM fed it as motion gave iSAM2 an indeterminate system and raised."""
+    h = OdometryHistory()
+    h.add(1_000_000, (0.4, 0.0, 0.0))
+    h.add(1_000_000, (500_000.0, 0.0, 0.0))
+    h.add(1_200_000, (500_000.2, 0.0, 0.0))
+    _, kept = h.arrays()
+    assert h.resets == 1
+    assert np.allclose(kept[-1], (0.6, 0.0, 0.0))
     assert ODOMETRY_MAX_JUMP == DEFAULT_LIMITS.max_odometry_jump

@@ -218,7 +218,7 @@ class OdometryHistory(PoseHistory):
     def add(self, utime: int, pose) -> None:
         raw = np.array(pose[:3], dtype=float)
         last = self._last_raw
-        if last is not None and int(utime) > last[0]:
+        if last is not None and int(utime) >= last[0]:  # a jump at the last pose's time too
             reach = ODOMETRY_MAX_JUMP + ODOMETRY_MAX_SPEED * (int(utime) - last[0]) / 1e6
             if np.hypot(*(raw[:2] - last[1][:2])) > reach:
                 self.resets += 1
