@@ -103,10 +103,12 @@ class PoseGraph:
         self._factors[index] = graph.at(0)
         for _ in range(iterations - 1):
             self.isam.update()
-        if not self._agrees(loop):
+        agrees = self._agrees(loop)
+        if not agrees:
             self._step()
+            agrees = self._agrees(loop)
         self._estimate = None
-        if not self._agrees(loop):
+        if not agrees:
             self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), [index])
             del self._factors[index]
             self._step()
