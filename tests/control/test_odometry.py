@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from botlab.config import default_config
-from botlab.control.odometry import Odometry, odometry_step
+from botlab.control.odometry import Odometry, odometry_step, traction_corrected
 from botlab.geometry import wrap_angle
 
 B = 0.155
@@ -141,3 +141,36 @@ def test_gyrodometry_waits_for_a_bias_estimate():
     odo = _odo(gyro_bias_min_samples=50)
     odo.update(0.02, 0.01, 0.5, 0.02)
     assert odo.theta == pytest.approx(-0.01 / B)
+
+
+def test_a_slipping_wheels_travel_comes_from_the_gyro_and_the_other_wheel():
+    # The left wheel's rim turns twice as far as it carries the robot: the robot drove 0.01 m a
+    # step straight ahead, not the 0.015 m the mean of the encoders says.
+    dt = 0.02
+    odo = _odo(gyro_bias_min_samples=5)
+    _stand(odo, 0.0, 5, dt)
+    for _ in range(50):
+        odo.update(0.02, 0.01, 0.0, dt)
+    assert odo.pose == pytest.approx((0.5, 0.0, 0.0), abs=1e-12)
+
+
+travel = st.floats(0.001, 0.05)
+
+
+@given(travel, travel, st.floats(0.0, 0.95), st.booleans(), st.booleans())
+def test_the_travels_of_one_slipping_wheel_are_recovered(rim_left, rim_right, traction, right_slips, backward):
+    # Wheels turning the same way; one carries the robot only ``traction`` of its rim's travel.
+    sign = -1.0 if backward else 1.0
+    rim_left, rim_right = sign * rim_left, sign * rim_right
+    floor_left = rim_left if right_slips else traction * rim_left
+    floor_right = traction * rim_right if right_slips else rim_right
+    gyro_turn = (floor_right - floor_left) / B
+    assert traction_corrected(rim_left, rim_right, gyro_turn, B) == pytest.approx((floor_left, floor_right), abs=1e-12)
+
+
+@given(st.floats(-0.05, 0.05), st.floats(-0.05, 0.05), st.floats(-0.5, 0.5))
+def test_a_corrected_wheel_never_went_further_than_it_turned(ds_left, ds_right, dtheta):
+    left, right = traction_corrected(ds_left, ds_right, dtheta, B)
+    assert (left, right) == (ds_left, ds_right) or left == ds_left or right == ds_right
+    for corrected, reported in ((left, ds_left), (right, ds_right)):
+        assert corrected * reported >= 0.0 and abs(corrected) <= abs(reported)

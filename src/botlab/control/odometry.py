@@ -9,7 +9,10 @@ Per firmware step, from the wheel travels ``dsL``, ``dsR`` (m) and the wheel bas
 
 Gyrodometry: with ``dtheta_gyro = (gyro_z - bias) dt``, if ``|dtheta_gyro - dtheta| >
 threshold`` the gyro's heading change replaces the odometry's for that step (the wheels
-slipped or disagree), else the odometry's is kept (the gyro drifts). The gyro bias is the mean
+slipped or disagree), else the odometry's is kept (the gyro drifts). A slipping wheel turns
+further than it carries the robot, so the step's travel then comes from the wheel that did not
+slip, with the other's set to what the gyro's turn leaves it (:func:`traction_corrected`): the
+plain mean of the two travels counts the slip as motion. The gyro bias is the mean
 of the last ``gyro_bias_samples`` rates read while both wheels stood still (no more than
 ``standstill_speed`` m of travel a step) for more than ``standstill_steps`` steps; gyrodometry
 starts once ``gyro_bias_min_samples`` are in.
@@ -39,6 +42,27 @@ def odometry_step(x: float, y: float, theta: float, ds_left: float, ds_right: fl
     dd = 0.5 * (ds_right + ds_left)
     heading = theta + 0.5 * dtheta
     return x + dd * math.cos(heading), y + dd * math.sin(heading), wrap_angle(theta + dtheta)
+
+
+def _within(corrected: float, reported: float) -> bool:
+    """Whether a wheel that reported ``reported`` m could have carried the robot ``corrected`` m:
+    the same direction, no further (traction between 0 and 1)."""
+    return corrected * reported >= 0.0 and abs(corrected) <= abs(reported)
+
+
+def traction_corrected(ds_left: float, ds_right: float, dtheta: float,
+                       wheel_base: float) -> tuple[float, float]:
+    """The wheel travels with the slipping wheel's replaced by ``other +- wheel_base dtheta`` (the
+    gyro's turn ``dtheta``). Only one of the two replacements can be shorter than what its wheel
+    reported; where both or neither are (a turn in place), the travels are kept."""
+    right = ds_left + wheel_base * dtheta
+    left = ds_right - wheel_base * dtheta
+    right_slipped, left_slipped = _within(right, ds_right), _within(left, ds_left)
+    if right_slipped and not left_slipped:
+        return ds_left, right
+    if left_slipped and not right_slipped:
+        return left, ds_right
+    return ds_left, ds_right
 
 
 @dataclass
@@ -104,6 +128,7 @@ class Odometry:
                 dtheta_gyro = (gyro_z - self.gyro_bias.bias) * dt
                 if abs(dtheta_gyro - dtheta) > c.gyro_threshold:
                     dtheta = dtheta_gyro
+                    ds_left, ds_right = traction_corrected(ds_left, ds_right, dtheta, self.wheel_base)
                     self.gyro_steps += 1
         self.x, self.y, self.theta = odometry_step(self.x, self.y, self.theta, ds_left, ds_right,
                                                    self.wheel_base, dtheta)
