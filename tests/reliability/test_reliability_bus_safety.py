@@ -25,6 +25,7 @@ from botlab.messages import channels, pose_msg
 from botlab.missions.explore import build_mission
 from botlab.runtime.bus import Bus
 from botlab.runtime.node import Node
+from botlab.runtime.validation import RESYNC_QUIET
 from botlab.sim.sim_node import SimNode
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.sim.worlds import load_world
@@ -199,7 +200,9 @@ def test_the_stack_survives_a_hostile_message(kind):
 def test_an_odometry_reset_far_away_moves_neither_slam_nor_its_map():
     """A valid ``RESET_ODOMETRY`` to (500, -300) m mid-mission: the firmware's odometry restarts
     there; the nodes follow the new track once it holds (quiet 1 s, consistent), and SLAM takes the
-    reset for no motion: its pose stays on the truth and its map does not grow toward it."""
+    reset for no motion: its pose stays near the truth and its map does not grow toward it. While
+    the new track is held back SLAM has no odometry, so a robot driving then is tracked by its scans
+    alone for that second: off by up to its speed times it, then back on the truth."""
     m = build_mission(default_config(), load_world("maze:1:4x4"), 0, None, record=False)
     watch = m.runner.add(Watch(m.slam))
     m.runner.run_for(AT_S)
@@ -208,13 +211,16 @@ def test_an_odometry_reset_far_away_moves_neither_slam_nor_its_map():
     m.runner.run_for(AFTER_S)
     at = round(AT_S * 1e6)
     error = pose_error(watch, at)
+    settled = pose_error(watch, at + round((RESYNC_QUIET + 2.0) * 1e6))
     moved_after = moved(watch.true, at + 2_000_000, m.runner.utime)
     figures = {"bus": "memq", "kind": "reset_odometry_500m", "slam_error_after_m": round(error, 4),
+               "slam_error_settled_m": round(settled, 4),
                "moved_after_m": round(moved_after, 3), "odometry_resets": m.slam.slam.odometry.resets,
                "map_cells_before": cells, "map_cells_after": int(m.slam.slam.grid.cells.size)}
     _report(figures)
     assert m.slam.slam.odometry.resets == 1, figures
-    assert error < 0.15, figures
+    blind = default_config().motion_controller.max_forward_speed * RESYNC_QUIET
+    assert error < 0.1 + blind and settled < 0.1, figures
     assert moved_after > 0.5, figures
     assert m.slam.slam.grid.cells.size <= 4 * cells, figures
     assert m.sim.sim.collisions == 0, figures

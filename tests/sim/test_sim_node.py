@@ -170,3 +170,29 @@ def test_every_lab_map_loads_and_can_be_driven_in(data_dir):
         assert world.disc_is_free(x, y, CONFIG.robot.radius), path.name
         seen = [np.count_nonzero(np.asarray(s.ranges) > 0) for s in listener.got[channels.LIDAR]]
         assert sum(n > 100 for n in seen) >= 15, path.name   # the lidar sees the map's walls
+
+
+def test_the_robot_stands_for_its_gyro_calibration_and_starts_on_time():
+    node = SimNode(CONFIG, "hexagon", seed=1)
+    listener = Listener((channels.ODOMETRY,))
+    runner = LockstepRunner([node, listener])
+    start = runner.utime
+    runner.run_for(0.1)
+    bias = node.firmware.odometry.gyro_bias
+    assert node.firmware.calibration_steps > 0 and bias.ready
+    assert bias.bias == pytest.approx(CONFIG.sim.gyro_bias, abs=0.001)
+    first = listener.got[channels.ODOMETRY][0]
+    assert first.utime >= start and (first.x, first.y, first.theta) == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_gyrodometry_keeps_a_slipping_robot_on_its_line(seed):
+    slipping = {"slip_probability": 0.5, "slip_fraction": 0.5, "slip_duration": 0.2}
+    errors = {}
+    for gyro in (True, False):
+        config = CONFIG.replace(sim=slipping, odometry={"use_gyrodometry": gyro})
+        listener = Listener((channels.ODOMETRY, channels.TRUE_POSE))
+        LockstepRunner([SimNode(config, "open", seed=seed), Driver(lambda t: (0.2, 0.0)), listener]).run_for(8.0)
+        odo, true = listener.got[channels.ODOMETRY][-1], listener.got[channels.TRUE_POSE][-1]
+        errors[gyro] = math.hypot(odo.x - true.x, odo.y - true.y)
+    assert errors[True] < 0.03 < 0.1 < errors[False]

@@ -176,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
 
     reading = sim.reading
     assert reading is not None  # the simulator's node reads its sensors when the run starts
-    sim_s = (reading.utime - sim.sim.start_utime) * 1e-6
+    sim_s = (reading.utime - sim.start_utime) * 1e-6
     odo_world = compose(world.start, sim.firmware.pose)
     result = {
         "world": world.name, "drive": drive, "seed": seed, "log": args.log,

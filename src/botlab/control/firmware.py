@@ -51,6 +51,13 @@ class Firmware:
             ("left_setpoint", "right_setpoint", "left_speed", "right_speed", "left_pwm", "right_pwm"), 0.0)
 
     @property
+    def calibration_steps(self) -> int:
+        """Firmware periods a robot must stand at power-up before gyrodometry starts: the
+        standstill wait, then the gyro bias's first samples (0 without gyrodometry)."""
+        c = self.config.odometry
+        return c.standstill_steps + c.gyro_bias_min_samples + 1 if c.use_gyrodometry else 0
+
+    @property
     def pose(self) -> tuple[float, float, float]:
         """Odometry pose (x m, y m, theta rad), gyrodometry when enabled."""
         return self.odometry.pose

@@ -40,6 +40,7 @@ class SimNode(Node):
         self.firmware = firmware or Firmware(config)
         self.reading: SimReading | None = None
         self.scans = 0
+        self.start_utime = 0  # when the run started (the robot was powered on before it)
         self._duty = (0.0, 0.0)
         self._last_ticks = (0, 0)
         self.subscribe(channels.MBOT_MOTOR_COMMAND, msgs.mbot_motor_command_t, self._on_command)
@@ -57,10 +58,16 @@ class SimNode(Node):
         self.firmware.on_reset_odometry(m.x, m.y, m.theta)
 
     def start(self, utime: int) -> None:
-        self.reading = self.sim.reset(self.seed, utime=utime)
-        self._last_ticks = (self.reading.left_ticks, self.reading.right_ticks)
-        self._duty = self.firmware.step(utime, self.reading.left_ticks, self.reading.right_ticks,
-                                        self.reading.gyro[2])
+        """Power the robot on: it stands for the firmware's gyro calibration
+        (:attr:`Firmware.calibration_steps` periods) and is ready at ``utime``, as an MBot stands
+        while its firmware boots. Nothing is published before ``utime``."""
+        period, self.start_utime = self.sim.period_us, int(utime)
+        r = self.reading = self.sim.reset(self.seed, utime=utime - self.firmware.calibration_steps * period)
+        self._duty = self.firmware.step(r.utime, r.left_ticks, r.right_ticks, r.gyro[2])
+        while self.sim.utime < utime:
+            r = self.reading = self.sim.step(*self._duty)
+            self._duty = self.firmware.step(r.utime, r.left_ticks, r.right_ticks, r.gyro[2])
+        self._last_ticks = (r.left_ticks, r.right_ticks)
 
     def _tick(self, utime: int) -> None:
         # A late tick (real time) catches up in whole periods, so no lidar turn is lost.
