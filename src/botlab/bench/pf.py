@@ -41,11 +41,8 @@ from botlab.config import Config
 from botlab.messages import channels
 from botlab.runtime.lcmlog import read_events
 from botlab.slam.action_model import ActionModel, Motion
-from botlab.slam.moving_laser_scan import (
-    LidarScan,
-    interpolate_poses,
-    moving_laser_scan,
-)
+from botlab.geometry import interpolate_poses
+from botlab.slam.moving_laser_scan import LidarScan, moving_laser_scan
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.particle_filter import PROBE_UPDATES, Cloud, Estimate, ParticleFilter
 from botlab.slam.sensor_model import Rays

@@ -8,6 +8,7 @@ counter-clockwise and wrapped to (-pi, pi].
 from botlab.geometry.se2 import (
     between,
     compose,
+    interpolate_poses,
     inverse,
     pose_tuple,
     transform_points,
@@ -16,4 +17,4 @@ from botlab.geometry.se2 import (
     wrap_angle,
 )
 
-__all__ = ["between", "compose", "inverse", "pose_tuple", "transform_points", "umeyama_2d", "wrap", "wrap_angle"]
+__all__ = ["between", "compose", "interpolate_poses", "inverse", "pose_tuple", "transform_points", "umeyama_2d", "wrap", "wrap_angle"]

@@ -104,3 +104,37 @@ def umeyama_2d(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray
     s = np.diag([1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt)) or 1.0])
     r = u @ s @ vt
     return r, mu_d - r @ mu_s
+
+
+@njit(cache=True)
+def _interpolate(q, t, p, out) -> None:
+    n = t.size
+    j = 1
+    for k in range(q.size):
+        if q[k] <= t[0]:
+            out[k, 0], out[k, 1], out[k, 2] = p[0, 0], p[0, 1], p[0, 2]
+            continue
+        if q[k] >= t[n - 1]:
+            out[k, 0], out[k, 1], out[k, 2] = p[n - 1, 0], p[n - 1, 1], p[n - 1, 2]
+            continue
+        if q[k] < t[j - 1]:  # queries out of order: search again from the start
+            j = 1
+        while t[j] <= q[k]:
+            j += 1
+        f = (q[k] - t[j - 1]) / (t[j] - t[j - 1])
+        out[k, 0] = p[j - 1, 0] + f * (p[j, 0] - p[j - 1, 0])
+        out[k, 1] = p[j - 1, 1] + f * (p[j, 1] - p[j - 1, 1])
+        out[k, 2] = wrap(p[j - 1, 2] + f * wrap(p[j, 2] - p[j - 1, 2]))
+
+
+def interpolate_poses(query_times, pose_times, poses) -> np.ndarray:
+    """Poses (n, 3) at ``query_times`` from a time-sorted pose history, linear in x and y and
+    along the shortest arc in theta; times outside the history get its first or last pose."""
+    q = np.ascontiguousarray(query_times, dtype=np.float64).reshape(-1)
+    t = np.ascontiguousarray(pose_times, dtype=np.float64).reshape(-1)
+    p = np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3)
+    if t.size == 0:
+        raise ValueError("interpolate_poses needs at least one pose")
+    out = np.empty((q.size, 3))
+    _interpolate(q, t, p, out)
+    return out

@@ -20,14 +20,13 @@ from botlab.report.plots import plot_map_paths, plot_pose_error, read_log
 from botlab.missions.slam_log import slam_on_log
 from botlab.control.umbmark import square_path
 from botlab.messages import channels
-from botlab.geometry import wrap_angle
+from botlab.geometry import interpolate_poses, wrap_angle
 from botlab.missions.drive import drive_in_sim, record_tour
 from botlab.missions.explore import build_mission
 from botlab.progress import counted
 from botlab.report.common import Context, Figure, Item, Table, new_figure, save
 from botlab.runtime.lcmlog import read_events
 from botlab.sim.worlds import load_world
-from botlab.slam.moving_laser_scan import interpolate_poses
 from botlab.messages import decode_particles
 
 PF_COUNTS = (100, 300, 500, 1000)   # the lab report's table

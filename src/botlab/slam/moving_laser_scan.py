@@ -15,10 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from botlab.messages import lidar_ccw_angles
-from botlab.geometry import between, compose, inverse, wrap, wrap_angle
+from botlab.geometry import between, compose, interpolate_poses, inverse, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -81,40 +80,6 @@ class MovingLaserScan:
         c, s = np.cos(pt), np.sin(pt)
         return MovingLaserScan(px + c * self.x - s * self.y, py + s * self.x + c * self.y,
                                wrap_angle(self.theta + pt), self.ranges, self.times)
-
-
-@njit(cache=True)
-def _interpolate(q, t, p, out) -> None:
-    n = t.size
-    j = 1
-    for k in range(q.size):
-        if q[k] <= t[0]:
-            out[k, 0], out[k, 1], out[k, 2] = p[0, 0], p[0, 1], p[0, 2]
-            continue
-        if q[k] >= t[n - 1]:
-            out[k, 0], out[k, 1], out[k, 2] = p[n - 1, 0], p[n - 1, 1], p[n - 1, 2]
-            continue
-        if q[k] < t[j - 1]:  # queries out of order: search again from the start
-            j = 1
-        while t[j] <= q[k]:
-            j += 1
-        f = (q[k] - t[j - 1]) / (t[j] - t[j - 1])
-        out[k, 0] = p[j - 1, 0] + f * (p[j, 0] - p[j - 1, 0])
-        out[k, 1] = p[j - 1, 1] + f * (p[j, 1] - p[j - 1, 1])
-        out[k, 2] = wrap(p[j - 1, 2] + f * wrap(p[j, 2] - p[j - 1, 2]))
-
-
-def interpolate_poses(query_times, pose_times, poses) -> np.ndarray:
-    """Poses (n, 3) at ``query_times`` from a time-sorted pose history, linear in x and y and
-    along the shortest arc in theta; times outside the history get its first or last pose."""
-    q = np.ascontiguousarray(query_times, dtype=np.float64).reshape(-1)
-    t = np.ascontiguousarray(pose_times, dtype=np.float64).reshape(-1)
-    p = np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3)
-    if t.size == 0:
-        raise ValueError("interpolate_poses needs at least one pose")
-    out = np.empty((q.size, 3))
-    _interpolate(q, t, p, out)
-    return out
 
 
 def moving_laser_scan(scan: LidarScan, pose_times, poses, lidar_offset_x: float = 0.0,

@@ -13,8 +13,7 @@ import math
 
 import numpy as np
 
-from botlab.geometry import wrap_angle
-from botlab.slam.moving_laser_scan import interpolate_poses
+from botlab.geometry import interpolate_poses, wrap_angle
 
 
 def pose_errors(times, poses, true_times, true_poses) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
