@@ -128,6 +128,9 @@ class MotionControllerConfig:
     slip_window: float
     slip_hold: float
     slip_speed_scale: float
+    stop_half_width: float
+    stop_gap: float
+    stop_time: float
 
 
 @dataclass(frozen=True)
@@ -537,6 +540,8 @@ _RULES.update({
     "faults.restart_downtime": (0.0, None, True), "faults.recovery_error": (0.0, None, True),
     "motion_controller.slip_threshold": (0.0, None, True), "motion_controller.slip_window": (0.0, None, True),
     "motion_controller.slip_hold": (0.0, None, False), "motion_controller.slip_speed_scale": (0.0, 1.0, True),
+    "motion_controller.stop_half_width": (0.0, None, False), "motion_controller.stop_gap": (0.0, None, False),
+    "motion_controller.stop_time": (0.0, None, True),
     "exploration.plan_patience": (0.0, None, True), "exploration.frontier_patience": (0.0, None, True), "exploration.home_clearance": (0.0, None, True), "exploration.home_backoff": (0.0, None, False),
     "exploration.ban_retries": (0, None, False), "exploration.retry_growth": (0.0, None, True),
 })

@@ -11,22 +11,32 @@ switch of pose source between frames that differ), and is silent when idle (so t
 teleoperation can drive the robot). While the wheels slip (``MBOT_ENCODERS`` against
 ``MBOT_IMU``, :mod:`botlab.control.slip`) its speeds are scaled by ``slip_speed_scale``: a
 slipping wheel moves the robot less than the odometry says, and slower driving gives SLAM's scan
-matching more scans per metre to correct it. A command that came out non-finite is never sent:
-the controller stops and sends (0, 0) instead.
+matching more scans per metre to correct it. Whatever the pose says, the latest ``LIDAR`` scan
+(no older than ``pose_timeout``), with what earlier scans saw nearer than the lidar's minimum
+range, bounds the speed in the direction of travel (:mod:`botlab.control.obstacle_stop`): a robot whose pose is wrong (carried
+off, slipped) stops short of the wall it faces instead of driving into it. A command that came
+out non-finite is never sent: the controller stops and sends (0, 0) instead.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from collections import deque
+
+import numpy as np
 
 import mbot_lcm_msgs as msgs
 from botlab.config import Config
 from botlab.control.motion_controller import MotionController, Phase, Pose
+from botlab.control.obstacle_stop import NearField, free_travel, obstacle_speed
 from botlab.control.slip import SlipDetector
-from botlab.messages import channels
-from botlab.geometry import wrap_angle
+from botlab.messages import channels, lidar_ccw_angles
+from botlab.geometry import interpolate_poses, wrap_angle
 from botlab.runtime.node import Node
+
+
+ODOMETRY_TRACK = 100  # odometry poses kept to place a scan's rays (2 s at the firmware's 50 Hz)
 
 
 class MotionControllerNode(Node):
@@ -51,15 +61,55 @@ class MotionControllerNode(Node):
             self.subscribe(ch, msgs.pose_xyt_t if ch != channels.ODOMETRY else msgs.odometry_t,
                            functools.partial(self._on_pose, ch))
         self.subscribe(channels.CONTROLLER_PATH, msgs.robot_path_t, self._on_path)
+        self.obstacle_slowdowns = 0  # ticks whose speed the lidar bounded
+        self._near = NearField(config.robot.lidar_offset_x, config.lidar.min_range)
+        self._scan_utime: int | None = None
+        self._odometry_poses: deque[tuple[int, Pose]] = deque(maxlen=ODOMETRY_TRACK)  # (robot utime, pose)
+        if c.stop_half_width > 0:
+            self.subscribe(channels.LIDAR, msgs.lidar_t, self._on_lidar)
         self.every(1.0 / config.motion_controller.rate_hz, self._tick, "motion_controller")
 
     def _on_pose(self, channel: str, msg) -> None:
         self._poses[channel] = (self.now(), (msg.x, msg.y, msg.theta))
+        if channel == channels.ODOMETRY and (not self._odometry_poses or msg.utime > self._odometry_poses[-1][0]):
+            self._odometry_poses.append((int(msg.utime), (msg.x, msg.y, msg.theta)))
 
     def _on_encoders(self, m) -> None:
         r = self.config.robot
         self.slip.on_wheels(int(m.utime), m.left_delta * r.left_encoder_polarity * r.meters_per_tick,
                             m.right_delta * r.right_encoder_polarity * r.meters_per_tick)
+
+    def _odometry(self) -> Pose:
+        got = self._poses.get(channels.ODOMETRY)
+        return got[1] if got is not None else (0.0, 0.0, 0.0)
+
+    def _on_lidar(self, msg) -> None:
+        n = int(msg.num_ranges)
+        self._scan_utime = self.now()
+        times = np.asarray(msg.times[:n], dtype=np.float64)
+        if times.size != n or np.any(np.diff(times) < 0):  # no per-ray times: all at the scan's
+            times = np.full(n, float(msg.utime))
+        if self._odometry_poses:
+            t = np.array([u for u, _ in self._odometry_poses], dtype=np.float64)
+            ray_poses = interpolate_poses(times, t, np.array([p for _, p in self._odometry_poses]))
+        else:
+            ray_poses = np.zeros((n, 3))
+        self._near.add_scan(ray_poses, self._odometry(), np.asarray(msg.ranges[:n], dtype=np.float64),
+                            lidar_ccw_angles(np.asarray(msg.thetas[:n], dtype=np.float64)))
+
+    def _obstacle_bounded(self, v: float) -> float:
+        """``v`` no faster than the lidar's returns let the robot stop in time."""
+        c = self.config.motion_controller
+        if v == 0.0 or self._scan_utime is None or self.now() - self._scan_utime > c.pose_timeout * 1e6:
+            return v
+        points = self._near.around(self._odometry())
+        sign = 1.0 if v > 0 else -1.0
+        limit = obstacle_speed(free_travel(sign * points[:, 0], sign * points[:, 1], self.config.robot.radius,
+                                           c.stop_half_width), c)
+        if abs(v) <= limit:
+            return v
+        self.obstacle_slowdowns += 1
+        return sign * limit
 
     def _on_path(self, msg) -> None:
         self._pending_path = [(p.x, p.y, p.theta) for p in msg.path[:msg.path_length]]
@@ -129,5 +179,5 @@ class MotionControllerNode(Node):
         v, w = self.controller.update(pose)  # (0, 0) once the path is done
         if self.slip.slipping(utime):
             v, w = self._slowed(v, w)
-        self._send(utime, v, w)
+        self._send(utime, self._obstacle_bounded(v), w)
         self._moving = self.controller.active
