@@ -177,6 +177,7 @@ class SlamConfig:
     jump_distance: float
     jump_angle: float
     lost_hold: float
+    lost_undo: float
     checkpoint_file: str
     checkpoint_period: float
     resample_threshold: float
@@ -534,7 +535,7 @@ _RULES.update({
         "kidnap_distance")},
     "faults.sector_width": (0.0, 6.283185307179586, True),
     "slam.jump_distance": (0.0, None, True), "slam.jump_angle": (0.0, None, True),
-    "slam.lost_hold": (0.0, None, False), "slam.checkpoint_period": (0.0, None, True),
+    "slam.lost_hold": (0.0, None, False), "slam.lost_undo": (0.0, None, False), "slam.checkpoint_period": (0.0, None, True),
     "motion_controller.pose_jump_distance": (0.0, None, True),
     "motion_controller.pose_jump_angle": (0.0, None, True),
     "faults.restart_downtime": (0.0, None, True), "faults.recovery_error": (0.0, None, True),

@@ -10,7 +10,7 @@ import mbot_lcm_msgs as msgs
 from botlab.config import default_config
 from botlab.control.motion_controller_node import MotionControllerNode
 from botlab.messages import channels, pose_msg
-from botlab.missions.explore import build_mission
+from botlab.missions.explore import build_mission, install_mission_faults, run_mission
 from botlab.runtime.lockstep import LockstepRunner
 from botlab.runtime.node import Node
 from botlab.missions.faults import apply_preset, install_faults
@@ -53,9 +53,11 @@ def test_kidnapped_robot_slam_lost_exploration_stops_then_recovers():
     assert lost and 20e6 <= lost[0] <= 21e6  # flagged within a second of the kidnapping
     assert k["recovered_after_s"] is not None and k["recovered_after_s"] < 10.0
     assert any(not flag for t, flag in tap.status if t > lost[-1])  # found again
-    # no scan is mapped while SLAM is lost
+    # no scan is mapped while SLAM is lost; as it finds itself lost, the map changes once: the
+    # scans of the last slam.lost_undo s are taken back
     assert sum(flag for flag, _ in versions) >= 3
-    assert all(v1 == v0 for (_, v0), (flag, v1) in zip(versions, versions[1:]) if flag)
+    assert all(v1 - v0 <= (0 if was else 1) for (was, v0), (flag, v1) in zip(versions, versions[1:]) if flag)
+    assert m.slam.slam.undone_scans > 0
     # exploration stops the robot (a one-pose path) as soon as it hears SLAM is lost
     stops = [t for t, n in tap.paths if n <= 1 and t >= lost[0]]
     assert stops and stops[0] - lost[0] <= 0.2e6
@@ -184,3 +186,16 @@ def test_a_restarted_slam_resumes_from_its_last_checkpoint(tmp_path):
     px, py, _ = new.slam.filter.estimate.pose
     assert math.hypot(px - x, py - y) < 0.1  # resumed where the robot is, not at the start
     assert m.sim.sim.collisions == 0
+
+
+def test_the_walls_a_kidnapped_robot_drew_before_it_knew_are_taken_back():
+    # maze:8 seed 0: carried 1.8 m, SLAM held on to the old place for 0.86 s and mapped a wall
+    # across the corridor from there; exploration then found no frontier past it and "completed"
+    # at coverage 0.51. Taking back the scans of the last 2 s when SLAM found itself lost
+    # removes that wall.
+    cfg = apply_preset(default_config(), "kidnap")
+    m = build_mission(cfg, load_world("maze:8"), 0, None, record=False)
+    install_mission_faults(m, 0)
+    summary = run_mission(m, 600)
+    assert m.slam.slam.undone_scans > 0
+    assert summary["status"] == "completed" and summary["coverage"] >= 0.95, summary["reason_by_slam"]

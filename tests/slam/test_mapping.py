@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from botlab.slam.mapping import LOG_ODDS_MAX, LOG_ODDS_MIN, Mapping, integrate_rays
+from botlab.slam.mapping import LOG_ODDS_MAX, LOG_ODDS_MIN, Mapping, MapUndo, integrate_rays
 from botlab.slam.moving_laser_scan import MovingLaserScan
 from botlab.maps.grid import OccupancyGrid
 
@@ -158,3 +158,36 @@ def test_a_ray_stops_at_a_sure_wall():
         assert (beyond < 0).any() == carved and (beyond > 0).any() == carved
         assert (grid.cells[10, 11:30] < 0).all()    # the free space before the wall is marked
         assert grid.cells[10, 30] == (126 if carved else 127)
+
+
+boxes = st.tuples(st.integers(-5, 25), st.integers(-5, 25), st.integers(1, 12), st.integers(1, 12))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(boxes, st.integers(-127, 127), st.booleans()), min_size=1, max_size=8),
+       st.integers(0, 7))
+def test_taking_back_the_kept_scans_restores_the_map_before_them(writes, first_kept):
+    # Scans 0.1 s apart write boxes of cells, the grid growing at times; with a horizon that
+    # keeps the scans from ``first_kept`` on, taking them back gives the grid as it was before
+    # that scan, in the world's place (cells added by growth since stay unknown).
+    grid = OccupancyGrid.empty(20, 20, 0.05, 0.0, 0.0)
+    grid.cells[:] = np.random.default_rng(0).integers(-127, 128, grid.cells.shape, dtype=np.int8)
+    first_kept = min(first_kept, len(writes) - 1)
+    undo = MapUndo(horizon=0.1 * (len(writes) - 1 - first_kept) + 0.05)
+    before = grid.copy()
+    for k, ((x, y, w, h), value, grow) in enumerate(writes):
+        if grow:
+            shift = grid.grow_to_cover(grid.origin_x - 0.3, grid.origin_y, grid.origin_x, grid.origin_y, block=5)
+            if shift is not None:
+                undo.moved(shift)
+        if k == first_kept:
+            before = grid.copy()
+        undo.before(grid, k * 100_000, (x, y, x + w, y + h))
+        grid.cells[max(y, 0):max(y + h, 0), max(x, 0):max(x + w, 0)] = value
+    undo.take_back(grid)
+    assert len(undo) == 0
+    dx = round((before.origin_x - grid.origin_x) / 0.05)
+    dy = round((before.origin_y - grid.origin_y) / 0.05)
+    h, w = before.cells.shape
+    np.testing.assert_array_equal(grid.cells[dy:dy + h, dx:dx + w], before.cells)
+    assert not grid.cells[:, :dx].any()

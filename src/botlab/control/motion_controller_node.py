@@ -84,7 +84,7 @@ class MotionControllerNode(Node):
         return got[1] if got is not None else (0.0, 0.0, 0.0)
 
     def _on_lidar(self, msg) -> None:
-        n = int(msg.num_ranges)
+        n = min(int(msg.num_ranges), len(msg.ranges), len(msg.thetas))
         self._scan_utime = self.now()
         times = np.asarray(msg.times[:n], dtype=np.float64)
         if times.size != n or np.any(np.diff(times) < 0):  # no per-ray times: all at the scan's

@@ -30,6 +30,7 @@ and it keeps a ray end just outside the grid from being folded onto the border c
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import NamedTuple
 
 import numpy as np
@@ -210,3 +211,45 @@ class Mapping:
             ranges = np.where(outliers, 0.0, ranges)  # below min_range: not integrated
         integrate_rays(grid, scan.x, scan.y, scan.theta, ranges, self.hit_odds,
                        self.miss_odds, self.min_range, self.max_range, self.hit_gap, self.wall_odds)
+
+
+class MapUndo:
+    """What the scans of the last ``horizon`` s overwrote, so that they can be taken back: per
+    scan, a copy of the cells of the box it reached, taken before it was mapped. Taken back
+    newest first, every cell returns to its value before the oldest scan kept."""
+
+    def __init__(self, horizon: float) -> None:
+        self.horizon_us = horizon * 1e6
+        self._saved: deque[tuple[int, list[int], np.ndarray]] = deque()  # utime, [x0, y0], cells
+
+    def __len__(self) -> int:
+        return len(self._saved)
+
+    def before(self, grid: OccupancyGrid, utime: int, box: tuple[int, int, int, int]) -> None:
+        """Keep the cells of ``box`` (x0, y0, x1, y1 cells, end exclusive) before a scan at
+        ``utime`` (us) is mapped there; forget what is older than the horizon."""
+        if self.horizon_us <= 0:
+            return
+        x0, y0 = max(box[0], 0), max(box[1], 0)
+        x1, y1 = min(box[2], grid.width), min(box[3], grid.height)
+        if x0 < x1 and y0 < y1:
+            self._saved.append((int(utime), [x0, y0], grid.cells[y0:y1, x0:x1].copy()))
+        while self._saved and self._saved[0][0] < utime - self.horizon_us:
+            self._saved.popleft()
+
+    def moved(self, shift: tuple[int, int]) -> None:
+        """The grid grew: its old cells moved by ``shift`` (dx, dy) cells."""
+        for _, corner, _ in self._saved:
+            corner[0] += shift[0]
+            corner[1] += shift[1]
+
+    def take_back(self, grid: OccupancyGrid) -> tuple[int, int, int, int] | None:
+        """Restore every kept box, newest first, and forget them; the box of cells restored."""
+        box = None
+        while self._saved:
+            _, (x0, y0), cells = self._saved.pop()
+            h, w = cells.shape
+            grid.cells[y0:y0 + h, x0:x0 + w] = cells
+            b = (x0, y0, x0 + w, y0 + h)
+            box = b if box is None else (min(box[0], b[0]), min(box[1], b[1]), max(box[2], b[2]), max(box[3], b[3]))
+        return box

@@ -37,7 +37,7 @@ from botlab.errors import BotlabError
 from botlab.geometry import between, compose, inverse, pose_tuple, wrap_angle
 from botlab.slam.global_localization import (ConvergenceMonitor, FreeSpaceSampler, Verdict, judge, reseed,
                                              spread_uniformly)
-from botlab.slam.mapping import Mapping
+from botlab.slam.mapping import Mapping, MapUndo
 from botlab.slam.moving_laser_scan import LidarScan, OdometryHistory, PoseHistory, moving_laser_scan
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.particle_filter import Estimate, ParticleFilter
@@ -138,6 +138,11 @@ class Slam:
         self._reported: tuple[tuple[float, float, float], np.ndarray] | None = None
         self._jump_utime: int | None = None
         self._lost_utime: int | None = None  # the last scan that was lost
+        self._was_lost = False
+        # Full mode: what the last scans mapped, taken back when SLAM finds itself lost (the
+        # robot was carried off, or slipped, a moment before the fit collapsed).
+        self.undo = MapUndo(s.lost_undo if mode == FULL else 0.0)
+        self.undone_scans = 0
         self.jumps = 0
         self.filter: ParticleFilter | None = None
         self.monitor: ConvergenceMonitor | None = None
@@ -205,7 +210,7 @@ class Slam:
         if self.mode == MAPPING_ONLY:
             t, p = self.poses.arrays()
             world = moving_laser_scan(scan, t, p, self.lidar_offset)
-            self._map(world)
+            self._map(world, scan.end_time)
             return SlamResult(scan.end_time, pose_tuple(self.poses.at(scan.end_time)), False, None, False, False)
         pf, monitor = self._require_filter(), self._require_monitor()
         t, p = self.odometry.arrays()
@@ -243,8 +248,11 @@ class Slam:
         if self._anchoring and not lost and self._search_since is None:
             pose = self._anchor(body, pose, odom_end)
             estimate = pf.estimate
+        if self.mode == FULL and lost and not self._was_lost:
+            self._take_back()
+        self._was_lost = lost
         if self.mode == ACTION_ONLY or (self.mode == FULL and not lost):
-            self._map(body.transformed(pose))  # never map from a pose that cannot be trusted
+            self._map(body.transformed(pose), scan.end_time)  # never map from a pose that cannot be trusted
         converged = monitor.converged
         if self.global_localization:
             self.history.add(body, odom_end)
@@ -469,9 +477,26 @@ class Slam:
         self._dirty, self._shift = None, (0, 0)
         self._field_version = self.map_version
 
-    def _map(self, world_scan) -> None:
-        """Add a map-frame scan to the map, growing the grid first where the scan reaches
-        past its edge; remember the cells it reached for the sensor model's update."""
+    def _take_back(self) -> None:
+        """Undo the mapping of the last ``slam.lost_undo`` s of scans: they were placed from
+        the pose that has just been found wrong (a kidnapped robot's first scans fit the old
+        place well enough for the filter to hold on for a while, and drew walls across it)."""
+        self.undone_scans += len(self.undo)
+        box = self.undo.take_back(self.grid)
+        if box is not None:
+            self._touched(box)
+
+    def _touched(self, cells: tuple[int, int, int, int]) -> None:
+        """The map changed in ``cells`` (x0, y0, x1, y1): for the sensor model's update."""
+        dirty = self._dirty
+        self._dirty = cells if dirty is None else (min(dirty[0], cells[0]), min(dirty[1], cells[1]),
+                                                   max(dirty[2], cells[2]), max(dirty[3], cells[3]))
+        self.map_version += 1
+
+    def _map(self, world_scan, utime: int) -> None:
+        """Add a map-frame scan (its last ray at ``utime``) to the map, growing the grid first
+        where the scan reaches past its edge; remember the cells it reached for the sensor
+        model's update, and what they held for :meth:`_take_back`."""
         box = self.mapping.footprint(world_scan)
         if box is None:
             return
@@ -481,17 +506,16 @@ class Slam:
             shift = grid.grow_to_cover(box[0] - margin, box[1] - margin, box[2] + margin, box[3] + margin)
             if shift is not None:
                 self._shift = (self._shift[0] + shift[0], self._shift[1] + shift[1])
+                self.undo.moved(shift)
                 if self._dirty is not None:
                     d = self._dirty
                     self._dirty = (d[0] + shift[0], d[1] + shift[1], d[2] + shift[0], d[3] + shift[1])
-        self.mapping.update(grid, world_scan)
         x0, y0 = grid.world_to_cell(box[0], box[1])
         x1, y1 = grid.world_to_cell(box[2], box[3])
         cells = (x0 - 1, y0 - 1, x1 + 2, y1 + 2)
-        dirty = self._dirty
-        self._dirty = cells if dirty is None else (min(dirty[0], cells[0]), min(dirty[1], cells[1]),
-                                                   max(dirty[2], cells[2]), max(dirty[3], cells[3]))
-        self.map_version += 1
+        self.undo.before(grid, utime, cells)
+        self.mapping.update(grid, world_scan)
+        self._touched(cells)
 
     def _random_poses(self, k: int, rng: np.random.Generator) -> np.ndarray:
         """Augmented MCL's random particles, over the map's free space (as it was at most
