@@ -30,8 +30,10 @@ VIEWPORT = {"width": 1280, "height": 860}
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
     """The simulated MBot, full SLAM, the motion controller and exploration (waiting for the
-    Start button), with the GUI, paced to real time."""
-    config = default_config()
+    Start button), with the GUI, paced to real time. The motion controller's lidar stop is off,
+    so that a path into a wall presses the robot on it, as one the lidar cannot see would (the
+    stop has its own tests)."""
+    config = default_config().replace(motion_controller={"stop_half_width": 0.0})
     nodes = [SimNode(config, world=WORLD), SlamNode(config), MotionControllerNode(config),
              ExplorationNode(config, autostart=False)]
     lg = serve(nodes, config, save_dir=tmp_path_factory.mktemp("maps"))
