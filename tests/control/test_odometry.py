@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from botlab.config import default_config
@@ -157,6 +157,7 @@ def test_a_slipping_wheels_travel_comes_from_the_gyro_and_the_other_wheel():
 travel = st.floats(0.001, 0.05)
 
 
+@example(0.03125, 0.05, 0.0, False, False)  # a wheel that carried nothing: the gyro's turn rounds
 @given(travel, travel, st.floats(0.0, 0.95), st.booleans(), st.booleans())
 def test_the_travels_of_one_slipping_wheel_are_recovered(rim_left, rim_right, traction, right_slips, backward):
     # Wheels turning the same way; one carries the robot only ``traction`` of its rim's travel.
@@ -173,4 +174,4 @@ def test_a_corrected_wheel_never_went_further_than_it_turned(ds_left, ds_right, 
     left, right = traction_corrected(ds_left, ds_right, dtheta, B)
     assert (left, right) == (ds_left, ds_right) or left == ds_left or right == ds_right
     for corrected, reported in ((left, ds_left), (right, ds_right)):
-        assert corrected * reported >= 0.0 and abs(corrected) <= abs(reported)
+        assert corrected * reported >= -1e-9 * abs(reported) and abs(corrected) <= abs(reported) + 1e-9

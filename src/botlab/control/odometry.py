@@ -44,10 +44,14 @@ def odometry_step(x: float, y: float, theta: float, ds_left: float, ds_right: fl
     return x + dd * math.cos(heading), y + dd * math.sin(heading), wrap_angle(theta + dtheta)
 
 
+TRAVEL_TOLERANCE = 1e-9  # m: rounding in the gyro's turn times the wheel base
+
+
 def _within(corrected: float, reported: float) -> bool:
     """Whether a wheel that reported ``reported`` m could have carried the robot ``corrected`` m:
-    the same direction, no further (traction between 0 and 1)."""
-    return corrected * reported >= 0.0 and abs(corrected) <= abs(reported)
+    the same direction, no further (traction between 0 and 1), within rounding."""
+    return (corrected * reported >= -TRAVEL_TOLERANCE * abs(reported)
+            and abs(corrected) <= abs(reported) + TRAVEL_TOLERANCE)
 
 
 def traction_corrected(ds_left: float, ds_right: float, dtheta: float,
