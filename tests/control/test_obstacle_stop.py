@@ -63,7 +63,8 @@ def _scan(near, pose, ranges, angles):
 
 def test_the_near_field_keeps_what_the_lidar_cannot_see_until_it_sees_there_again():
     near = NearField(lidar_x=0.0, min_range=0.15)
-    _scan(near, (0.0, 0.0, 0.0), [0.3, 1.0], [0.0, math.pi / 2])
+    _scan(near, (0.0, 0.0, 0.0), [0.31, 1.0], [0.0, math.pi / 2])
+    _scan(near, (0.0, 0.0, 0.0), [0.3, 1.0], [0.0, math.pi / 2])  # seen twice: a wall
     # The robot drove 0.2 m ahead: the first return is 0.1 m away, inside the lidar's minimum
     # range, and kept; the second is in view and the new scan no longer has it, so it went.
     _scan(near, (0.2, 0.0, 0.0), [0.0, 2.0], [0.0, math.pi])
@@ -73,6 +74,17 @@ def test_the_near_field_keeps_what_the_lidar_cannot_see_until_it_sees_there_agai
     assert len(near.points) == 2
     _scan(near, (0.0, 0.0, 0.0), [2.0], [math.pi])  # backed off: in view, and not there
     np.testing.assert_allclose(near.around((0.0, 0.0, 0.0)), [[-2.0, 0.0]], atol=1e-12)
+
+
+def test_a_return_seen_once_is_not_kept_once_out_of_sight():
+    # A spurious return 0.25 m ahead, in one scan only: once the robot is on it, it is gone,
+    # while a wall seen in two scans is kept.
+    near = NearField(lidar_x=0.0, min_range=0.15)
+    _scan(near, (0.0, 0.0, 0.0), [0.21], [0.5])
+    _scan(near, (0.0, 0.0, 0.0), [0.25, 0.2], [0.0, 0.5])
+    _scan(near, (0.15, 0.0, 0.0), [2.0], [math.pi])
+    kept = near.around((0.15, 0.0, 0.0))
+    assert len(kept) == 2 and not np.any(np.hypot(kept[:, 0] - 0.1, kept[:, 1]) < 1e-9)
 
 
 def test_each_return_is_placed_from_the_pose_of_its_own_ray():

@@ -9,8 +9,11 @@ The lidar sees nothing nearer than its ``min_range``, so a wall the robot closes
 of the scans just before it matters: :class:`NearField` keeps the returns of earlier scans that
 a new one cannot see (now within ``min_range`` of the lidar), in the odometry's frame, with every
 return of the new scan (each placed from the odometry pose at its ray's own time: the lidar turns
-once in 0.15 s, 4.5 cm of travel at 0.3 m/s), until the robot has moved so that the lidar sees their place again (a
-robot carried off with a wall that near keeps it until then).
+once in 0.15 s, 4.5 cm of travel at 0.3 m/s), until the robot has moved so that the lidar sees
+their place again (a robot carried off with a wall that near keeps it until then). Only a return
+that the scan before saw too (one of its returns within ``CONFIRM_DISTANCE``) is kept so: a wall
+is seen in every turn, a spurious return in one, and spurious returns kept for good would pile up
+in front of the robot until they stopped it.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ from botlab.geometry import compose, inverse, transform_points
 
 Pose = tuple[float, float, float]
 MAX_UNSEEN = 2000  # returns kept from earlier scans, the newest (a few scans' worth within reach)
+CONFIRM_DISTANCE = 0.03  # m: a return with one of the scan before this near was seen twice
+CONFIRM_REACH = 0.5      # m from the lidar: returns farther off are seen again before they are unseen
 
 
 def free_travel(x: np.ndarray, y: np.ndarray, radius: float, half_width: float) -> float:
@@ -52,6 +57,7 @@ class NearField:
         self.lidar_x = lidar_x          # the lidar's centre ahead of the robot's (m)
         self.min_range = min_range
         self.points = np.zeros((0, 2))  # odometry frame (m)
+        self.confirmed = np.zeros(0, bool)  # seen by two scans in a row (may be kept unseen)
 
     def add_scan(self, ray_poses: np.ndarray, odometry: Pose, ranges: np.ndarray, angles: np.ndarray) -> None:
         """A scan's ranges (m; 0 or not finite: no return) at counter-clockwise ``angles`` (rad),
@@ -61,9 +67,15 @@ class NearField:
         r, a = ranges[ok], angles[ok]
         local = np.stack([self.lidar_x + r * np.cos(a), r * np.sin(a), np.zeros_like(r)], axis=-1)
         new = compose(np.asarray(ray_poses, dtype=float)[ok], local)[:, :2]
+        confirmed = np.zeros(len(new), bool)
+        near = np.flatnonzero(r < CONFIRM_REACH)
+        if near.size and len(self.points):
+            gaps = np.hypot(new[near, None, 0] - self.points[None, :, 0], new[near, None, 1] - self.points[None, :, 1])
+            confirmed[near] = gaps.min(axis=1) <= CONFIRM_DISTANCE
         old = transform_points(inverse(odometry), self.points)
-        unseen = np.hypot(old[:, 0] - self.lidar_x, old[:, 1]) < self.min_range
+        unseen = (np.hypot(old[:, 0] - self.lidar_x, old[:, 1]) < self.min_range) & self.confirmed
         self.points = np.concatenate([new, self.points[unseen][-MAX_UNSEEN:]])
+        self.confirmed = np.concatenate([confirmed, self.confirmed[unseen][-MAX_UNSEEN:]])
 
     def around(self, odometry: Pose) -> np.ndarray:
         """The returns (n, 2) in the frame of the robot at ``odometry``."""
