@@ -61,30 +61,37 @@ def _scan(near, pose, ranges, angles):
     near.add_scan(np.tile(pose, (len(ranges), 1)), pose, np.array(ranges), np.array(angles))
 
 
+def _wall(near, pose, r, angle):
+    """A scan with a short stretch of wall: three returns side by side at ``r``, about ``angle``."""
+    d = 0.01 / r
+    _scan(near, pose, [r, r, r], [angle - d, angle, angle + d])
+
+
 def test_the_near_field_keeps_what_the_lidar_cannot_see_until_it_sees_there_again():
     near = NearField(lidar_x=0.0, min_range=0.15)
-    _scan(near, (0.0, 0.0, 0.0), [0.31, 1.0], [0.0, math.pi / 2])
-    _scan(near, (0.0, 0.0, 0.0), [0.3, 1.0], [0.0, math.pi / 2])  # seen twice: a wall
-    # The robot drove 0.2 m ahead: the first return is 0.1 m away, inside the lidar's minimum
-    # range, and kept; the second is in view and the new scan no longer has it, so it went.
+    _wall(near, (0.0, 0.0, 0.0), 0.3, 0.0)
+    # The robot drove 0.2 m ahead: the wall is 0.1 m away, inside the lidar's minimum range,
+    # and kept; the returns in view that the new scan no longer has are gone.
     _scan(near, (0.2, 0.0, 0.0), [0.0, 2.0], [0.0, math.pi])
-    np.testing.assert_allclose(near.around((0.2, 0.0, 0.0)), [[-2.0, 0.0], [0.1, 0.0]], atol=1e-12)
-    np.testing.assert_allclose(near.around((0.2, 0.0, math.pi / 2)), [[0.0, 2.0], [0.0, -0.1]], atol=1e-12)
+    kept = near.around((0.2, 0.0, 0.0))
+    assert len(kept) == 4 and kept[0] == pytest.approx([-2.0, 0.0])
+    np.testing.assert_allclose(kept[1:, 0], 0.1, atol=1e-3)
+    turned = near.around((0.2, 0.0, math.pi / 2))
+    np.testing.assert_allclose(turned[2], [0.0, -0.1], atol=1e-12)
     _scan(near, (0.2, 0.0, 1.0), [2.0], [math.pi])  # turning keeps it unseen
-    assert len(near.points) == 2
+    assert len(near.points) == 4
     _scan(near, (0.0, 0.0, 0.0), [2.0], [math.pi])  # backed off: in view, and not there
     np.testing.assert_allclose(near.around((0.0, 0.0, 0.0)), [[-2.0, 0.0]], atol=1e-12)
 
 
-def test_a_return_seen_once_is_not_kept_once_out_of_sight():
-    # A spurious return 0.25 m ahead, in one scan only: once the robot is on it, it is gone,
-    # while a wall seen in two scans is kept.
+def test_a_return_that_stands_alone_is_not_kept_once_out_of_sight():
+    # A spurious return 0.25 m ahead, the rays beside it ending far off: once the robot is on
+    # it, it is gone, while the wall seen beside it is kept.
     near = NearField(lidar_x=0.0, min_range=0.15)
-    _scan(near, (0.0, 0.0, 0.0), [0.21], [0.5])
-    _scan(near, (0.0, 0.0, 0.0), [0.25, 0.2], [0.0, 0.5])
+    _scan(near, (0.0, 0.0, 0.0), [3.0, 0.25, 3.0, 0.2, 0.2, 0.2], [-0.02, 0.0, 0.02, 0.45, 0.5, 0.55])
     _scan(near, (0.15, 0.0, 0.0), [2.0], [math.pi])
     kept = near.around((0.15, 0.0, 0.0))
-    assert len(kept) == 2 and not np.any(np.hypot(kept[:, 0] - 0.1, kept[:, 1]) < 1e-9)
+    assert len(kept) == 4 and not np.any(np.hypot(kept[:, 0] - 0.1, kept[:, 1]) < 1e-9)
 
 
 def test_each_return_is_placed_from_the_pose_of_its_own_ray():

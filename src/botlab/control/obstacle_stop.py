@@ -11,9 +11,9 @@ a new one cannot see (now within ``min_range`` of the lidar), in the odometry's 
 return of the new scan (each placed from the odometry pose at its ray's own time: the lidar turns
 once in 0.15 s, 4.5 cm of travel at 0.3 m/s), until the robot has moved so that the lidar sees
 their place again (a robot carried off with a wall that near keeps it until then). Only a return
-that the scan before saw too (one of its returns within ``CONFIRM_DISTANCE``) is kept so: a wall
-is seen in every turn, a spurious return in one, and spurious returns kept for good would pile up
-in front of the robot until they stopped it.
+with a neighbour in its own turn (the ray before or after it ends within ``CONFIRM_DISTANCE``) is
+kept so: a wall gives runs of returns side by side, a spurious return stands alone, and spurious
+returns kept for good would pile up in front of the robot until they stopped it.
 """
 
 from __future__ import annotations
@@ -27,8 +27,7 @@ from botlab.geometry import compose, inverse, transform_points
 
 Pose = tuple[float, float, float]
 MAX_UNSEEN = 2000  # returns kept from earlier scans, the newest (a few scans' worth within reach)
-CONFIRM_DISTANCE = 0.03  # m: a return with one of the scan before this near was seen twice
-CONFIRM_REACH = 0.5      # m from the lidar: returns farther off are seen again before they are unseen
+CONFIRM_DISTANCE = 0.03  # m: a return whose neighbour in the turn ends this near is part of a surface
 
 
 def free_travel(x: np.ndarray, y: np.ndarray, radius: float, half_width: float) -> float:
@@ -57,7 +56,7 @@ class NearField:
         self.lidar_x = lidar_x          # the lidar's centre ahead of the robot's (m)
         self.min_range = min_range
         self.points = np.zeros((0, 2))  # odometry frame (m)
-        self.confirmed = np.zeros(0, bool)  # seen by two scans in a row (may be kept unseen)
+        self.confirmed = np.zeros(0, bool)  # beside another return of its turn (may be kept unseen)
 
     def add_scan(self, ray_poses: np.ndarray, odometry: Pose, ranges: np.ndarray, angles: np.ndarray) -> None:
         """A scan's ranges (m; 0 or not finite: no return) at counter-clockwise ``angles`` (rad),
@@ -67,11 +66,10 @@ class NearField:
         r, a = ranges[ok], angles[ok]
         local = np.stack([self.lidar_x + r * np.cos(a), r * np.sin(a), np.zeros_like(r)], axis=-1)
         new = compose(np.asarray(ray_poses, dtype=float)[ok], local)[:, :2]
+        step = np.hypot(*np.diff(new, axis=0).T) <= CONFIRM_DISTANCE  # ray i to ray i + 1
         confirmed = np.zeros(len(new), bool)
-        near = np.flatnonzero(r < CONFIRM_REACH)
-        if near.size and len(self.points):
-            gaps = np.hypot(new[near, None, 0] - self.points[None, :, 0], new[near, None, 1] - self.points[None, :, 1])
-            confirmed[near] = gaps.min(axis=1) <= CONFIRM_DISTANCE
+        confirmed[1:] |= step
+        confirmed[:-1] |= step
         old = transform_points(inverse(odometry), self.points)
         unseen = (np.hypot(old[:, 0] - self.lidar_x, old[:, 1]) < self.min_range) & self.confirmed
         self.points = np.concatenate([new, self.points[unseen][-MAX_UNSEEN:]])
