@@ -178,6 +178,7 @@ class SlamConfig:
     jump_angle: float
     lost_hold: float
     lost_undo: float
+    see_through: float
     checkpoint_file: str
     checkpoint_period: float
     resample_threshold: float
@@ -535,7 +536,8 @@ _RULES.update({
         "kidnap_distance")},
     "faults.sector_width": (0.0, 6.283185307179586, True),
     "slam.jump_distance": (0.0, None, True), "slam.jump_angle": (0.0, None, True),
-    "slam.lost_hold": (0.0, None, False), "slam.lost_undo": (0.0, None, False), "slam.checkpoint_period": (0.0, None, True),
+    "slam.lost_hold": (0.0, None, False), "slam.lost_undo": (0.0, None, False),
+    "slam.see_through": (0.0, 1.0, False), "slam.checkpoint_period": (0.0, None, True),
     "motion_controller.pose_jump_distance": (0.0, None, True),
     "motion_controller.pose_jump_angle": (0.0, None, True),
     "faults.restart_downtime": (0.0, None, True), "faults.recovery_error": (0.0, None, True),

@@ -199,3 +199,18 @@ def test_the_walls_a_kidnapped_robot_drew_before_it_knew_are_taken_back():
     summary = run_mission(m, 600)
     assert m.slam.slam.undone_scans > 0
     assert summary["status"] == "completed" and summary["coverage"] >= 0.95, summary["reason_by_slam"]
+
+
+def test_a_robot_carried_to_a_look_alike_place_is_found_by_the_walls_its_scans_see_through():
+    # maze:9 seed 3: carried 1.6 m in a maze that looks the same from both places, the filter's
+    # fit stayed at 0.83-0.96 of its long-term level, SLAM never found itself lost, and it
+    # mapped a second maze across the first ("completed" at coverage 0.74). 15-18 % of the
+    # first scans' rays pass through walls the map is sure of: that starts the search.
+    cfg = apply_preset(default_config(), "kidnap")
+    m = build_mission(cfg, load_world("maze:9"), 3, None, record=False)
+    faults = install_mission_faults(m, 3)
+    summary = run_mission(m, 600)
+    k = faults.report()["kidnap"]
+    assert k["lost_flagged_after_s"] is not None and k["lost_flagged_after_s"] < 1.0, k
+    assert summary["status"] == "completed" and summary["coverage"] >= 0.95, summary["reason_by_slam"]
+    assert summary["home_error_true_m"] < 0.05

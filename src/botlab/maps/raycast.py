@@ -1,4 +1,5 @@
-"""Ray casting on a grid: the one traversal the simulated lidar and the synthetic scans use.
+"""Ray casting on a grid: the one traversal the simulated lidar, the synthetic scans and SLAM's
+check for rays seen through walls use.
 
 A grid traversal (Amanatides and Woo, "A Fast Voxel Traversal Algorithm for Ray Tracing", 1987)
 from a point along a direction, cell by cell, to the first wall cell (a nonzero entry of
@@ -85,3 +86,16 @@ def first_wall(grid, x, y, angle, max_dist, outside_is_wall):
             if face_x:
                 return t, px, py, True, sx, tdx
             return t, px, py, False, sy, tdy
+
+
+@njit(cache=True)
+def rays_through_walls(grid, x, y, theta, ranges, margin):
+    """How many of the rays (origins ``x``, ``y`` m, headings ``theta`` rad, ``ranges`` m,
+    arrays of one length) meet a wall cell of ``grid`` (:class:`WallGrid`) more than ``margin``
+    m before their end: rays that, from where they are placed, saw through a wall."""
+    count = 0
+    for k in range(ranges.size):
+        t = first_wall(grid, x[k], y[k], theta[k], ranges[k] - margin, False)[0]
+        if t >= 0.0 and t * grid.res < ranges[k] - margin:
+            count += 1
+    return count

@@ -17,7 +17,8 @@ the odometry moved since the filter's last update (the filter is not updated whi
 stands still, below ``min_dist`` / ``min_theta``).
 
 While tracking (full mode, and localization from a known start) SLAM is lost when augmented
-MCL's fit collapses or the estimate has just jumped; a collapse starts an exhaustive search of
+MCL's fit collapses or the estimate has just jumped; a collapse, or a scan whose rays pass
+through walls the map is sure of (such a scan is not mapped), starts an exhaustive search of
 the map for the scans seen since (:meth:`Slam._recover`), which keeps the estimate, moves the
 particles to the one place that fits clearly better (the kidnapped robot), or holds SLAM lost
 while several places fit. Global localization checks a converged cloud the same way
@@ -39,7 +40,8 @@ from botlab.slam.global_localization import (ConvergenceMonitor, FreeSpaceSample
                                              spread_uniformly)
 from botlab.slam.mapping import Mapping, MapUndo
 from botlab.slam.moving_laser_scan import LidarScan, OdometryHistory, PoseHistory, moving_laser_scan
-from botlab.maps.grid import OccupancyGrid
+from botlab.maps.grid import EXPLORED_LOG_ODDS, OccupancyGrid
+from botlab.maps.raycast import WallGrid, rays_through_walls
 from botlab.slam.particle_filter import Estimate, ParticleFilter
 from botlab.slam.pose_search import Hypothesis, PoseSearch, ScanHistory
 from botlab.slam.start_anchor import StartAnchor
@@ -73,6 +75,11 @@ STANDING_DISTANCE, STANDING_ANGLE = 0.05, 0.1
 SAMPLER_REFRESH_SCANS = 50
 # The pose search judges nothing by fewer scan-history points than this.
 MIN_SEARCH_POINTS = 30
+# A ray sees through a wall when it meets a cell of at least these log-odds (the confidence of
+# an explored free cell, the other way) more than this far (m) before its end: farther than a
+# pose a few centimetres or a degree off moves a ray end (slip, range outliers: at most 8.5 % of
+# a scan's rays in the 20 lab mazes, against 15-36 % from a kidnapped robot's first scans).
+SEE_THROUGH_ODDS, SEE_THROUGH_MARGIN = EXPLORED_LOG_ODDS, 0.2
 
 
 @dataclass(frozen=True)
@@ -243,15 +250,18 @@ class Slam:
         pose = compose(estimate.pose, since)
         jumped = self._relocalizing(scan.end_time, pose, odom_end)
         lost = pf.lost or jumped
+        seen_through = False
         if self._watch_jumps:
-            lost = self._held(self._recover(jumped, body, pose, odom_end, scan.end_time), scan.end_time)
+            seen_through = self._sees_through_walls(body.transformed(pose))
+            lost = self._held(self._recover(jumped, seen_through, body, pose, odom_end, scan.end_time),
+                              scan.end_time)
         if self._anchoring and not lost and self._search_since is None:
             pose = self._anchor(body, pose, odom_end)
             estimate = pf.estimate
         if self.mode == FULL and lost and not self._was_lost:
             self._take_back()
         self._was_lost = lost
-        if self.mode == ACTION_ONLY or (self.mode == FULL and not lost):
+        if self.mode == ACTION_ONLY or (self.mode == FULL and not (lost or seen_through)):
             self._map(body.transformed(pose), scan.end_time)  # never map from a pose that cannot be trusted
         converged = monitor.converged
         if self.global_localization:
@@ -324,10 +334,28 @@ class Slam:
             self._require_monitor().reset()
         return self.verified
 
-    def _recover(self, jumped: bool, body, pose, odom, utime: int) -> bool:
+    def _sees_through_walls(self, world_scan) -> bool:
+        """Whether at least ``slam.see_through`` of the scan's rays (map frame) pass through
+        walls the map is sure of (SEE_THROUGH_ODDS, SEE_THROUGH_MARGIN): the map has seen
+        those walls stop its rays, so the scan was not taken where it is placed. The
+        likelihood field barely notices such a scan in a maze, where a ray ends near some
+        wall from almost anywhere: a robot carried to a look-alike place kept its fit at
+        0.83-0.96 of its long-term level (maze:9, seed 3) and mapped a second maze across the first."""
+        share = self.config.slam.see_through
+        keep = (world_scan.ranges >= self.mapping.min_range) & (world_scan.ranges <= self.mapping.max_range)
+        if share <= 0 or not keep.any():
+            return False
+        g = self.grid
+        walls = WallGrid(g.cells >= SEE_THROUGH_ODDS, float(g.origin_x), float(g.origin_y), float(g.meters_per_cell))
+        seen = rays_through_walls(walls, world_scan.x[keep], world_scan.y[keep], world_scan.theta[keep],
+                                  world_scan.ranges[keep], SEE_THROUGH_MARGIN)
+        return seen >= share * int(keep.sum())
+
+    def _recover(self, jumped: bool, seen_through: bool, body, pose, odom, utime: int) -> bool:
         """Tracking (full mode, localization from a known start): when the filter's fit
         collapses, or (the robot standing) falls below ``slam.doubt_threshold`` of its
-        long-term level (at most once a second), or its estimate jumps (augmented MCL's random
+        long-term level, or the scan sees through the map's walls (both at most once a
+        second), or its estimate jumps (augmented MCL's random
         particles took over), search the map for where the robot is, from the scans seen
         since. A place that fits ``slam.recover_margin`` better than every other, the tracked
         estimate included, takes the particles once the robot stands. Otherwise the track is kept while no place fits
@@ -347,8 +375,8 @@ class Slam:
         if self._search_since is None:
             jumped_now = self._jump_utime == utime
             rested = self._search_utime is None or utime - self._search_utime >= 1e6
-            doubt = (rested and pf.w_slow > 0
-                     and pf.w_fast < self.config.slam.doubt_threshold * pf.w_slow)
+            doubt = rested and (seen_through or (pf.w_slow > 0
+                                                 and pf.w_fast < self.config.slam.doubt_threshold * pf.w_slow))
             if not (doubt or ((pf.lost or jumped_now) and (standing or rested))):
                 return jumped or pf.lost
             self._search_since, self._search_utime = utime, None
