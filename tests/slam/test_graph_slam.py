@@ -14,7 +14,7 @@ from botlab.geometry import between, compose
 from botlab.slam.graph_slam import LOOK_ALIKE, GraphSlam, match_loop
 from botlab.slam.moving_laser_scan import LidarScan
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
-from botlab.slam.scan_matcher import Pyramid, Window, _max_levels, refine
+from botlab.slam.scan_matcher import Pyramid, Window, _max_levels, refine, solve_spd3
 from botlab.slam.submaps import likelihood_field
 from botlab.slam.synthetic import arena_grid, cast_rays
 
@@ -95,6 +95,21 @@ def test_each_search_level_holds_the_max_of_its_block(h, w, depth, pad, seed):
         padded[pad:pad + h, pad:pad + w] = quantized
         blocks = np.lib.stride_tricks.sliding_window_view(padded, (b, b))
         assert np.array_equal(got[d], blocks.max(axis=(2, 3)))
+
+
+@settings(deadline=None)
+@given(st.lists(st.floats(-10, 10), min_size=9, max_size=9), st.floats(1e-3, 10),
+       st.lists(st.floats(-10, 10), min_size=3, max_size=3))
+def test_the_3x3_solve_agrees_with_numpy(m, ridge, b):
+    j = np.array(m).reshape(3, 3)
+    a = j.T @ j + ridge * np.eye(3)  # symmetric positive definite, as Gauss-Newton's H
+    b = np.array(b)
+    assert np.allclose(solve_spd3(a, b), np.linalg.solve(a, b), rtol=1e-6, atol=1e-9)
+
+
+def test_the_3x3_solve_gives_no_step_for_a_matrix_that_is_not_positive_definite():
+    assert np.array_equal(solve_spd3(np.diag([1.0, 0.0, 1.0]), np.ones(3)), np.zeros(3))
+    assert np.array_equal(solve_spd3(-np.eye(3), np.ones(3)), np.zeros(3))
 
 
 def test_refine_recovers_a_shifted_pose(ring):

@@ -248,6 +248,35 @@ def _bilinear(cells, u, v):
 
 
 @njit(cache=True)
+def solve_spd3(a, b):
+    """``x`` with ``a x = b`` for a symmetric positive definite 3 x 3 ``a`` (Cholesky); zeros
+    when ``a`` is not positive definite. By hand: ``np.linalg.solve`` in a kernel costs a fresh
+    process 5.5 s of compilation (its LAPACK glue and error texts), a quarter of a first run."""
+    x = np.zeros(3)
+    d0 = a[0, 0]
+    if d0 <= 0.0:
+        return x
+    l00 = math.sqrt(d0)
+    l10, l20 = a[1, 0] / l00, a[2, 0] / l00
+    d1 = a[1, 1] - l10 * l10
+    if d1 <= 0.0:
+        return x
+    l11 = math.sqrt(d1)
+    l21 = (a[2, 1] - l20 * l10) / l11
+    d2 = a[2, 2] - l20 * l20 - l21 * l21
+    if d2 <= 0.0:
+        return x
+    l22 = math.sqrt(d2)
+    y0 = b[0] / l00
+    y1 = (b[1] - l10 * y0) / l11
+    y2 = (b[2] - l20 * y0 - l21 * y1) / l22
+    x[2] = y2 / l22
+    x[1] = (y1 - l21 * x[2]) / l11
+    x[0] = (y0 - l10 * x[1] - l20 * x[2]) / l00
+    return x
+
+
+@njit(cache=True)
 def _refine(cells, px, py, start, r):
     """Gauss-Newton from ``start`` (x, y, theta), the start also the prior's centre; returns
     the refined pose and its mean field value."""
@@ -280,7 +309,7 @@ def _refine(cells, px, py, start, r):
         g[0] += wt2 * (pose[0] - start[0])
         g[1] += wt2 * (pose[1] - start[1])
         g[2] += wr2 * (pose[2] - start[2])
-        step = np.linalg.solve(H, -g)
+        step = solve_spd3(H, -g)
         pose += step
         if abs(step[0]) + abs(step[1]) < 1e-5 and abs(step[2]) < 1e-5:
             break
