@@ -131,7 +131,9 @@ def test_every_import_points_down():
 # import neither mbot_lcm_msgs nor botlab.messages' channels or the functions that make or read
 # its types; only these conversions between arrays may they use (docs/architecture.md).
 CORE_PACKAGES = ("control", "sim", "slam", "planning")
-ARRAY_CONVERSIONS = {"lidar_ccw_angles", "lidar_cw_angles"}
+# What the cores may take from botlab.messages: the lidar angle conventions and the decoded scan
+# (a record of arrays; the nodes decode it, the cores never see a message).
+ARRAY_CONVERSIONS = {"lidar_ccw_angles", "lidar_cw_angles", "LidarScan"}
 
 
 def _lcm_uses(source: str) -> set[str]:

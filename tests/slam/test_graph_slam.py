@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from botlab.config import default_config
 from botlab.geometry import between, compose
 from botlab.slam.graph_slam import LOOK_ALIKE, GraphSlam, match_loop
-from botlab.slam.moving_laser_scan import LidarScan
+from botlab.messages import LidarScan
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
 from botlab.slam.scan_matcher import Pyramid, Window, _max_levels, refine, solve_spd3
 from botlab.slam.submaps import likelihood_field

@@ -6,14 +6,13 @@ import numpy as np
 from hypothesis import assume, given, strategies as st
 
 import mbot_lcm_msgs as msgs
-from botlab.messages import lidar_cw_angles
+from botlab.messages import LidarScan, lidar_cw_angles
 from botlab.geometry import wrap_angle
 from botlab.geometry import between, compose, interpolate_poses
 from botlab.runtime.validation import DEFAULT_LIMITS
 from botlab.slam.moving_laser_scan import (
     ODOMETRY_MAX_JUMP,
     ODOMETRY_MAX_SPEED,
-    LidarScan,
     OdometryHistory,
     moving_laser_scan,
 )

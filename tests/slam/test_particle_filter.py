@@ -9,7 +9,8 @@ import numpy as np
 from botlab.config import default_config
 from botlab.geometry import wrap_angle
 from botlab.slam.action_model import ActionModel
-from botlab.slam.moving_laser_scan import LidarScan, moving_laser_scan
+from botlab.slam.moving_laser_scan import moving_laser_scan
+from botlab.messages import LidarScan
 from botlab.slam.particle_filter import ParticleFilter, low_variance_indices
 from botlab.slam.sensor_model import SensorModel
 

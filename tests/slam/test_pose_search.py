@@ -101,7 +101,7 @@ def test_tracking_slam_finds_a_robot_carried_elsewhere():
     """Localization from a known start while the robot turns in place; after 2 s it is
     carried elsewhere: the fit collapses, SLAM says lost, the search finds the place, and
     SLAM is found there."""
-    from botlab.slam.moving_laser_scan import LidarScan
+    from botlab.messages import LidarScan
     from botlab.slam.slam import LOCALIZATION_ONLY, Slam
 
     world = load_world("obstacle_arena")

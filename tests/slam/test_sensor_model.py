@@ -9,7 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.ndimage import distance_transform_edt
 
-from botlab.slam.moving_laser_scan import LidarScan, moving_laser_scan
+from botlab.slam.moving_laser_scan import moving_laser_scan
+from botlab.messages import LidarScan
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.sensor_model import SensorModel
 from botlab.slam.synthetic import synthetic_scan

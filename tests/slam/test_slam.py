@@ -10,7 +10,7 @@ import pytest
 from botlab.config import default_config
 from botlab.errors import BotlabError
 from botlab.geometry import wrap_angle
-from botlab.slam.moving_laser_scan import LidarScan
+from botlab.messages import LidarScan
 from botlab.slam.slam import MAX_PENDING_SCANS, Slam
 from botlab.slam.synthetic import arena_grid, synthetic_scan
 

@@ -9,7 +9,7 @@ import pytest
 
 from botlab.config import default_config
 from botlab.geometry import between
-from botlab.slam.moving_laser_scan import LidarScan
+from botlab.messages import LidarScan
 from botlab.slam.slam import Slam
 from botlab.slam.start_anchor import StartAnchor
 from botlab.slam.synthetic import arena_grid, synthetic_scan

@@ -42,7 +42,8 @@ from botlab.messages import channels
 from botlab.runtime.lcmlog import read_events
 from botlab.slam.action_model import ActionModel, Motion
 from botlab.geometry import interpolate_poses
-from botlab.slam.moving_laser_scan import LidarScan, moving_laser_scan
+from botlab.slam.moving_laser_scan import moving_laser_scan
+from botlab.messages import LidarScan
 from botlab.maps.grid import OccupancyGrid
 from botlab.slam.particle_filter import PROBE_UPDATES, Cloud, Estimate, ParticleFilter
 from botlab.slam.sensor_model import Rays

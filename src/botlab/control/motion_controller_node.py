@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import functools
 import math
-from collections import deque
 
 import numpy as np
 
@@ -31,12 +30,12 @@ from botlab.config import Config
 from botlab.control.motion_controller import MotionController, Phase, Pose
 from botlab.control.obstacle_stop import NearField, free_travel, obstacle_speed
 from botlab.control.slip import SlipDetector
-from botlab.messages import channels, lidar_ccw_angles
-from botlab.geometry import interpolate_poses, wrap_angle
+from botlab.messages import LidarScan, channels
+from botlab.geometry import PoseHistory, interpolate_poses, wrap_angle
 from botlab.runtime.node import Node
 
 
-ODOMETRY_TRACK = 100  # odometry poses kept to place a scan's rays (2 s at the firmware's 50 Hz)
+ODOMETRY_TRACK_US = 2_000_000  # odometry kept to place a scan's rays (a turn takes 0.15 s)
 
 
 class MotionControllerNode(Node):
@@ -64,15 +63,15 @@ class MotionControllerNode(Node):
         self.obstacle_slowdowns = 0  # ticks whose speed the lidar bounded
         self._near = NearField(config.robot.lidar_offset_x, config.lidar.min_range)
         self._scan_utime: int | None = None
-        self._odometry_poses: deque[tuple[int, Pose]] = deque(maxlen=ODOMETRY_TRACK)  # (robot utime, pose)
+        self._odometry_poses = PoseHistory(ODOMETRY_TRACK_US)  # at the robot's utimes
         if c.stop_half_width > 0:
             self.subscribe(channels.LIDAR, msgs.lidar_t, self._on_lidar)
         self.every(1.0 / config.motion_controller.rate_hz, self._tick, "motion_controller")
 
     def _on_pose(self, channel: str, msg) -> None:
         self._poses[channel] = (self.now(), (msg.x, msg.y, msg.theta))
-        if channel == channels.ODOMETRY and (not self._odometry_poses or msg.utime > self._odometry_poses[-1][0]):
-            self._odometry_poses.append((int(msg.utime), (msg.x, msg.y, msg.theta)))
+        if channel == channels.ODOMETRY:
+            self._odometry_poses.add(int(msg.utime), (msg.x, msg.y, msg.theta))
 
     def _on_encoders(self, m) -> None:
         r = self.config.robot
@@ -84,18 +83,13 @@ class MotionControllerNode(Node):
         return got[1] if got is not None else (0.0, 0.0, 0.0)
 
     def _on_lidar(self, msg) -> None:
-        n = min(int(msg.num_ranges), len(msg.ranges), len(msg.thetas))
+        scan = LidarScan.from_msg(msg)
         self._scan_utime = self.now()
-        times = np.asarray(msg.times[:n], dtype=np.float64)
-        if times.size != n or np.any(np.diff(times) < 0):  # no per-ray times: all at the scan's
-            times = np.full(n, float(msg.utime))
-        if self._odometry_poses:
-            t = np.array([u for u, _ in self._odometry_poses], dtype=np.float64)
-            ray_poses = interpolate_poses(times, t, np.array([p for _, p in self._odometry_poses]))
+        if len(self._odometry_poses):
+            ray_poses = interpolate_poses(scan.times, *self._odometry_poses.arrays())
         else:
-            ray_poses = np.zeros((n, 3))
-        self._near.add_scan(ray_poses, self._odometry(), np.asarray(msg.ranges[:n], dtype=np.float64),
-                            lidar_ccw_angles(np.asarray(msg.thetas[:n], dtype=np.float64)))
+            ray_poses = np.zeros((scan.ranges.size, 3))
+        self._near.add_scan(ray_poses, self._odometry(), scan.ranges, scan.angles)
 
     def _obstacle_bounded(self, v: float) -> float:
         """``v`` no faster than the lidar's returns let the robot stop in time."""

@@ -5,6 +5,7 @@ with these functions and nothing else. Poses are ``(x, y, theta)`` in metres and
 counter-clockwise and wrapped to (-pi, pi].
 """
 
+from botlab.geometry.pose_history import PoseHistory
 from botlab.geometry.se2 import (
     between,
     compose,
@@ -17,4 +18,4 @@ from botlab.geometry.se2 import (
     wrap_angle,
 )
 
-__all__ = ["between", "compose", "interpolate_poses", "inverse", "pose_tuple", "transform_points", "umeyama_2d", "wrap", "wrap_angle"]
+__all__ = ["PoseHistory", "between", "compose", "interpolate_poses", "inverse", "pose_tuple", "transform_points", "umeyama_2d", "wrap", "wrap_angle"]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import struct
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -75,9 +76,45 @@ def lidar_cw_angles(ccw) -> np.ndarray:
     return np.mod(-np.asarray(ccw, dtype=float), 2.0 * math.pi)
 
 
+@dataclass(frozen=True)
+class LidarScan:
+    """One lidar turn in botlab's conventions: ranges (m), angles counter-clockwise in the
+    robot frame (rad), and the time of each ray (us, the robot's clock)."""
+
+    utime: int
+    ranges: np.ndarray
+    angles: np.ndarray
+    times: np.ndarray
+
+    @classmethod
+    def from_msg(cls, msg) -> "LidarScan":
+        """Decode a ``lidar_t`` (clockwise thetas, the robot's convention).
+
+        A driver that fills no per-ray times (all equal, or missing) gets ``utime`` for every
+        ray, so such a scan is treated as taken from one pose.
+        """
+        n = int(msg.num_ranges)
+        ranges = np.asarray(msg.ranges[:n], dtype=np.float64)
+        angles = lidar_ccw_angles(np.asarray(msg.thetas[:n], dtype=np.float64))
+        times = np.asarray(msg.times[:n], dtype=np.int64)
+        if times.size != n or n == 0 or times[0] == times[-1] or np.any(np.diff(times) < 0):
+            times = np.full(n, int(msg.utime), dtype=np.int64)
+        return cls(int(msg.utime), ranges, np.atleast_1d(angles), times)
+
+    @property
+    def end_time(self) -> int:
+        """Time of the last ray (us): the time a pose estimated from this scan refers to."""
+        return int(self.times[-1]) if self.times.size else self.utime
+
+    @property
+    def start_time(self) -> int:
+        return int(self.times[0]) if self.times.size else self.utime
+
+
+
 def lidar_msg_of(scan):
     """The ``lidar_t`` of a scan in botlab's conventions (``utime``, ``ranges``, counter-clockwise
-    ``angles``, per-ray ``times``: a ``botlab.slam.moving_laser_scan.LidarScan``)."""
+    ``angles``, per-ray ``times``: a :class:`LidarScan`)."""
     return lidar_msg(scan.utime, scan.ranges, lidar_cw_angles(scan.angles), scan.times)
 
 

@@ -33,7 +33,7 @@ from botlab.missions.faults import InstalledFaults, Restartable, install_faults
 from botlab.sim.sim import Sim
 from botlab.sim.sim_node import SimNode
 from botlab.sim.world import World
-from botlab.slam.moving_laser_scan import LidarScan
+from botlab.messages import LidarScan
 from botlab.slam.sensor_model import Rays
 from botlab.slam.slam import FULL, GRAPH, Slam
 from botlab.slam.slam_node import SlamNode

@@ -41,7 +41,8 @@ from botlab.config import Config
 from botlab.slam.mapping import Mapping
 from botlab.geometry import between, compose, inverse, pose_tuple, transform_points, umeyama_2d, wrap_angle
 from botlab.maps.grid import OccupancyGrid
-from botlab.slam.moving_laser_scan import LidarScan, MovingLaserScan, OdometryHistory, moving_laser_scan
+from botlab.slam.moving_laser_scan import MovingLaserScan, OdometryHistory, moving_laser_scan
+from botlab.messages import LidarScan
 from botlab.slam.pose_graph import LoopClosure, PoseGraph, Sigmas
 from botlab.slam.scan_matcher import Match, Pyramid, Window, refine, score
 from botlab.slam.slam import GRAPH, SlamResult, queue_scan

@@ -16,43 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from botlab.messages import lidar_ccw_angles
-from botlab.geometry import between, compose, interpolate_poses, inverse, wrap_angle
-
-
-@dataclass(frozen=True)
-class LidarScan:
-    """One lidar turn in botlab's conventions: ranges (m), angles counter-clockwise in the
-    robot frame (rad), and the time of each ray (us, the robot's clock)."""
-
-    utime: int
-    ranges: np.ndarray
-    angles: np.ndarray
-    times: np.ndarray
-
-    @classmethod
-    def from_msg(cls, msg) -> "LidarScan":
-        """Decode a ``lidar_t`` (clockwise thetas, the robot's convention).
-
-        A driver that fills no per-ray times (all equal, or missing) gets ``utime`` for every
-        ray, so such a scan is treated as taken from one pose.
-        """
-        n = int(msg.num_ranges)
-        ranges = np.asarray(msg.ranges[:n], dtype=np.float64)
-        angles = lidar_ccw_angles(np.asarray(msg.thetas[:n], dtype=np.float64))
-        times = np.asarray(msg.times[:n], dtype=np.int64)
-        if times.size != n or n == 0 or times[0] == times[-1] or np.any(np.diff(times) < 0):
-            times = np.full(n, int(msg.utime), dtype=np.int64)
-        return cls(int(msg.utime), ranges, np.atleast_1d(angles), times)
-
-    @property
-    def end_time(self) -> int:
-        """Time of the last ray (us): the time a pose estimated from this scan refers to."""
-        return int(self.times[-1]) if self.times.size else self.utime
-
-    @property
-    def start_time(self) -> int:
-        return int(self.times[0]) if self.times.size else self.utime
+from botlab.geometry import PoseHistory, between, compose, interpolate_poses, inverse, wrap_angle
+from botlab.messages import LidarScan
 
 
 @dataclass(frozen=True)
@@ -100,65 +65,6 @@ def moving_laser_scan(scan: LidarScan, pose_times, poses, lidar_offset_x: float 
     return MovingLaserScan(at[:, 0] + lidar_offset_x * c, at[:, 1] + lidar_offset_x * s,
                            np.atleast_1d(wrap_angle(at[:, 2] + scan.angles[sel])),
                            scan.ranges[sel], times)
-
-
-class PoseHistory:
-    """Time-stamped poses (us; x, y, theta) kept for ``horizon_us``, to interpolate rays at.
-    Stored in growing NumPy buffers, so that a scan's interpolation reads views, not copies."""
-
-    def __init__(self, horizon_us: int = 10_000_000) -> None:
-        self.horizon_us = int(horizon_us)
-        self._t = np.empty(256, dtype=np.int64)
-        self._p = np.empty((256, 3))
-        self._start = 0
-        self._end = 0
-
-    def __len__(self) -> int:
-        return self._end - self._start
-
-    def add(self, utime: int, pose) -> None:
-        """Append a pose; one older than the newest is ignored (out of order), one at the
-        newest's time replaces it."""
-        utime = int(utime)
-        if self._end > self._start and utime <= self._t[self._end - 1]:
-            if utime == self._t[self._end - 1]:
-                self._p[self._end - 1] = pose[:3]
-            return
-        if self._end == self._t.size:
-            self._make_room()
-        self._t[self._end] = utime
-        self._p[self._end] = pose[:3]
-        self._end += 1
-        cut = utime - self.horizon_us
-        while self._t[self._start] < cut:
-            self._start += 1
-
-    def _make_room(self) -> None:
-        n = self._end - self._start
-        if n > self._t.size // 2:  # mostly live: grow
-            t, p = np.empty(self._t.size * 2, dtype=np.int64), np.empty((self._t.size * 2, 3))
-        else:
-            t, p = self._t, self._p
-        t[:n] = self._t[self._start:self._end]
-        p[:n] = self._p[self._start:self._end]
-        self._t, self._p, self._start, self._end = t, p, 0, n
-
-    def covers(self, utime: int) -> bool:
-        """Whether a pose at or after ``utime`` is known (so interpolation there is not a guess)."""
-        return self._end > self._start and self._t[self._end - 1] >= utime
-
-    @property
-    def latest_time(self) -> int | None:
-        return int(self._t[self._end - 1]) if self._end > self._start else None
-
-    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """Views of the times (n,) and poses (n, 3), valid until the next :meth:`add`."""
-        return self._t[self._start:self._end], self._p[self._start:self._end]
-
-    def at(self, utime) -> np.ndarray:
-        """The pose (3,) interpolated at ``utime``."""
-        t, p = self.arrays()
-        return interpolate_poses([utime], t, p)[0]
 
 
 # An odometry step farther than the wheels can drive (a reset, a firmware restart) is no motion:

@@ -39,7 +39,9 @@ from botlab.geometry import between, compose, inverse, pose_tuple, wrap_angle
 from botlab.slam.global_localization import (ConvergenceMonitor, FreeSpaceSampler, Verdict, judge, reseed,
                                              spread_uniformly)
 from botlab.slam.mapping import Mapping, MapUndo
-from botlab.slam.moving_laser_scan import LidarScan, OdometryHistory, PoseHistory, moving_laser_scan
+from botlab.slam.moving_laser_scan import OdometryHistory, moving_laser_scan
+from botlab.messages import LidarScan
+from botlab.geometry import PoseHistory
 from botlab.maps.grid import EXPLORED_LOG_ODDS, OccupancyGrid
 from botlab.maps.raycast import WallGrid, rays_through_walls
 from botlab.slam.particle_filter import Estimate, ParticleFilter

@@ -28,7 +28,7 @@ from botlab.messages import channels, encode_particles, fingerprint, pose_msg
 from botlab.runtime.node import Node
 from botlab.maps.files import load_grid
 from botlab.geometry import between, compose
-from botlab.slam.moving_laser_scan import LidarScan
+from botlab.messages import LidarScan
 from botlab.maps.grid import MapFileError, OccupancyGrid
 from botlab.slam.graph_slam import GraphSlam
 from botlab.slam.slam import GRAPH, MAPPING_ONLY, Slam, SlamResult

@@ -18,7 +18,7 @@ from numba import njit
 from botlab.messages import lidar_ccw_angles, lidar_cw_angles
 from botlab.maps.grid import OccupancyGrid
 from botlab.maps.raycast import WallGrid, first_wall
-from botlab.slam.moving_laser_scan import LidarScan
+from botlab.messages import LidarScan
 
 OCCUPIED = 100
 FREE = -100
