@@ -345,10 +345,18 @@ class Slam:
         0.83-0.96 of its long-term level (maze:9, seed 3) and mapped a second maze across the first."""
         share = self.config.slam.see_through
         keep = (world_scan.ranges >= self.mapping.min_range) & (world_scan.ranges <= self.mapping.max_range)
-        if share <= 0 or not keep.any():
+        box = self.mapping.footprint(world_scan)
+        if share <= 0 or box is None or not keep.any():
             return False
+        # the walls within the scan's reach only: the cost stays that of the scan, not the map
         g = self.grid
-        walls = WallGrid(g.cells >= SEE_THROUGH_ODDS, float(g.origin_x), float(g.origin_y), float(g.meters_per_cell))
+        (cx0, cx1), (cy0, cy1) = (np.asarray(v) for v in g.world_to_cell([box[0], box[2]], [box[1], box[3]]))
+        x0, y0, x1, y1 = max(int(cx0), 0), max(int(cy0), 0), min(int(cx1) + 1, g.width), min(int(cy1) + 1, g.height)
+        if x0 >= x1 or y0 >= y1:
+            return False
+        mpc = float(g.meters_per_cell)
+        walls = WallGrid(g.cells[y0:y1, x0:x1] >= SEE_THROUGH_ODDS, float(g.origin_x) + x0 * mpc,
+                         float(g.origin_y) + y0 * mpc, mpc)
         seen = rays_through_walls(walls, world_scan.x[keep], world_scan.y[keep], world_scan.theta[keep],
                                   world_scan.ranges[keep], SEE_THROUGH_MARGIN)
         return seen >= share * int(keep.sum())
