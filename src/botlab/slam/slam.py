@@ -80,7 +80,7 @@ MIN_SEARCH_POINTS = 30
 # A ray sees through a wall when it meets a cell of at least these log-odds (the confidence of
 # an explored free cell, the other way) more than this far (m) before its end: farther than a
 # pose a few centimetres or a degree off moves a ray end (slip, range outliers: at most 8.5 % of
-# a scan's rays in the 20 lab mazes, against 15-36 % from a kidnapped robot's first scans).
+# a scan's rays in five runs on generated mazes, against 15-36 % from a kidnapped robot's first scans).
 SEE_THROUGH_ODDS, SEE_THROUGH_MARGIN = EXPLORED_LOG_ODDS, 0.2
 
 
