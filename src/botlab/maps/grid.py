@@ -161,6 +161,16 @@ class OccupancyGrid:
         self.origin_y -= below * self.meters_per_cell
         return left, below
 
+    def cell_window(self, x_min: float, y_min: float, x_max: float, y_max: float,
+                    pad: int = 0) -> tuple[int, int, int, int]:
+        """The cells (x0, y0, x1, y1; ends excluded) holding the world box [x_min, x_max] x
+        [y_min, y_max] (m), ``pad`` cells more on each side, clipped to the grid (empty when
+        the box lies outside it)."""
+        lo_x, lo_y = self.world_to_cell(x_min, y_min)
+        hi_x, hi_y = self.world_to_cell(x_max, y_max)
+        return (max(int(lo_x) - pad, 0), max(int(lo_y) - pad, 0),
+                min(int(hi_x) + 1 + pad, self.width), min(int(hi_y) + 1 + pad, self.height))
+
     def occupied(self) -> np.ndarray:
         return self.cells > 0
 

@@ -111,7 +111,6 @@ class LidarScan:
         return int(self.times[0]) if self.times.size else self.utime
 
 
-
 def lidar_msg_of(scan):
     """The ``lidar_t`` of a scan in botlab's conventions (``utime``, ``ranges``, counter-clockwise
     ``angles``, per-ray ``times``: a :class:`LidarScan`)."""

@@ -250,8 +250,8 @@ def _bilinear(cells, u, v):
 @njit(cache=True)
 def solve_spd3(a, b):
     """``x`` with ``a x = b`` for a symmetric positive definite 3 x 3 ``a`` (Cholesky); zeros
-    when ``a`` is not positive definite. By hand: ``np.linalg.solve`` in a kernel costs a fresh
-    process 5.5 s of compilation (its LAPACK glue and error texts), a quarter of a first run."""
+    when ``a`` is not positive definite. By hand: ``np.linalg.solve`` in a kernel makes a fresh
+    process compile numba's LAPACK glue and its error texts (about 1 CPU s of a first run)."""
     x = np.zeros(3)
     d0 = a[0, 0]
     if d0 <= 0.0:

@@ -252,19 +252,22 @@ class Slam:
         pose = compose(estimate.pose, since)
         jumped = self._relocalizing(scan.end_time, pose, odom_end)
         lost = pf.lost or jumped
+        world = body.transformed(pose)
         seen_through = False
         if self._watch_jumps:
-            seen_through = self._sees_through_walls(body.transformed(pose))
+            seen_through = self._sees_through_walls(world)
             lost = self._held(self._recover(jumped, seen_through, body, pose, odom_end, scan.end_time),
                               scan.end_time)
         if self._anchoring and not lost and self._search_since is None:
-            pose = self._anchor(body, pose, odom_end)
+            anchored = self._anchor(body, pose, odom_end)
+            if anchored is not pose:
+                pose, world = anchored, body.transformed(anchored)
             estimate = pf.estimate
         if self.mode == FULL and lost and not self._was_lost:
             self._take_back()
         self._was_lost = lost
         if self.mode == ACTION_ONLY or (self.mode == FULL and not (lost or seen_through)):
-            self._map(body.transformed(pose), scan.end_time)  # never map from a pose that cannot be trusted
+            self._map(world, scan.end_time)  # never map from a pose that cannot be trusted
         converged = monitor.converged
         if self.global_localization:
             self.history.add(body, odom_end)
@@ -350,8 +353,7 @@ class Slam:
             return False
         # the walls within the scan's reach only: the cost stays that of the scan, not the map
         g = self.grid
-        (cx0, cx1), (cy0, cy1) = (np.asarray(v) for v in g.world_to_cell([box[0], box[2]], [box[1], box[3]]))
-        x0, y0, x1, y1 = max(int(cx0), 0), max(int(cy0), 0), min(int(cx1) + 1, g.width), min(int(cy1) + 1, g.height)
+        x0, y0, x1, y1 = g.cell_window(*box)
         if x0 >= x1 or y0 >= y1:
             return False
         mpc = float(g.meters_per_cell)
@@ -548,9 +550,7 @@ class Slam:
                 if self._dirty is not None:
                     d = self._dirty
                     self._dirty = (d[0] + shift[0], d[1] + shift[1], d[2] + shift[0], d[3] + shift[1])
-        x0, y0 = grid.world_to_cell(box[0], box[1])
-        x1, y1 = grid.world_to_cell(box[2], box[3])
-        cells = (x0 - 1, y0 - 1, x1 + 2, y1 + 2)
+        cells = grid.cell_window(*box, pad=1)
         self.undo.before(grid, utime, cells)
         self.mapping.update(grid, world_scan)
         self._touched(cells)
